@@ -1,0 +1,40 @@
+# Everything a fresh clone needs: `make run` and `make test` set up the environment themselves.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+NODE_STAMP := node_modules/.installed
+SAMPLE := sample_assets/humanoid/humanoid.glb
+EXAMPLE := sample_assets/humanoid/out
+
+.PHONY: run test bench lint clean sample fuzz
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[meshopt,plot,dev]'
+	touch $(STAMP)
+
+$(NODE_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund --silent
+	touch $(NODE_STAMP)
+
+run: $(STAMP)
+	$(BIN)/skellod build $(SAMPLE) -o $(EXAMPLE)
+
+sample: $(STAMP)
+	$(BIN)/python scripts/make_humanoid.py
+	$(BIN)/skellod build $(SAMPLE) -o $(EXAMPLE)
+
+test: $(STAMP) $(NODE_STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP) $(NODE_STAMP)
+	$(BIN)/python bench/run.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check skellod_cli tests scripts bench
+
+clean:
+	rm -rf $(VENV) node_modules build *.egg-info .pytest_cache .ruff_cache .hypothesis
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

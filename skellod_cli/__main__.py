@@ -1,0 +1,3 @@
+from skellod_cli.cli import main
+
+main()

@@ -1,0 +1,343 @@
+"""The sidecar YAML (`<stem>.skellod.yaml`) as frozen dataclasses, checked strictly.
+
+The YAML is composed into nodes with PyYAML's safe loader and read node by node, so every
+problem carries its line, nothing is ever constructed from a tag, and a key that YAML would turn
+into a boolean, a number, a date or null (`No`, `on`, `1e3`, `2024-01-01`, `~`) is reported with
+the fix instead of silently matching nothing. All problems are collected before failing.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from skellod_cli.errors import ConfigError
+
+FORMAT_VERSION = 1
+MAX_BYTES = 1024 * 1024
+MAX_NODES = 100_000  # bounds the work of alias expansion ("billion laughs")
+MAX_INFLUENCES = 8
+SUFFIX = ".skellod.yaml"
+
+_STR = "tag:yaml.org,2002:str"
+_TAG_KIND = {
+    "tag:yaml.org,2002:bool": "a boolean",
+    "tag:yaml.org,2002:int": "a number",
+    "tag:yaml.org,2002:float": "a number",
+    "tag:yaml.org,2002:null": "null",
+    "tag:yaml.org,2002:timestamp": "a date",
+}
+_STANDARD_TAGS = set(_TAG_KIND) | {_STR, "tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"}
+_PERCENT = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*%\s*$")
+
+
+@dataclass(frozen=True)
+class ImportanceRule:
+    """One entry of `importance:`: an exact name, a `#<node>` token, or a glob pattern."""
+
+    key: str
+    value: float
+    line: int
+
+    @property
+    def is_pattern(self) -> bool:
+        return any(c in self.key for c in "*?[")
+
+
+@dataclass(frozen=True)
+class LodSpec:
+    """One entry of `lods:`; exactly one of `bones` (count), `percent` or `threshold` is set."""
+
+    line: int
+    bones: int | None = None
+    percent: float | None = None
+    threshold: float | None = None
+    triangles: float = 1.0
+    max_influences: int = 4
+    max_error: float | None = None
+    screen_coverage: float | None = None
+
+
+@dataclass(frozen=True)
+class ValidateTargets:
+    max_bones: int | None = None
+    max_influences: int | None = None
+    max_depth: int | None = None
+    profile: str | None = None
+
+
+@dataclass(frozen=True)
+class Config:
+    """A checked sidecar. `path` is None for the built-in default (no sidecar found)."""
+
+    path: Path | None
+    default_importance: float | None = 1.0
+    rules: tuple[ImportanceRule, ...] = ()
+    lods: tuple[LodSpec, ...] = ()
+    validate: ValidateTargets = field(default_factory=ValidateTargets)
+
+    @property
+    def file(self) -> str | None:
+        return self.path.name if self.path else None
+
+
+DEFAULT = Config(path=None)
+
+LOD_KEYS = {"bones", "importance", "triangles", "max_influences", "max_error", "screen_coverage"}
+TOP_KEYS = {"skellod", "default_importance", "importance", "lods", "validate"}
+VALIDATE_KEYS = {"max_bones", "max_influences", "max_depth", "profile"}
+
+
+def sidecar_for(asset: Path) -> Path:
+    """Where the sidecar of `asset` is looked for: `<stem>.skellod.yaml` beside it."""
+    return asset.with_name(asset.stem + SUFFIX)
+
+
+def load(path: Path) -> Config:
+    """Read and check a sidecar file. Raises ConfigError listing every problem with its line."""
+    name = path.name
+    try:
+        size = path.stat().st_size
+    except OSError:
+        raise ConfigError([(None, "sidecar file not found")], str(path)) from None
+    if size > MAX_BYTES:
+        raise ConfigError([(None, f"sidecar is {size} bytes; the limit is {MAX_BYTES}")], name)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ConfigError([(None, "sidecar is not UTF-8 text")], name) from None
+    except OSError as exc:
+        raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
+    return parse(text, path)
+
+
+def parse(text: str, path: Path | None = None) -> Config:
+    """Check sidecar YAML text; `path` names it in messages."""
+    name = path.name if path else "<sidecar>"
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        line = exc.problem_mark.line + 1 if exc.problem_mark else None
+        raise ConfigError([(line, f"invalid YAML: {exc.problem}")], name) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError([(None, f"invalid YAML: {exc}")], name) from None
+    except RecursionError:
+        raise ConfigError([(None, "YAML is nested too deeply")], name) from None
+    reader = _Reader(name)
+    config = reader.config(root, path)
+    if reader.problems:
+        raise ConfigError(reader.problems, name)
+    return config
+
+
+class _Reader:
+    def __init__(self, file: str):
+        self.file = file
+        self.problems: list[tuple[int | None, str]] = []
+        self.visited = 0
+
+    def add(self, node, text: str) -> None:
+        self.problems.append((_line(node), text))
+
+    def visit(self, node) -> bool:
+        self.visited += 1
+        if self.visited > MAX_NODES:
+            raise ConfigError([(_line(node), f"YAML expands to more than {MAX_NODES} nodes "
+                                "(alias expansion)")], self.file)
+        if node.tag not in _STANDARD_TAGS:
+            self.add(node, f"YAML tag '{node.tag}' is not allowed")
+            return False
+        return True
+
+    def mapping(self, node, what: str) -> list[tuple[str, object, object]]:
+        """(key, key node, value node) of a mapping whose keys must be plain strings."""
+        if not self.visit(node):
+            return []
+        if not isinstance(node, yaml.MappingNode):
+            self.add(node, f"{what} must be a mapping")
+            return []
+        out, seen = [], {}
+        for k, v in node.value:
+            if not self.visit(k):
+                continue
+            if not isinstance(k, yaml.ScalarNode):
+                self.add(k, f"{what}: keys must be plain names")
+                continue
+            if k.tag != _STR:
+                kind = _TAG_KIND.get(k.tag, "not a string")
+                self.add(k, f"key '{k.value}' is read by YAML as {kind}; quote it: \"{k.value}\"")
+                continue
+            if k.value in seen:
+                self.add(k, f"{what}: '{k.value}' is given twice (first on line {seen[k.value]})")
+                continue
+            seen[k.value] = _line(k)
+            out.append((k.value, k, v))
+        return out
+
+    def number(self, node, what: str, positive: bool = True, integer: bool = False):
+        if not self.visit(node):
+            return None
+        if not isinstance(node, yaml.ScalarNode) or node.tag not in (
+                "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"):
+            shown = node.value if isinstance(node, yaml.ScalarNode) else "a collection"
+            self.add(node, f"{what} must be {'an integer' if integer else 'a number'}, not '{shown}'")
+            return None
+        try:
+            value = yaml.SafeLoader.construct_yaml_int(_dummy, node) if node.tag.endswith("int") \
+                else yaml.SafeLoader.construct_yaml_float(_dummy, node)
+        except (ValueError, yaml.YAMLError):
+            self.add(node, f"{what}: '{node.value}' is not a number")
+            return None
+        if value != value or value in (float("inf"), float("-inf")):
+            self.add(node, f"{what} must be a finite number")
+            return None
+        if integer and not isinstance(value, int):
+            if float(value).is_integer():
+                value = int(value)
+            else:
+                self.add(node, f"{what} must be an integer, not {node.value}")
+                return None
+        if positive and value <= 0:
+            self.add(node, f"{what} must be greater than 0, not {node.value}")
+            return None
+        return value
+
+    def config(self, root, path: Path | None) -> Config:
+        if root is None:
+            self.add(None, "sidecar is empty; it needs at least `skellod: 1`")
+            return DEFAULT
+        entries = self.mapping(root, "the sidecar")
+        keys = {k for k, _, _ in entries}
+        if entries and "skellod" not in keys:
+            self.add(root, "missing `skellod: 1` (the format version)")
+        default = None
+        rules: tuple[ImportanceRule, ...] = ()
+        lods: tuple[LodSpec, ...] = ()
+        targets = ValidateTargets()
+        for key, knode, vnode in entries:
+            if key == "skellod":
+                version = self.number(vnode, "skellod (the format version)", integer=True)
+                if version is not None and version != FORMAT_VERSION:
+                    self.add(vnode, f"format version {version} is not supported; use 1")
+            elif key == "default_importance":
+                default = self.number(vnode, "default_importance")
+            elif key == "importance":
+                rules = self.importance(vnode)
+            elif key == "lods":
+                lods = self.lods(vnode)
+            elif key == "validate":
+                targets = self.validate(vnode)
+            else:
+                self.add(knode, f"unknown key '{key}'{_did_you_mean(key, TOP_KEYS)}")
+        return Config(path=path, default_importance=default, rules=rules, lods=lods,
+                      validate=targets)
+
+    def importance(self, node) -> tuple[ImportanceRule, ...]:
+        if isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:null":
+            return ()
+        rules = []
+        for key, knode, vnode in self.mapping(node, "importance"):
+            value = self.number(vnode, f"importance of '{key}'")
+            if value is not None:
+                rules.append(ImportanceRule(key=key, value=float(value), line=_line(knode)))
+        return tuple(rules)
+
+    def lods(self, node) -> tuple[LodSpec, ...]:
+        if not self.visit(node):
+            return ()
+        if not isinstance(node, yaml.SequenceNode):
+            self.add(node, "lods must be a list, one entry per LOD (`- bones: 30`)")
+            return ()
+        out = []
+        for item in node.value:
+            fields: dict = {"line": _line(item)}
+            entries = self.mapping(item, "a LOD")
+            keys = {k for k, _, _ in entries}
+            if entries and not keys & {"bones", "importance"}:
+                self.add(item, "a LOD needs `bones:` (a count or a percentage) or `importance:` "
+                               "(a threshold)")
+            if {"bones", "importance"} <= keys:
+                self.add(item, "a LOD takes `bones:` or `importance:`, not both")
+            for key, knode, vnode in entries:
+                if key == "bones":
+                    fields.update(self.bones(vnode))
+                elif key == "importance":
+                    fields["threshold"] = self.number(vnode, "LOD importance threshold")
+                elif key == "triangles":
+                    value = self.number(vnode, "triangles")
+                    if value is not None and value > 1:
+                        self.add(vnode, f"triangles is a fraction of LOD0's triangles in (0, 1], "
+                                        f"not {vnode.value}")
+                    elif value is not None:
+                        fields["triangles"] = float(value)
+                elif key == "max_influences":
+                    value = self.number(vnode, "max_influences", integer=True)
+                    if value is not None and not 1 <= value <= MAX_INFLUENCES:
+                        self.add(vnode, f"max_influences must be 1 to {MAX_INFLUENCES}, not {value}")
+                    elif value is not None:
+                        fields["max_influences"] = value
+                elif key == "max_error":
+                    value = self.number(vnode, "max_error")
+                    if value is not None:
+                        fields["max_error"] = float(value)
+                elif key == "screen_coverage":
+                    value = self.number(vnode, "screen_coverage")
+                    if value is not None and value > 1:
+                        self.add(vnode, f"screen_coverage must be in (0, 1], not {vnode.value}")
+                    elif value is not None:
+                        fields["screen_coverage"] = float(value)
+                else:
+                    self.add(knode, f"unknown LOD key '{key}'{_did_you_mean(key, LOD_KEYS)}")
+            out.append(LodSpec(**{k: v for k, v in fields.items() if v is not None}))
+        return tuple(out)
+
+    def bones(self, node) -> dict:
+        if isinstance(node, yaml.ScalarNode) and node.tag == _STR:
+            match = _PERCENT.match(node.value)
+            if not match or not 0 < float(match.group(1)) <= 100:
+                self.add(node, f"bones must be a count or a percentage like \"50%\", not "
+                               f"'{node.value}'")
+                return {}
+            return {"percent": float(match.group(1))}
+        value = self.number(node, "bones", integer=True)
+        return {"bones": value} if value is not None else {}
+
+    def validate(self, node) -> ValidateTargets:
+        fields = {}
+        for key, knode, vnode in self.mapping(node, "validate"):
+            if key == "profile":
+                if self.visit(vnode) and isinstance(vnode, yaml.ScalarNode) and vnode.tag == _STR:
+                    fields["profile"] = vnode.value
+                else:
+                    self.add(vnode, "profile must be a name")
+            elif key in VALIDATE_KEYS:
+                value = self.number(vnode, key, integer=True)
+                if value is not None:
+                    fields[key] = value
+            else:
+                self.add(knode, f"unknown validate key '{key}'{_did_you_mean(key, VALIDATE_KEYS)}")
+        return ValidateTargets(**fields)
+
+
+class _Dummy:
+    """Stands in for a loader: PyYAML's scalar constructors only read `node.value`."""
+
+    def construct_scalar(self, node):
+        return node.value
+
+
+_dummy = _Dummy()
+
+
+def _line(node) -> int | None:
+    return node.start_mark.line + 1 if node is not None and node.start_mark else None
+
+
+def _did_you_mean(word: str, choices) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(word, sorted(choices), n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""

@@ -1,0 +1,241 @@
+"""Writing a changed Document: accessors pruned and repacked into one tightly packed buffer.
+
+Repacking from scratch is what makes outputs valid where inputs were not: animation and inverse
+bind matrix data lose their byte strides, sparse accessors become dense, min/max are recomputed,
+and external or data-URI images are embedded so a GLB stands on its own.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skellod_cli.gltf_io.accessors import COMPONENT_TYPES, DTYPES, TYPE_OF_WIDTH, layout
+from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document
+
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+ALIGN = 4
+
+
+@dataclass
+class Output:
+    """A document being changed: a private copy of the JSON plus replaced accessor data.
+
+    `data[i]` overrides the stored values (count, components) of accessor i; accessors not in it
+    keep the input's values. `warnings` collects what the writer could not carry over.
+    """
+
+    doc: Document
+    json: dict = None
+    data: dict[int, np.ndarray] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.json is None:
+            self.json = copy.deepcopy(self.doc.json)
+
+    def values(self, index: int) -> np.ndarray:
+        """Stored values of accessor `index` as they will be written."""
+        return self.data[index] if index in self.data else self.doc.accessor(index)
+
+    def add_accessor(self, values: np.ndarray, ctype: int | None = None, type_: str | None = None,
+                     normalized: bool = False) -> int:
+        """Append an accessor holding `values` (count, components); returns its index."""
+        values = np.asarray(values)
+        if values.ndim == 1:
+            values = values[:, None]
+        ctype = ctype or COMPONENT_TYPES[values.dtype.newbyteorder("<")]
+        acc = {"componentType": ctype, "count": int(len(values)),
+               "type": type_ or TYPE_OF_WIDTH[values.shape[1]]}
+        if normalized:
+            acc["normalized"] = True
+        accessors = self.json.setdefault("accessors", [])
+        accessors.append(acc)
+        self.data[len(accessors) - 1] = values.astype(DTYPES[ctype], copy=False)
+        return len(accessors) - 1
+
+
+def accessor_refs(gltf: dict):
+    """Every place that names an accessor, as (container, key) pairs, so one remap reaches all."""
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            attrs = prim.get("attributes", {})
+            for name in attrs:
+                yield attrs, name
+            if "indices" in prim:
+                yield prim, "indices"
+            for target in prim.get("targets", []):
+                for name in target:
+                    yield target, name
+    for skin in gltf.get("skins", []):
+        if "inverseBindMatrices" in skin:
+            yield skin, "inverseBindMatrices"
+    for anim in gltf.get("animations", []):
+        for sampler in anim.get("samplers", []):
+            yield sampler, "input"
+            yield sampler, "output"
+    for node in gltf.get("nodes", []):
+        inst = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {}).get("attributes", {})
+        for name in inst:
+            yield inst, name
+
+
+def to_glb(out: Output) -> bytes:
+    """The output as GLB bytes."""
+    gltf, binary = _pack(out)
+    if binary:
+        gltf["buffers"] = [{"byteLength": len(binary)}]
+    else:
+        gltf.pop("buffers", None)
+    text = _dump(gltf)
+    text += b" " * (-len(text) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    chunks = struct.pack("<II", len(text), CHUNK_JSON) + text
+    if binary:
+        chunks += struct.pack("<II", len(binary), CHUNK_BIN) + binary
+    return struct.pack("<III", GLB_MAGIC, 2, 12 + len(chunks)) + chunks
+
+
+def to_gltf(out: Output, bin_name: str) -> tuple[bytes, bytes]:
+    """The output as (.gltf JSON bytes, .bin bytes); the JSON refers to the .bin as `bin_name`."""
+    gltf, binary = _pack(out)
+    if binary:
+        gltf["buffers"] = [{"byteLength": len(binary), "uri": bin_name}]
+    else:
+        gltf.pop("buffers", None)
+    return _dump(gltf, indent=True), binary
+
+
+def _dump(gltf: dict, indent: bool = False) -> bytes:
+    text = json.dumps(gltf, ensure_ascii=False, allow_nan=False,
+                      indent=1 if indent else None, separators=None if indent else (",", ":"))
+    return text.encode("utf-8")
+
+
+def _pack(out: Output) -> tuple[dict, bytes]:
+    gltf = copy.deepcopy(out.json)
+    data = dict(out.data)
+    source = _prune_accessors(gltf, data)
+    usage = _usage(gltf)
+    blob = bytearray()
+    views: list[dict] = []
+
+    def add_view(raw: bytes, target: int | None = None, stride: int | None = None) -> int:
+        blob.extend(b"\0" * (-len(blob) % ALIGN))
+        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)}
+        if stride:
+            view["byteStride"] = stride
+        if target:
+            view["target"] = target
+        blob.extend(raw)
+        views.append(view)
+        return len(views) - 1
+
+    inputs = _animation_inputs(gltf)
+    for i, acc in enumerate(gltf.get("accessors", [])):
+        if i not in data and "bufferView" not in acc and "sparse" not in acc:
+            continue  # all zeros by definition; nothing to store
+        values = data[i] if i in data else out.doc.accessor(source[i])
+        raw, stride = _encode(values, acc, usage.get(i) == ARRAY_BUFFER)
+        acc.pop("sparse", None)
+        acc.pop("byteOffset", None)
+        acc["count"] = int(len(values))
+        acc["bufferView"] = add_view(raw, usage.get(i), stride)
+        if "min" in acc or "max" in acc or usage.get(("POSITION", i)) or i in inputs:
+            _bounds(acc, values)
+    for i, image in enumerate(gltf.get("images", [])):
+        if "bufferView" in image:
+            view = out.doc.json["bufferViews"][image["bufferView"]]
+            start = view.get("byteOffset", 0)
+            raw = out.doc.buffers[view["buffer"]][start:start + view["byteLength"]]
+            image["bufferView"] = add_view(bytes(raw))
+            continue
+        try:
+            found = out.doc.image_bytes(i)
+        except Exception as exc:  # a missing texture should not sink the skeleton work
+            out.warnings.append(f"image {i} kept as an external reference: {getattr(exc, 'message', exc)}")
+            continue
+        data_bytes, mime = found
+        image.pop("uri")
+        image["mimeType"] = mime
+        image["bufferView"] = add_view(data_bytes)
+    if views:
+        gltf["bufferViews"] = views
+    else:
+        gltf.pop("bufferViews", None)
+    return gltf, bytes(blob)
+
+
+def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[bytes, int | None]:
+    """Bytes of (count, components) values in the accessor's layout, and a byteStride if needed."""
+    dtype = DTYPES[acc["componentType"]]
+    cols, rows, padded = layout(acc["componentType"], acc["type"])
+    values = np.ascontiguousarray(values, dtype=dtype).reshape(len(values), cols, rows)
+    if padded != rows:
+        values = np.pad(values, ((0, 0), (0, 0), (0, padded - rows)))
+    rowbytes = values.reshape(len(values), -1).view(np.uint8)
+    size = rowbytes.shape[1]
+    # Vertex attribute elements must start on 4-byte boundaries; pad each element when they do not.
+    if vertex and size % 4:
+        stride = size + (-size % 4)
+        rowbytes = np.pad(rowbytes, ((0, 0), (0, stride - size)))
+        return rowbytes.tobytes(), stride
+    return rowbytes.tobytes(), None
+
+
+def _bounds(acc: dict, values: np.ndarray) -> None:
+    if not len(values):
+        return
+    lo, hi = values.min(axis=0), values.max(axis=0)
+    if acc["componentType"] == 5126:
+        acc["min"] = [float(np.float32(x)) for x in lo]
+        acc["max"] = [float(np.float32(x)) for x in hi]
+    else:
+        acc["min"] = [int(x) for x in lo]
+        acc["max"] = [int(x) for x in hi]
+
+
+def _usage(gltf: dict) -> dict:
+    """Buffer view target of each accessor (vertex data or indices), and which are POSITIONs."""
+    usage: dict = {}
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            for name, a in prim.get("attributes", {}).items():
+                usage[a] = ARRAY_BUFFER
+                if name == "POSITION":
+                    usage[("POSITION", a)] = True
+            for target in prim.get("targets", []):
+                for a in target.values():
+                    usage[a] = ARRAY_BUFFER
+            if "indices" in prim:
+                usage[prim["indices"]] = ELEMENT_ARRAY_BUFFER
+    return usage
+
+
+def _animation_inputs(gltf: dict) -> set[int]:
+    return {s["input"] for a in gltf.get("animations", []) for s in a.get("samplers", [])}
+
+
+def _prune_accessors(gltf: dict, data: dict) -> list[int]:
+    """Drop accessors nothing refers to any more (replaced skin data), remapping every reference.
+
+    Returns, for each kept accessor, its index before pruning.
+    """
+    accessors = gltf.get("accessors", [])
+    used = sorted({c[k] for c, k in accessor_refs(gltf)})
+    if len(used) == len(accessors):
+        return used
+    remap = {old: new for new, old in enumerate(used)}
+    for container, key in list(accessor_refs(gltf)):
+        container[key] = remap[container[key]]
+    gltf["accessors"] = [accessors[i] for i in used]
+    moved = {remap[i]: v for i, v in data.items() if i in remap}
+    data.clear()
+    data.update(moved)
+    if not gltf["accessors"]:
+        del gltf["accessors"]
+    return used

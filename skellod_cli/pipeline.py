@@ -1,0 +1,340 @@
+"""`build` as a flat list of named stages: load, order, plan, then per LOD rebind, mesh, write."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from skellod_cli import config as config_mod
+from skellod_cli import skeleton as skeleton_mod
+from skellod_cli.config import Config, LodSpec
+from skellod_cli.errors import InputError, UsageError
+from skellod_cli.gltf_io import Document, read
+from skellod_cli.gltf_io.accessors import DTYPES
+from skellod_cli.gltf_io.atomic import write_files
+from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
+from skellod_cli.ops import importance as importance_mod
+from skellod_cli.ops import order as order_mod
+from skellod_cli.ops import reduce as reduce_mod
+from skellod_cli.ops.rebind import SkinLod, skin_lod
+from skellod_cli.skeleton import Skeleton
+
+MANIFEST_VERSION = 1
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    out_dir: Path = Path(".")          # where the LOD files and the manifest go
+    importance: Path | None = None     # sidecar YAML; default `<stem>.skellod.yaml` beside the input
+    format: str = "glb"                # "glb", or "gltf" for .gltf + .bin
+    resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
+
+
+BUILD_DEFAULTS = BuildOptions()
+
+
+@dataclass
+class Character:
+    """What every command derives from an input: the file, its skeleton, and the order."""
+
+    doc: Document
+    config: Config
+    skeleton: Skeleton
+    importance: np.ndarray          # (J,) per input joint
+    effective: np.ndarray           # (J,) per input joint
+    order: order_mod.Order
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class LodPlan:
+    level: int
+    bones: int
+    spec: LodSpec | None             # None for LOD0
+
+
+@dataclass
+class BuildResult:
+    manifest: dict
+    files: list[Path]
+    warnings: list[str]
+
+
+Log = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+# --- stages shared by every command ---------------------------------------------------------
+
+
+def load_config(input_path: Path, importance: Path | None) -> Config:
+    """The sidecar given, or `<stem>.skellod.yaml` beside the input, or the built-in default."""
+    if importance is not None:
+        return config_mod.load(Path(importance))
+    candidate = config_mod.sidecar_for(Path(input_path))
+    return config_mod.load(candidate) if candidate.exists() else config_mod.DEFAULT
+
+
+def load_character(input_path: Path, importance: Path | None = None,
+                   resource_root: Path | None = None, config: Config | None = None) -> Character:
+    """Read the asset and the sidecar, resolve importances, sort the joints."""
+    doc = read(input_path, resource_root)
+    config = config or load_config(Path(input_path), importance)
+    skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
+    values = importance_mod.resolve(config, skeleton)
+    effective = importance_mod.effective(values, skeleton.parents)
+    order = order_mod.sort(effective, skeleton.parents)
+    notes = []
+    if config.path is None:
+        notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) found: every "
+                     "joint has importance 1, so the order is the input's parents-first order; "
+                     "`skellod init` writes one")
+    return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
+                     effective=effective, order=order, notes=notes)
+
+
+def plan_lods(ch: Character) -> list[LodPlan]:
+    """LOD0 (every joint) and one plan per sidecar LOD, with its bone count resolved."""
+    plans = [LodPlan(level=0, bones=len(ch.skeleton), spec=None)]
+    for level, spec in enumerate(ch.config.lods, start=1):
+        plans.append(LodPlan(level=level, bones=order_mod.bone_count(spec, ch.order, ch.config.file),
+                             spec=spec))
+    return plans
+
+
+# --- per-LOD stages -------------------------------------------------------------------------
+
+
+def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
+    """Rewrite every skin and the JOINTS_n/WEIGHTS_n of every primitive it deforms.
+
+    Returns per-LOD statistics (largest influence count written).
+    """
+    gltf = out.json
+    skins = [skin_lod(ch.skeleton, ch.order, s, plan.bones) for s in range(len(ch.skeleton.skins))]
+    # (1) Skins: joints and inverse bind matrices in the output order.
+    for s, (skin, lod) in enumerate(zip(gltf["skins"], skins)):
+        in_joints = ch.skeleton.skins[s]
+        skin["joints"] = [int(ch.skeleton.nodes[in_joints[e]]) for e in lod.entries]
+        if "inverseBindMatrices" in ch.doc.json["skins"][s]:
+            ibm = ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"])
+            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
+        extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
+        skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
+    # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
+    copies: dict[tuple[int, bytes], int] = {}
+    used_meshes: set[int] = set()
+    stats = {"max_influences": 0}
+    for n, node in enumerate(gltf.get("nodes", [])):
+        if "mesh" not in node or "skin" not in node:
+            continue
+        m, s = node["mesh"], node["skin"]
+        key = (m, skins[s].remap.tobytes())
+        if key not in copies:
+            target = m if m not in used_meshes else _copy_mesh(gltf, ch.doc.json, m)
+            used_meshes.add(m)
+            copies[key] = target
+            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
+        node["mesh"] = copies[key]
+    return stats
+
+
+def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
+    """Append a copy of the input's mesh m (before any rebinding) and return its index."""
+    import copy
+
+    gltf["meshes"].append(copy.deepcopy(source["meshes"][m]))
+    return len(gltf["meshes"]) - 1
+
+
+def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod: SkinLod,
+                 warnings: list[str], stats: dict) -> None:
+    doc = ch.doc
+    skin_size = len(ch.skeleton.skins[s])
+    for p, prim in enumerate(out.json["meshes"][m]["primitives"]):
+        attrs = prim["attributes"]
+        sets = _influence_sets(attrs)
+        if not sets:
+            continue
+        where = f"mesh {m} primitive {p}"
+        joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in sets], axis=1)
+        weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in sets], axis=1)
+        w_acc = doc.json["accessors"][attrs[f"WEIGHTS_{sets[0]}"]]
+        j_acc = doc.json["accessors"][attrs[f"JOINTS_{sets[0]}"]]
+        bad = (joints >= skin_size) & (weights > 0)
+        if bad.any():
+            raise InputError(f"{where}: JOINTS index {int(joints[bad].max())} is past the "
+                             f"{skin_size} joints of skin {s}", doc.name)
+        capacity = joints.shape[1]
+        limit = capacity if plan.spec is None else min(plan.spec.max_influences, capacity)
+        folded = lod.remap[np.minimum(joints, skin_size - 1)]
+        if plan.level == 0:
+            raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in sets], axis=1)
+            off = reduce_mod.not_normalized(raw, w_acc["componentType"])
+            if off:
+                warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")
+        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else 5126
+        cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
+        if plan.level == 0 and cleaned.unweighted:
+            warnings.append(f"{where}: {cleaned.unweighted} vertices have no weight; bound to the "
+                            "skin's first joint")
+        stats["max_influences"] = max(stats["max_influences"], limit)
+        j_type = j_acc["componentType"] if len(lod.entries) <= 256 or j_acc["componentType"] != 5121 else 5123
+        stored = reduce_mod.stored_weights(cleaned, w_type)
+        for i in sets:
+            attrs.pop(f"JOINTS_{i}")
+            attrs.pop(f"WEIGHTS_{i}")
+        for i in range(cleaned.joints.shape[1] // 4):
+            cols = slice(4 * i, 4 * i + 4)
+            attrs[f"JOINTS_{i}"] = out.add_accessor(
+                cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
+            attrs[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
+                                                     normalized=w_type != 5126)
+
+
+def _influence_sets(attrs: dict) -> list[int]:
+    sets = []
+    while f"JOINTS_{len(sets)}" in attrs and f"WEIGHTS_{len(sets)}" in attrs:
+        sets.append(len(sets))
+    return sets
+
+
+def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:
+    old = ch.order.new_to_old[lod.positions]
+    return {
+        "version": MANIFEST_VERSION,
+        "lod": plan.level,
+        "bones": plan.bones,
+        "order": [int(x) for x in lod.positions],
+        "importance": [_num(ch.importance[j]) for j in old],
+        "effective_importance": [_num(ch.effective[j]) for j in old],
+    }
+
+
+# --- build ----------------------------------------------------------------------------------
+
+
+def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _quiet) -> BuildResult:
+    """Read, order, and write every LOD plus the manifest. Nothing is written if any step fails."""
+    input_path = Path(input_path)
+    if options.format not in ("glb", "gltf"):
+        raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
+    ch = load_character(input_path, options.importance, options.resource_root)
+    warnings = list(ch.notes)
+    plans = plan_lods(ch)
+    stem = input_path.stem
+    files: list[tuple[Path, bytes]] = []
+    lods = []
+    for plan in plans:
+        log(f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
+        out = Output(ch.doc)
+        stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+        name = f"{stem}.lod{plan.level}.{options.format}"
+        if options.format == "glb":
+            files.append((options.out_dir / name, to_glb(out)))
+        else:
+            bin_name = f"{stem}.lod{plan.level}.bin"
+            text, binary = to_gltf(out, bin_name)
+            files.append((options.out_dir / name, text))
+            files.append((options.out_dir / bin_name, binary))
+        if plan.level == 0:
+            warnings.extend(out.warnings)
+        lods.append(_lod_entry(ch, plan, name, out, stats))
+    manifest = _manifest(ch, input_path, lods)
+    manifest_path = options.out_dir / f"{stem}.skellod.json"
+    files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
+    _refuse_overwriting_inputs(ch, input_path, [p for p, _ in files])
+    write_files(files)
+    return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+
+
+def _refuse_overwriting_inputs(ch: Character, input_path: Path, outputs: list[Path]) -> None:
+    inputs = {input_path.resolve()}
+    if ch.config.path:
+        inputs.add(ch.config.path.resolve())
+    for buf in ch.doc.json.get("buffers", []):
+        uri = buf.get("uri")
+        if isinstance(uri, str) and not uri.startswith("data:"):
+            inputs.add((input_path.parent / uri).resolve())
+    for path in outputs:
+        if path.resolve() in inputs:
+            raise UsageError(f"output {path} would overwrite an input file",
+                             hint="choose another output folder with -o")
+
+
+def _lod_entry(ch: Character, plan: LodPlan, name: str, out: Output, stats: dict) -> dict:
+    triangles, vertices = _mesh_counts(out)
+    k = plan.bones
+    entry = {
+        "level": plan.level,
+        "file": name,
+        "bones": k,
+        "importance_threshold": _num(ch.order.effective[k - 1]),
+        "threshold_exact": order_mod.threshold_exact(ch.order, k),
+        "triangles": triangles,
+        "vertices": vertices,
+        "max_influences": stats["max_influences"],
+    }
+    if plan.spec is not None:
+        entry["triangle_fraction"] = plan.spec.triangles
+        if plan.spec.max_error is not None:
+            entry["max_error_allowed"] = plan.spec.max_error
+        if plan.spec.screen_coverage is not None:
+            entry["screen_coverage"] = plan.spec.screen_coverage
+    return entry
+
+
+def _mesh_counts(out: Output) -> tuple[int, int]:
+    """Triangles and vertices of every mesh primitive (each mesh counted once)."""
+    triangles = vertices = 0
+    seen_positions: set[int] = set()
+    for mesh in out.json.get("meshes", []):
+        for prim in mesh["primitives"]:
+            pos = prim["attributes"].get("POSITION")
+            if pos is None:
+                continue
+            n = len(out.values(pos))
+            if pos not in seen_positions:
+                vertices += n
+                seen_positions.add(pos)
+            if prim.get("mode", 4) == 4:
+                count = len(out.values(prim["indices"])) if "indices" in prim else n
+                triangles += count // 3
+    return triangles, vertices
+
+
+def _manifest(ch: Character, input_path: Path, lods: list[dict]) -> dict:
+    order, sk = ch.order, ch.skeleton
+    joints = []
+    for pos, j in enumerate(order.new_to_old):
+        joints.append({
+            "name": sk.names[j],
+            "node": int(sk.nodes[j]),
+            "parent": int(order.parents[pos]),
+            "importance": _num(ch.importance[j]),
+            "effective_importance": _num(ch.effective[j]),
+        })
+    skins = [{"skin": s, "joints": [int(x) for x in np.sort(order.old_to_new[sk.skins[s]])]}
+             for s in range(len(sk.skins))]
+    digest = hashlib.sha256(input_path.read_bytes()).hexdigest()
+    return {
+        "skellod": MANIFEST_VERSION,
+        "input": {"file": input_path.name, "sha256": digest},
+        "joints": joints,
+        "skins": skins,
+        "lods": lods,
+    }
+
+
+def _num(x: float) -> float | int:
+    """JSON number: integers stay integers so manifests read as the sidecar was written."""
+    x = float(x)
+    return int(x) if x.is_integer() and abs(x) < 2**53 else x

@@ -1,0 +1,153 @@
+"""The skeleton of a glTF file as flat, parents-first numpy arrays.
+
+The skeleton is the union of every skin's joints. A joint's parent is its nearest ancestor node
+that is also a joint; non-joint nodes in between belong to the parent chain, and joints with no
+joint ancestor are roots (a forest is fine). Joints are stored in the input's parents-first order:
+a stable topological sort of the skins' joint lists, so `parents[i] < i` for every joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skellod_cli.errors import InputError
+
+NO_PARENT = -1
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """Joints of every skin.
+
+    nodes    (J,) int64   node index of each joint
+    names    tuple[str]   node name, or "#<node>" for an unnamed node
+    parents  (J,) int64   parent joint index or NO_PARENT; parents[i] < i
+    skins    tuple of (J_s,) int64: for skin s, the joint index of each entry of its `joints`
+    node_parents (N,) int64  parent node of every node, NO_PARENT for scene roots
+    """
+
+    nodes: np.ndarray
+    names: tuple[str, ...]
+    parents: np.ndarray
+    skins: tuple[np.ndarray, ...]
+    node_parents: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def depth(self) -> np.ndarray:
+        """(J,) int64 number of joint ancestors of each joint."""
+        depth = np.zeros(len(self), np.int64)
+        for i in range(len(self)):  # parents-first, so one forward pass suffices
+            if self.parents[i] != NO_PARENT:
+                depth[i] = depth[self.parents[i]] + 1
+        return depth
+
+    def children_counts(self) -> np.ndarray:
+        """(J,) int64 number of child joints."""
+        mask = self.parents >= 0
+        return np.bincount(self.parents[mask], minlength=len(self)).astype(np.int64)
+
+    def skin_parents(self, skin: int) -> np.ndarray:
+        """(J_s,) parent of each entry of skin `skin` among that skin's own joints, or -1.
+
+        The nearest joint ancestor that belongs to the same skin: where a dropped joint's weight
+        goes, and what makes a joint one of the skin's roots.
+        """
+        joints = self.skins[skin]
+        local = np.full(len(self), -1, np.int64)
+        local[joints] = np.arange(len(joints))
+        out = np.full(len(joints), -1, np.int64)
+        for k, j in enumerate(joints):
+            p = self.parents[j]
+            while p != NO_PARENT and local[p] < 0:
+                p = self.parents[p]
+            out[k] = local[p] if p != NO_PARENT else -1
+        return out
+
+
+def joint_name(node: dict, index: int) -> str:
+    name = node.get("name")
+    return name if isinstance(name, str) and name else f"#{index}"
+
+
+def node_parents(gltf: dict) -> np.ndarray:
+    """(N,) parent of every node; the structure check has ruled out cycles and double parents."""
+    nodes = gltf.get("nodes", [])
+    parent = np.full(len(nodes), NO_PARENT, np.int64)
+    for i, node in enumerate(nodes):
+        for c in node.get("children", []):
+            parent[c] = i
+    return parent
+
+
+def from_gltf(gltf: dict, file: str) -> Skeleton:
+    """Build the skeleton of a checked glTF tree. Raises InputError when there are no skins."""
+    skins = gltf.get("skins", [])
+    if not skins:
+        raise InputError("has no skins; nothing to reorder", file,
+                         hint="skellod works on skinned characters (glTF skins)")
+    nodes = gltf["nodes"]
+    parents_of_node = node_parents(gltf)
+
+    # (1) Union of the skins' joints, in order of first appearance.
+    union: list[int] = []
+    seen: dict[int, int] = {}
+    for s, skin in enumerate(skins):
+        if len(set(skin["joints"])) != len(skin["joints"]):
+            dup = next(j for j in skin["joints"] if skin["joints"].count(j) > 1)
+            raise InputError(f"skin {s} lists node {dup} twice in its joints", file,
+                             hint="run `skellod validate` for every problem of the skeleton")
+        for j in skin["joints"]:
+            if j not in seen:
+                seen[j] = len(union)
+                union.append(j)
+
+    # (2) Nearest joint ancestor of each joint, walking up through non-joint nodes.
+    is_joint = np.zeros(len(nodes), bool)
+    is_joint[union] = True
+    union_parent = np.full(len(union), NO_PARENT, np.int64)
+    for u, n in enumerate(union):
+        p = parents_of_node[n]
+        while p != NO_PARENT and not is_joint[p]:
+            p = parents_of_node[p]
+        union_parent[u] = seen[p] if p != NO_PARENT else NO_PARENT
+
+    # (3) Stable parents-first order: a joint comes as soon as its parent has, in union order.
+    order = _stable_topological(union_parent)
+    position = np.empty(len(union), np.int64)
+    position[order] = np.arange(len(union))
+    parents = np.where(union_parent[order] >= 0, position[np.maximum(union_parent[order], 0)],
+                       NO_PARENT)
+    assert np.all(parents < np.arange(len(order))), "skeleton is not parents-first"
+    node_of = np.asarray(union, np.int64)[order]
+    joint_of_node = {int(n): i for i, n in enumerate(node_of)}
+    skin_arrays = tuple(np.array([joint_of_node[j] for j in skin["joints"]], np.int64)
+                        for skin in skins)
+    names = tuple(joint_name(nodes[n], int(n)) for n in node_of)
+    return Skeleton(nodes=node_of, names=names, parents=parents, skins=skin_arrays,
+                    node_parents=parents_of_node)
+
+
+def _stable_topological(parent: np.ndarray) -> np.ndarray:
+    """Order of a forest given by `parent`, parents first, otherwise keeping index order."""
+    import heapq
+
+    children: list[list[int]] = [[] for _ in range(len(parent))]
+    ready = []
+    for i, p in enumerate(parent):
+        if p == NO_PARENT:
+            ready.append(i)
+        else:
+            children[p].append(i)
+    heapq.heapify(ready)
+    out = []
+    while ready:
+        i = heapq.heappop(ready)
+        out.append(i)
+        for c in children[i]:
+            heapq.heappush(ready, c)
+    return np.asarray(out, np.int64)

@@ -223,60 +223,49 @@ def float32_weights(w):
 
 
 def build_mesh(names, world, seg_a, seg_b):
-    """All body pieces as one primitive. Returns a dict of vertex arrays (V, ...) and indices
-    (T, 3)."""
+    """All body pieces as one primitive: a dict of vertex arrays (V, ...) and "idx" (T, 3)."""
     idx = {n: i for i, n in enumerate(names)}
+    parts = {k: [] for k in ("POSITION", "NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0", "idx")}
 
     def at(name, offset=(0, 0, 0)):  # world position of a point given in a joint's local frame
         return (world[idx[name]] @ np.append(offset, 1.0))[:3]
 
-    def end(name):
-        return seg_b[idx[name]]
+    def chain(joints):  # the joints' positions, then where the last bone ends
+        return [at(n) for n in joints] + [seg_b[idx[joints[-1]]]]
 
-    pieces = []  # (points, radii, candidate joints, sigma, sides, rings, caps, flat, up)
-    spine = ["Hips", "Spine", "Spine1", "Spine2", "Chest", "Neck"]
-    pieces.append(([at("Hips", (0, -0.02, 0))] + [at(n) for n in spine[1:]],
-                   [0.12, 0.115, 0.11, 0.12, 0.14, 0.07], spine, 0.05, 16, 12, 3, 0.65, Z))
-    pieces.append(([at("Hips", (-0.07, -0.03, 0)), at("Hips", (0.07, -0.03, 0))], [0.12, 0.12],
-                   ["Hips", "LeftUpperLeg", "RightUpperLeg", "Spine"], 0.06, 14, 3, 3, 0.8, Z))
-    pieces.append(([at("Neck"), at("Head")], [0.05, 0.045], ["Chest", "Neck", "Head"],
-                   0.035, 10, 4, 1, 1.0, None))
-    pieces.append(([at("Head", (0, 0.07, 0.015)), at("Head", (0, 0.13, 0.015))], [0.10, 0.095],
-                   ["Neck", "Head"], 0.03, 16, 3, 5, 1.0, None))
-    tail = [f"Tail{k}" for k in range(1, 7)]
-    pieces.append(([at(n) for n in tail] + [end("Tail6")], np.linspace(0.045, 0.012, 7),
-                   ["Hips"] + tail, 0.04, 10, 14, 2, 1.0, None))
-    pony = ["Ponytail1", "Ponytail2", "Ponytail3"]
-    pieces.append(([at(n) for n in pony] + [end("Ponytail3")], [0.03, 0.025, 0.018, 0.01],
-                   ["Head"] + pony, 0.035, 8, 8, 1, 1.0, None))
-    for side in ("Left", "Right"):
-        arm = [side + n for n in ("Shoulder", "UpperArm", "LowerArm", "Hand")]
-        pieces.append(([at(arm[0]), at(arm[1])], [0.045, 0.05], ["Chest"] + arm[:2],
-                       0.04, 8, 3, 1, 1.0, None))
-        pieces.append(([at(n) for n in arm[1:]], [0.05, 0.04, 0.03], arm, 0.05, 10, 12, 2, 1.0,
-                       None))
-        bases = [f"{side}{f}1" for f, _, _ in FINGERS]
-        pieces.append(([at(arm[3]), end(arm[3])], [0.035, 0.042], [arm[2], arm[3]] + bases,
-                       0.02, 10, 3, 2, 0.45, Y))  # the palm, flat in Y
-        for finger, _, _ in FINGERS:
-            chain = [f"{side}{finger}{k}" for k in (1, 2, 3)]
-            radii = [0.013, 0.012, 0.011, 0.009] if finger == "Thumb" else [0.011, 0.01, 0.009, 0.008]
-            pieces.append(([at(n) for n in chain] + [end(chain[2])], radii, [arm[3]] + chain,
-                           0.012, 6, 6, 1, 1.0, None))
-        leg = [side + n for n in ("UpperLeg", "LowerLeg", "Foot", "Toe")]
-        pieces.append(([at(n) for n in leg[:3]], [0.08, 0.05, 0.04], ["Hips"] + leg[:3], 0.06,
-                       12, 14, 2, 1.0, None))
-        pieces.append(([at(leg[2], (0, -0.03, -0.05)), at(leg[3]), end(leg[3])], [0.04, 0.035, 0.03],
-                       leg[1:], 0.035, 10, 5, 2, 0.6, Y))  # foot from the heel, flat in Y
-
-    parts = {k: [] for k in ("POSITION", "NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0", "idx")}
-    count = 0
-    for points, radii, cand, sigma, sides, rings, caps, flat, up in pieces:
+    def piece(points, radii, cand, sigma, sides, rings, caps, flat=1.0, up=None):
         pos, nrm, uv, centres, tris = sweep(points, radii, sides, rings, caps, flat, up)
         joints, weights = skin_weights(centres, [idx[n] for n in cand], seg_a, seg_b, sigma)
-        for key, arr in zip(parts, (pos, nrm, uv, joints, weights, tris + count)):
+        base = sum(len(p) for p in parts["POSITION"])
+        for key, arr in zip(parts, (pos, nrm, uv, joints, weights, tris + base)):
             parts[key].append(arr)
-        count += len(pos)
+
+    spine = ["Hips", "Spine", "Spine1", "Spine2", "Chest", "Neck"]
+    piece([at("Hips", (0, -0.02, 0))] + [at(n) for n in spine[1:]],
+          [0.12, 0.115, 0.11, 0.12, 0.14, 0.07], spine, 0.05, 16, 12, 3, 0.65, Z)
+    piece([at("Hips", (-0.07, -0.03, 0)), at("Hips", (0.07, -0.03, 0))], [0.12, 0.12],
+          ["Hips", "LeftUpperLeg", "RightUpperLeg", "Spine"], 0.06, 14, 3, 3, 0.8, Z)  # pelvis
+    piece([at("Neck"), at("Head")], [0.05, 0.045], ["Chest", "Neck", "Head"], 0.035, 10, 4, 1)
+    piece([at("Head", (0, 0.07, 0.015)), at("Head", (0, 0.13, 0.015))], [0.10, 0.095],
+          ["Neck", "Head"], 0.03, 16, 3, 5)
+    tail = [f"Tail{k}" for k in range(1, 7)]
+    piece(chain(tail), np.linspace(0.045, 0.012, 7), ["Hips"] + tail, 0.04, 10, 14, 2)
+    pony = ["Ponytail1", "Ponytail2", "Ponytail3"]
+    piece(chain(pony), [0.03, 0.025, 0.018, 0.01], ["Head"] + pony, 0.035, 8, 8, 1)
+    for side in ("Left", "Right"):
+        arm = [side + n for n in ("Shoulder", "UpperArm", "LowerArm", "Hand")]
+        piece([at(arm[0]), at(arm[1])], [0.045, 0.05], ["Chest"] + arm[:2], 0.04, 8, 3, 1)
+        piece([at(n) for n in arm[1:]], [0.05, 0.04, 0.03], arm, 0.05, 10, 12, 2)
+        bases = [f"{side}{f}1" for f, _, _ in FINGERS]
+        piece(chain(arm[3:]), [0.035, 0.042], arm[2:] + bases, 0.02, 10, 3, 2, 0.45, Y)  # palm
+        for finger, _, _ in FINGERS:
+            joints = [f"{side}{finger}{k}" for k in (1, 2, 3)]
+            radii = [0.013, 0.012, 0.011, 0.009] if finger == "Thumb" else [0.011, 0.01, 0.009, 0.008]
+            piece(chain(joints), radii, arm[3:] + joints, 0.012, 6, 6, 1)
+        leg = [side + n for n in ("UpperLeg", "LowerLeg", "Foot", "Toe")]
+        piece([at(n) for n in leg[:3]], [0.08, 0.05, 0.04], ["Hips"] + leg[:3], 0.06, 12, 14, 2)
+        piece([at(leg[2], (0, -0.03, -0.05))] + chain(leg[3:]), [0.04, 0.035, 0.03], leg[1:],
+              0.035, 10, 5, 2, 0.6, Y)  # the foot, from the heel, flat in Y
     mesh = {k: np.concatenate(v) for k, v in parts.items()}
     mesh["WEIGHTS_0"] = float32_weights(mesh["WEIGHTS_0"])
     return mesh

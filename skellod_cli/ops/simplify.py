@@ -1,0 +1,540 @@
+"""Nested mesh LODs of one triangle mesh, laid out VIPM-style (pure arrays, no glTF).
+
+Each LOD k > 0 is simplified from LOD k-1 by edge collapses onto existing vertices, so LOD k uses
+a subset of LOD k-1's vertices and every per-vertex attribute (UVs, normals, skin weights, morph
+targets) carries over exactly. The vertices are then ordered coarsest-first, so LOD k uses the
+prefix ``[0, prefix[k])`` of one shared vertex buffer.
+
+Seams. glTF splits a vertex wherever its UV or normal differs, so one position appears as
+several vertices. Positions are welded (bit-identical after -0.0 -> 0.0) to find them.
+
+- meshoptimizer simplifies the split index buffer first. It welds by position itself, treats the
+  split vertices of one position as a seam (not a border) and collapses both sides of a seam
+  together, so the seam stays closed and each side keeps its own UVs. Where that stops short of
+  the target (a mesh split at nearly every vertex, such as an unindexed or flat-shaded export,
+  whose seams are too tangled to follow), the welded topology is simplified to finish the LOD.
+- fast-simplification always simplifies the welded topology.
+
+After a welded simplification every corner is mapped back to one of the split vertices at its
+position (``_unweld``): a triangle that is also an input triangle keeps that triangle's vertices;
+any other corner takes the split vertex whose fan of input triangles points the way the new
+triangle does (the wedge it lies in). All split vertices of a position share that position, so
+the mesh is watertight whichever one is taken; the choice only decides which side's UV and normal
+the corner uses. A triangle that a collapse stretched across a UV seam has no right answer, and
+its texture stretches: that is the price of the welded path.
+
+The fast-simplification backend (used when meshoptimizer cannot be imported) costs quality:
+
+- no attribute awareness: normals and skinning descriptors are ignored, so deformation is not
+  weighed, and no seam-following collapses (only the welded path above);
+- it moves each surviving vertex to a quadric-optimal point; the vertex is snapped back to the
+  input vertex its collapse history names, so the shape it optimized is not the shape returned
+  (larger error, now and then a flipped triangle);
+- it reports no error: the error given is computed here, an upper bound of the distance from each
+  removed vertex to the vertex it collapsed into, not comparable with meshoptimizer's.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+NAME = "simplify"
+BACKENDS = ("auto", "meshoptimizer", "fast-simplification")
+MIN_TRIANGLES = 8  # a LOD below this many triangles is kept as it is: nothing worth removing
+MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled out, so check here
+
+_FLT_MAX = float(np.finfo(np.float32).max)  # "no error limit" (meshoptimizer's documented way)
+_SLACK = 0.01  # seam-following simplification this close to the target needs no welded pass
+_LOCK_BORDER = 1 << 0  # meshopt_SimplifyLockBorder
+_ERROR_ABSOLUTE = 1 << 2  # meshopt_SimplifyErrorAbsolute
+
+_U32P = ctypes.POINTER(ctypes.c_uint)
+_F32P = ctypes.POINTER(ctypes.c_float)
+_U8P = ctypes.POINTER(ctypes.c_ubyte)
+# size_t meshopt_simplifyWithAttributes(unsigned int* destination, const unsigned int* indices,
+#   size_t index_count, const float* vertex_positions, size_t vertex_count,
+#   size_t vertex_positions_stride, const float* vertex_attributes, size_t vertex_attributes_stride,
+#   const float* attribute_weights, size_t attribute_count, const unsigned char* vertex_lock,
+#   size_t target_index_count, float target_error, unsigned int options, float* result_error)
+SIMPLIFY_WITH_ATTRIBUTES_ARGTYPES = (
+    _U32P, _U32P, ctypes.c_size_t, _F32P, ctypes.c_size_t, ctypes.c_size_t, _F32P,
+    ctypes.c_size_t, _F32P, ctypes.c_size_t, _U8P, ctypes.c_size_t, ctypes.c_float,
+    ctypes.c_uint, _F32P,
+)
+# size_t meshopt_simplify(unsigned int* destination, const unsigned int* indices,
+#   size_t index_count, const float* vertex_positions, size_t vertex_count,
+#   size_t vertex_positions_stride, size_t target_index_count, float target_error,
+#   unsigned int options, float* result_error)
+SIMPLIFY_ARGTYPES = (
+    _U32P, _U32P, ctypes.c_size_t, _F32P, ctypes.c_size_t, ctypes.c_size_t, ctypes.c_size_t,
+    ctypes.c_float, ctypes.c_uint, _F32P,
+)
+# void meshopt_optimizeVertexCache(unsigned int* destination, const unsigned int* indices,
+#   size_t index_count, size_t vertex_count)
+OPTIMIZE_VERTEX_CACHE_ARGTYPES = (_U32P, _U32P, ctypes.c_size_t, ctypes.c_size_t)
+
+
+class BackendFallbackWarning(UserWarning):
+    """meshoptimizer could not be imported, so fast-simplification ran instead."""
+
+
+@dataclass(frozen=True)
+class SimplifyOptions:
+    # "auto" | "meshoptimizer" | "fast-simplification"; "auto" takes meshoptimizer when it can be
+    # imported, else fast-simplification with a one-line BackendFallbackWarning
+    backend: str = "auto"
+    # multiplies every attribute weight; with weight w a change of 1/w in an attribute costs about
+    # as much as moving the vertex by the length of the edge (meshoptimizer only)
+    attribute_weight: float = 1.0
+    # keep open borders (edges with one triangle after welding by position) in place; a UV seam
+    # is not a border here
+    lock_border: bool = False
+    # reorder each simplified LOD's triangles for the post-transform vertex cache, with
+    # meshoptimizer whenever it can be imported; LOD0 always keeps the input triangle order
+    optimize_cache: bool = True
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
+        if not (math.isfinite(self.attribute_weight) and self.attribute_weight >= 0):
+            raise ValueError(f"attribute_weight must be finite and >= 0, not {self.attribute_weight}")
+
+
+SIMPLIFY_DEFAULTS = SimplifyOptions()
+
+
+@dataclass(frozen=True)
+class VipmLayout:
+    """Nested LODs over one reordered vertex buffer; arrays are read-only.
+
+    order (n,) int64: new vertex i is input vertex order[i]; coarsest-first, every input vertex
+    once, vertices no LOD uses last (in input order), so LOD0 can keep all of them.
+    prefix: per LOD, how many leading vertices of `order` it uses; non-increasing, prefix[0] == n.
+    indices: per LOD, (3 t_k,) uint32 triangle list into the new order, all < prefix[k].
+    errors: per LOD, the simplifier's error accumulated along the chain, relative to the mesh
+    extent (largest side of the bounding box of LOD0's vertices); 0 for LOD0.
+    backend: the backend that ran.
+    """
+
+    order: np.ndarray
+    prefix: tuple[int, ...]
+    indices: tuple[np.ndarray, ...]
+    errors: tuple[float, ...]
+    backend: str
+
+    @property
+    def triangle_counts(self) -> tuple[int, ...]:
+        """Triangles per LOD."""
+        return tuple(int(i.size) // 3 for i in self.indices)
+
+
+def vipm_lods(
+    positions: np.ndarray,
+    indices: np.ndarray,
+    fractions: Sequence[float],
+    attributes: np.ndarray | None = None,
+    attribute_weights: np.ndarray | None = None,
+    options: SimplifyOptions = SIMPLIFY_DEFAULTS,
+) -> VipmLayout:
+    """Nested LODs of one triangle mesh with a VIPM vertex order.
+
+    positions (n, 3) float32; indices (3t,) integer triangle list, every index < n; fractions:
+    per LOD the fraction of LOD0's triangles to keep, fractions[0] == 1.0 (LOD0 is the input
+    triangles in input order), non-increasing, each in (0, 1]; LOD k aims at
+    round(fractions[k] * t) triangles (halves up, at least 1). attributes (n, k) float32 extra
+    per-vertex data weighed by the simplifier (normals, skinning descriptors), with
+    attribute_weights (k,) float (default 1 each, times options.attribute_weight); the
+    fast-simplification backend ignores them.
+
+    A LOD under MIN_TRIANGLES triangles, or with fraction 1.0, repeats the previous LOD. Data that
+    cannot reach its target (locked borders, tangled topology) is not an error: the LOD keeps
+    what the simplifier reached, and `errors` says how far it deviates.
+    """
+    pos, idx, fracs, attrs, weights = _check(positions, indices, fractions, attributes,
+                                             attribute_weights, options.attribute_weight)
+    backend, lib = _resolve_backend(options.backend)
+    cache_lib = lib if lib is not None else _try_load_meshoptimizer()
+    n, t0 = len(pos), idx.size // 3
+    # -0.0 and 0.0 must weld: both our weld and meshoptimizer's compare position bits
+    pos = pos + np.float32(0.0)
+    wid, first = weld_positions(pos)
+    used = np.unique(idx)
+    scale = float((pos[used].max(axis=0) - pos[used].min(axis=0)).max()) if used.size else 0.0
+    mesh = _Mesh(pos, wid, pos[first], attrs, weights, lib, options.lock_border, scale)
+    step = _step_meshoptimizer if backend == "meshoptimizer" else _step_fast
+
+    lods, errors = [idx.astype(np.uint32)], [0.0]
+    for fraction in fracs[1:]:
+        cur = lods[-1]
+        target = max(1, math.floor(fraction * t0 + 0.5))
+        if fraction >= 1.0 or cur.size < 3 * MIN_TRIANGLES or 3 * target >= cur.size:
+            lods.append(cur)
+            errors.append(errors[-1])
+            continue
+        new, error = step(mesh, cur, target)
+        if options.optimize_cache and cache_lib is not None and new.size:
+            new = _optimize_vertex_cache(cache_lib, new, n)
+        lods.append(new)
+        errors.append(errors[-1] + (error / scale if scale > 0 else 0.0))
+
+    order, prefix, remapped = _vipm_order(lods, n)
+    for a in (order, *remapped):
+        a.flags.writeable = False
+    return VipmLayout(order, prefix, tuple(remapped), tuple(errors), backend)
+
+
+def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Welded vertex ids: vertices with bit-identical float32 positions (-0.0 as 0.0) share one.
+
+    positions (n, 3) float. Returns ids (n,) int64 in [0, w), numbered by first occurrence, and
+    first (w,) int64, the lowest input vertex of each welded vertex.
+    """
+    p = np.ascontiguousarray(np.asarray(positions, np.float32).reshape(-1, 3) + np.float32(0.0))
+    if not len(p):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    keys = p.view(np.uint32)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    # renumber by first occurrence so ids do not depend on how bit patterns sort
+    rank = np.argsort(first, kind="stable")
+    renumber = np.zeros(len(first), np.int64)
+    renumber[rank] = np.arange(len(first))
+    return renumber[inverse.reshape(-1)], first[rank].astype(np.int64)
+
+
+def boundary_edges(indices: np.ndarray, remap: np.ndarray | None = None) -> np.ndarray:
+    """Edges used by exactly one triangle, after mapping vertices through `remap`.
+
+    indices (3t,) integer triangle list; remap (n,) integer, e.g. the ids of weld_positions so
+    that UV seams do not count as borders. Returns (e, 2) int64 rows (a < b), sorted; edges of
+    zero length (a triangle with two corners at one welded vertex) are skipped.
+    """
+    tri = np.asarray(indices, np.int64).reshape(-1, 3)
+    if remap is not None:
+        tri = np.asarray(remap, np.int64)[tri]
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    edges = np.sort(edges[edges[:, 0] != edges[:, 1]], axis=1)
+    if not len(edges):
+        return np.zeros((0, 2), np.int64)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    return unique[counts == 1]
+
+
+def load_meshoptimizer() -> ctypes.CDLL:
+    """meshoptimizer's ctypes library with the signatures this module calls set.
+
+    The meshoptimizer package (0.2.30a0) declares argtypes for most functions but not for
+    meshopt_simplifyWithAttributes, so ctypes would pass target_error as a double and the
+    size_t arguments as C ints. Raises ImportError when the package or its library is unusable.
+    """
+    try:
+        from meshoptimizer._loader import lib
+    except Exception as exc:  # its loader raises several kinds; each means "not usable"
+        raise ImportError(f"meshoptimizer cannot be loaded: {exc}") from exc
+    try:
+        signatures = (
+            (lib.meshopt_simplifyWithAttributes, SIMPLIFY_WITH_ATTRIBUTES_ARGTYPES),
+            (lib.meshopt_simplify, SIMPLIFY_ARGTYPES),
+        )
+        for function, argtypes in signatures:
+            function.argtypes = list(argtypes)
+            function.restype = ctypes.c_size_t
+        lib.meshopt_optimizeVertexCache.argtypes = list(OPTIMIZE_VERTEX_CACHE_ARGTYPES)
+        lib.meshopt_optimizeVertexCache.restype = None
+    except AttributeError as exc:
+        raise ImportError(f"meshoptimizer lacks a function this tool needs: {exc}") from exc
+    return lib
+
+
+def meshopt_simplify(
+    lib: ctypes.CDLL,
+    indices: np.ndarray,
+    positions: np.ndarray,
+    target_index_count: int,
+    attributes: np.ndarray | None = None,
+    attribute_weights: np.ndarray | None = None,
+    vertex_lock: np.ndarray | None = None,
+    target_error: float = _FLT_MAX,
+    options: int = 0,
+) -> tuple[np.ndarray, float]:
+    """One call of meshopt_simplify, or meshopt_simplifyWithAttributes when attributes are given.
+
+    lib from load_meshoptimizer(); indices (3t,) integer, each < n; positions (n, 3) float32;
+    attributes (n, k) float32 with attribute_weights (k,) float32, k <= MAX_ATTRIBUTES;
+    vertex_lock (n,) bool, vertices that must not move (attributes variant only). target_error
+    is relative to the extent of the vertices, or absolute with meshopt_SimplifyErrorAbsolute
+    in `options`. Returns (indices (3t',) uint32 into the same vertices, the error it reached in
+    the same units).
+    """
+    idx = np.ascontiguousarray(indices, np.uint32).reshape(-1)
+    pos = np.ascontiguousarray(positions, np.float32).reshape(-1, 3)
+    dst = np.zeros(idx.size, np.uint32)  # the simplifier may write up to index_count indices
+    error = ctypes.c_float(0.0)
+    if attributes is None:
+        count = lib.meshopt_simplify(
+            dst.ctypes.data_as(_U32P), idx.ctypes.data_as(_U32P), idx.size,
+            pos.ctypes.data_as(_F32P), len(pos), 12, int(target_index_count),
+            float(target_error), int(options), ctypes.byref(error),
+        )
+    else:
+        att = np.ascontiguousarray(attributes, np.float32).reshape(len(pos), -1)
+        wts = np.ascontiguousarray(attribute_weights, np.float32).reshape(-1)
+        if wts.size != att.shape[1] or wts.size > MAX_ATTRIBUTES:
+            raise ValueError(f"need one weight per attribute and at most {MAX_ATTRIBUTES} "
+                             f"attributes, got {att.shape[1]} attributes and {wts.size} weights")
+        lock = None
+        if vertex_lock is not None:
+            lock = np.ascontiguousarray(vertex_lock, np.uint8).reshape(len(pos))
+        count = lib.meshopt_simplifyWithAttributes(
+            dst.ctypes.data_as(_U32P), idx.ctypes.data_as(_U32P), idx.size,
+            pos.ctypes.data_as(_F32P), len(pos), 12,
+            att.ctypes.data_as(_F32P), 4 * att.shape[1], wts.ctypes.data_as(_F32P), wts.size,
+            lock.ctypes.data_as(_U8P) if lock is not None else None,
+            int(target_index_count), float(target_error), int(options), ctypes.byref(error),
+        )
+    return dst[:count].copy(), float(error.value)
+
+
+# -- internals ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Mesh:
+    positions: np.ndarray  # (n, 3) float32, -0.0 folded into 0.0
+    wid: np.ndarray  # (n,) int64 welded id per vertex
+    wpositions: np.ndarray  # (w, 3) float32 position per welded vertex
+    attributes: np.ndarray | None  # (n, k) float32, only attributes with a weight > 0
+    weights: np.ndarray | None  # (k,) float32 effective weights
+    lib: ctypes.CDLL | None  # meshoptimizer, when it is the backend
+    lock_border: bool
+    scale: float  # extent of LOD0, for relative errors
+
+
+def _check(positions, indices, fractions, attributes, attribute_weights, attribute_weight):
+    pos = np.ascontiguousarray(positions, np.float32)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions must be (n, 3), got shape {pos.shape}")
+    if not np.isfinite(pos).all():
+        raise ValueError("positions must be finite")
+    raw = np.asarray(indices)
+    if raw.size and not np.issubdtype(raw.dtype, np.integer):
+        raise ValueError(f"indices must be integers, got {raw.dtype}")
+    idx = raw.astype(np.int64).reshape(-1)
+    if idx.size % 3:
+        raise ValueError(f"a triangle list needs a multiple of 3 indices, got {idx.size}")
+    if idx.size and (idx.min() < 0 or idx.max() >= len(pos)):
+        raise ValueError(f"indices must lie in [0, {len(pos)}), got [{idx.min()}, {idx.max()}]")
+    fracs = [float(f) for f in fractions]
+    if not fracs or fracs[0] != 1.0:
+        raise ValueError("fractions[0] must be 1.0: LOD0 keeps every triangle")
+    if any(not (0.0 < f <= 1.0) for f in fracs) or any(b > a for a, b in zip(fracs, fracs[1:])):
+        raise ValueError(f"fractions must lie in (0, 1] and not increase, got {fracs}")
+    if attributes is None:
+        return pos, idx, fracs, None, None
+    att = np.asarray(attributes, np.float32)
+    if att.ndim == 1:
+        att = att[:, None]
+    if att.ndim != 2 or len(att) != len(pos):
+        raise ValueError(f"attributes must be (n, k) with n = {len(pos)}, got shape {att.shape}")
+    if not np.isfinite(att).all():
+        raise ValueError("attributes must be finite")
+    wts = np.ones(att.shape[1]) if attribute_weights is None else np.asarray(attribute_weights, float)
+    if wts.shape != (att.shape[1],) or not (np.isfinite(wts).all() and (wts >= 0).all()):
+        raise ValueError(f"attribute_weights must be ({att.shape[1]},) finite and >= 0")
+    wts = wts * attribute_weight
+    keep = wts > 0  # a weightless attribute only costs time
+    if not keep.any():
+        return pos, idx, fracs, None, None
+    if keep.sum() > MAX_ATTRIBUTES:
+        raise ValueError(f"at most {MAX_ATTRIBUTES} weighted attributes, got {int(keep.sum())}")
+    return pos, idx, fracs, np.ascontiguousarray(att[:, keep]), wts[keep].astype(np.float32)
+
+
+def _try_load_meshoptimizer() -> ctypes.CDLL | None:
+    try:
+        return load_meshoptimizer()
+    except ImportError:
+        return None
+
+
+def _resolve_backend(name: str) -> tuple[str, ctypes.CDLL | None]:
+    if name in ("auto", "meshoptimizer"):
+        lib = _try_load_meshoptimizer()
+        if lib is not None:
+            return "meshoptimizer", lib
+        if name == "meshoptimizer":
+            raise ImportError("the meshoptimizer backend needs the meshoptimizer package "
+                              "(pip install 'skellod[meshopt]')")
+        warnings.warn("meshoptimizer is not importable; simplifying with fast-simplification "
+                      "(no attribute awareness)", BackendFallbackWarning, stacklevel=3)
+    try:
+        import fast_simplification  # noqa: F401
+    except ImportError as exc:
+        raise ImportError("no simplification backend: install meshoptimizer or "
+                          "fast-simplification") from exc
+    return "fast-simplification", None
+
+
+def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Welded vertices of `cur` (w',) and its triangles (t', 3) in local numbering, without the
+    triangles that welding collapses to zero area."""
+    tri = mesh.wid[cur].reshape(-1, 3)
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
+    wused, local = np.unique(tri, return_inverse=True)
+    return wused, local.reshape(-1, 3)
+
+
+def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
+    """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error."""
+    options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
+    # (1) Seam-following simplification of the split vertices (compacted: cheaper than Sparse).
+    used, local = np.unique(cur, return_inverse=True)
+    attrs = mesh.attributes[used] if mesh.attributes is not None else None
+    out, error = meshopt_simplify(mesh.lib, local, mesh.positions[used], 3 * target, attrs,
+                                  mesh.weights, options=options)
+    out = used[out].astype(np.uint32)
+    if out.size <= 3 * math.floor(target * (1 + _SLACK)):
+        return out, error
+    # (2) Seams stopped it short of the target: finish on the welded topology.
+    wused, tri = _welded_triangles(mesh, out)
+    if tri.size <= 3 * target:
+        return out, error
+    wattrs = None
+    if mesh.attributes is not None:
+        # one value per welded vertex: the mean over the split vertices that LOD still uses
+        split = np.unique(out)
+        slot = np.searchsorted(wused, mesh.wid[split])
+        sums = np.zeros((len(wused), mesh.attributes.shape[1]))
+        np.add.at(sums, slot, mesh.attributes[split])
+        wattrs = sums / np.bincount(slot, minlength=len(wused))[:, None]
+    wout, werror = meshopt_simplify(mesh.lib, tri, mesh.wpositions[wused], 3 * target, wattrs,
+                                    mesh.weights, options=options)
+    return _unweld(mesh, out, wused[wout]), error + werror
+
+
+def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
+    """Like _step_meshoptimizer with fast-simplification on the welded topology."""
+    import fast_simplification
+
+    wused, tri = _welded_triangles(mesh, cur)
+    if len(tri) <= target:
+        return _unweld(mesh, cur, wused[tri].reshape(-1)), 0.0
+    p = mesh.wpositions[wused].astype(np.float64)
+    # its collapse thresholds are absolute, so hand it a unit-sized mesh
+    lo, extent = p.min(axis=0), float((p.max(axis=0) - p.min(axis=0)).max())
+    unit = (p - lo) / extent if extent > 0 else p - lo
+    _, faces, collapses = fast_simplification.simplify(
+        unit, tri.astype(np.int32), target_count=int(target), return_collapses=True,
+        preserve_border=mesh.lock_border)
+    # (1) Replay the collapse history: collapses[i] = [kept, removed], so follow parents to roots.
+    root = np.arange(len(p))
+    collapses = np.asarray(collapses, np.int64).reshape(-1, 2)
+    root[collapses[:, 1]] = collapses[:, 0]
+    while True:
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    # (2) Its triangles are the input triangles relabelled by the collapses, minus degenerate ones;
+    # relabelling keeps every vertex an input vertex (the snap to the input position).
+    out = root[tri]
+    out = out[(out[:, 0] != out[:, 1]) & (out[:, 1] != out[:, 2]) & (out[:, 2] != out[:, 0])]
+    if len(out) != len(faces):
+        raise RuntimeError(f"fast-simplification's collapse history gives {len(out)} triangles "
+                           f"but it returned {len(faces)}")
+    moved = root != np.arange(len(p))
+    error = float(np.linalg.norm(p[moved] - p[root[moved]], axis=1).max()) if moved.any() else 0.0
+    return _unweld(mesh, cur, wused[out].reshape(-1)), error
+
+
+def _unweld(mesh: _Mesh, cur: np.ndarray, wout: np.ndarray) -> np.ndarray:
+    """Split vertices for a triangle list over welded vertices.
+
+    cur (3t,) the split triangle list that was simplified; wout (3t',) welded ids of the result,
+    each a welded vertex of `cur`. Returns (3t',) uint32 vertices of `cur`, corner by corner.
+    """
+    src = cur.astype(np.int64).reshape(-1, 3)
+    out_w = wout.astype(np.int64).reshape(-1, 3)
+    result = np.full(out_w.shape, -1, np.int64)
+    if not out_w.size:
+        return result.reshape(-1).astype(np.uint32)
+    # (1) A triangle that is an input triangle (same welded corners, same winding) keeps its vertices.
+    src_w = mesh.wid[src]
+    src_rot, out_rot = np.argmin(src_w, axis=1), np.argmin(out_w, axis=1)
+    turn = np.arange(3)
+    src_key = np.take_along_axis(src_w, (src_rot[:, None] + turn) % 3, axis=1)
+    out_key = np.take_along_axis(out_w, (out_rot[:, None] + turn) % 3, axis=1)
+    _, key_id = np.unique(np.concatenate([src_key, out_key]), axis=0, return_inverse=True)
+    key_id = key_id.reshape(-1)
+    first_src = np.full(key_id.max() + 1, len(src), np.int64)
+    np.minimum.at(first_src, key_id[: len(src)], np.arange(len(src)))
+    match = first_src[key_id[len(src):]]
+    hit = match < len(src)
+    src_rotated = np.take_along_axis(src, (src_rot[:, None] + turn) % 3, axis=1)
+    back = (turn[None, :] - out_rot[hit, None]) % 3
+    result[hit] = np.take_along_axis(src_rotated[match[hit]], back, axis=1)
+    # (2) Other corners: the split vertex whose fan of input triangles points where this triangle lies.
+    miss = np.flatnonzero(~hit)
+    if not miss.size:
+        return result.reshape(-1).astype(np.uint32)
+    p = mesh.positions[src].astype(np.float64)
+    to_centroid = p.mean(axis=1, keepdims=True) - p
+    to_centroid /= np.maximum(np.linalg.norm(to_centroid, axis=2, keepdims=True), 1e-30)
+    fan = np.stack([np.bincount(src.reshape(-1), weights=to_centroid[..., c].reshape(-1),
+                                minlength=len(mesh.positions)) for c in range(3)], axis=1)
+    fan /= np.maximum(np.linalg.norm(fan, axis=1, keepdims=True), 1e-30)
+    used = np.unique(src)
+    candidates = used[np.lexsort((used, mesh.wid[used]))]  # grouped by welded vertex
+    cand_w = mesh.wid[candidates]
+    corners_w = out_w[miss].reshape(-1)
+    start = np.searchsorted(cand_w, corners_w, side="left")
+    count = np.searchsorted(cand_w, corners_w, side="right") - start
+    q = mesh.wpositions[out_w[miss]].astype(np.float64)
+    toward = ((q.sum(axis=1, keepdims=True) - q) / 2 - q).reshape(-1, 3)  # corner -> opposite edge
+    corner = np.repeat(np.arange(corners_w.size), count)
+    offset = np.arange(corner.size) - np.repeat(np.cumsum(count) - count, count)
+    pick = candidates[np.repeat(start, count) + offset]
+    score = np.einsum("ij,ij->i", fan[pick], toward[corner])
+    best = np.lexsort((pick, -score, corner))
+    heads = best[np.concatenate([[0], np.flatnonzero(np.diff(corner[best])) + 1])]
+    result[miss] = pick[heads].reshape(-1, 3)
+    return result.reshape(-1).astype(np.uint32)
+
+
+def _optimize_vertex_cache(lib: ctypes.CDLL, indices: np.ndarray, n: int) -> np.ndarray:
+    src = np.ascontiguousarray(indices, np.uint32)
+    dst = np.zeros_like(src)
+    lib.meshopt_optimizeVertexCache(dst.ctypes.data_as(_U32P), src.ctypes.data_as(_U32P),
+                                    src.size, n)
+    return dst
+
+
+def _vipm_order(lods: list[np.ndarray], n: int) -> tuple[np.ndarray, tuple[int, ...], list]:
+    """Coarsest-first vertex order for nested LODs over n vertices.
+
+    lods: per LOD (3t_k,) uint32 into the input vertices, each using a subset of the previous
+    one's vertices. Returns order (n,) int64, prefix per LOD, and the LODs in the new numbering.
+    """
+    count = len(lods)
+    # (1) The coarsest LOD that uses each vertex (-1: none); LODs are nested, so the last one wins.
+    level = np.full(n, -1, np.int64)
+    for k, lod in enumerate(lods):
+        level[lod] = k
+    # (2) Within a level, the order of first use in that LOD's (cache-optimized) index buffer.
+    first_use = np.arange(n, dtype=np.int64)
+    for k, lod in enumerate(lods):
+        if lod.size:
+            vertices, at = np.unique(lod, return_index=True)
+            own = level[vertices] == k
+            first_use[vertices[own]] = at[own]
+    group = np.where(level < 0, count, count - 1 - level)  # coarsest first, unused last
+    order = np.lexsort((np.arange(n), first_use, group)).astype(np.int64)
+    new_of_old = np.zeros(n, np.int64)
+    new_of_old[order] = np.arange(n)
+    prefix = (n, *(int((level >= k).sum()) for k in range(1, count)))
+    return order, prefix, [new_of_old[lod].astype(np.uint32) for lod in lods]

@@ -111,13 +111,17 @@ def from_gltf(gltf: dict, file: str) -> Skeleton:
     is_joint[union] = True
     union_parent = np.full(len(union), NO_PARENT, np.int64)
     for u, n in enumerate(union):
-        p = parents_of_node[n]
+        p, steps = parents_of_node[n], 0
         while p != NO_PARENT and not is_joint[p]:
-            p = parents_of_node[p]
+            p, steps = parents_of_node[p], steps + 1
+            if steps > len(nodes):
+                raise InputError(f"node hierarchy above node {n} has a cycle", file)
         union_parent[u] = seen[p] if p != NO_PARENT else NO_PARENT
 
     # (3) Stable parents-first order: a joint comes as soon as its parent has, in union order.
     order = _stable_topological(union_parent)
+    if len(order) != len(union):
+        raise InputError("joint hierarchy has a cycle", file)
     position = np.empty(len(union), np.int64)
     position[order] = np.arange(len(union))
     parents = np.where(union_parent[order] >= 0, position[np.maximum(union_parent[order], 0)],

@@ -46,6 +46,7 @@ class Document:
     buffers: list[bytes]
     root: Path
     is_glb: bool
+    problems: list[str] = field(default_factory=list)  # node-graph problems read with strict=False
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -89,8 +90,11 @@ class Document:
         return data, image.get("mimeType") or _guess_mime(data)
 
 
-def read(path: str | Path, resource_root: str | Path | None = None) -> Document:
-    """Read and check a glTF asset. Raises InputError (exit 2) on anything malformed."""
+def read(path: str | Path, resource_root: str | Path | None = None, strict: bool = True) -> Document:
+    """Read and check a glTF asset. Raises InputError (exit 2) on anything malformed.
+
+    With `strict` False a broken node graph (cycle, two parents) is kept in `problems` instead.
+    """
     from skellod_cli.gltf_io import structure
 
     path = Path(path)
@@ -115,8 +119,9 @@ def read(path: str | Path, resource_root: str | Path | None = None) -> Document:
     _refuse_unsupported(gltf, name)
     structure.check_top(gltf, name)
     buffers = _load_buffers(gltf, bin_chunk, path, root, name)
-    structure.check(gltf, buffers, name)
-    return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb)
+    graph = structure.check(gltf, buffers, name, strict)
+    return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
+                    problems=graph)
 
 
 def _split_glb(raw: bytes, name: str) -> tuple[bytes, bytes | None]:

@@ -16,18 +16,22 @@ MAX_INDEX = 2**31 - 1
 
 
 class _Problems:
+    """Collected problems; `graph` ones (cycles, two parents) leave the data readable."""
+
     def __init__(self, file: str):
         self.file = file
         self.items: list[str] = []
+        self.graph: list[str] = []
 
-    def add(self, text: str) -> None:
-        self.items.append(text)
+    def add(self, text: str, graph: bool = False) -> None:
+        (self.graph if graph else self.items).append(text)
 
-    def raise_any(self) -> None:
-        if self.items:
-            more = len(self.items) - 1
+    def raise_any(self, include_graph: bool = True) -> None:
+        items = self.items + (self.graph if include_graph else [])
+        if items:
+            more = len(items) - 1
             suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
-            raise InputError(self.items[0] + suffix, self.file)
+            raise InputError(items[0] + suffix, self.file)
 
 
 def _is_int(v) -> bool:
@@ -60,8 +64,12 @@ def check_top(gltf: dict, file: str) -> None:
     p.raise_any()
 
 
-def check(gltf: dict, buffers: list[bytes], file: str) -> None:
-    """Check indices, byte ranges and the node graph; raise InputError listing the first problem."""
+def check(gltf: dict, buffers: list[bytes], file: str, strict: bool = True) -> list[str]:
+    """Check indices, byte ranges and the node graph; raise InputError naming the first problem.
+
+    With `strict` False, problems of the node graph alone (a cycle, a node with two parents, a
+    node that is its own child) are returned instead of raised, for `validate` to report.
+    """
     p = _Problems(file)
     count = {key: len(gltf.get(key, [])) for key in ARRAYS}
 
@@ -97,7 +105,8 @@ def check(gltf: dict, buffers: list[bytes], file: str) -> None:
             ref(image["bufferView"], "bufferViews", f"image {i}")
         elif not isinstance(image.get("uri"), str):
             p.add(f"image {i} has neither a uri nor a bufferView")
-    p.raise_any()
+    p.raise_any(include_graph=strict)
+    return p.graph
 
 
 def _check_views(gltf, buffers, p, ref) -> list[bool]:
@@ -240,9 +249,9 @@ def _check_nodes(gltf, p, ref, count) -> None:
             if not ref(c, "nodes", f"{where} child"):
                 continue
             if c == i:
-                p.add(f"{where} lists itself as a child")
+                p.add(f"{where} lists itself as a child", graph=True)
             elif parent[c] != -1:
-                p.add(f"node {c} has two parents, nodes {parent[c]} and {i}")
+                p.add(f"node {c} has two parents, nodes {parent[c]} and {i}", graph=True)
             else:
                 parent[c] = i
         matrix = node.get("matrix")
@@ -263,7 +272,7 @@ def _check_nodes(gltf, p, ref, count) -> None:
             path.append(n)
             n = parent[n]
         if n != -1 and state[n] == 1:
-            p.add(f"node hierarchy has a cycle through node {n}")
+            p.add(f"node hierarchy has a cycle through node {n}", graph=True)
             for k in path:
                 state[k] = 2
             break

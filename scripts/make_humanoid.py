@@ -79,11 +79,9 @@ def build_skeleton():
             tips[len(names) - 1] = tip
         return len(names) - 1
 
-    hips = add("Hips", -1, (0, 0.95, 0))
-    j = hips
+    hips = chest = add("Hips", -1, (0, 0.95, 0))
     for name in ("Spine", "Spine1", "Spine2", "Chest"):
-        j = add(name, j, (0, 0.10, 0))
-    chest = j
+        chest = add(name, chest, (0, 0.10, 0))
     neck = add("Neck", chest, (0, 0.15, 0))
     head = add("Head", neck, (0, 0.10, 0.01), tip=(0, 0.22, 0))
     j = add("Ponytail1", head, (0, 0.17, -0.09), X, 40)  # hangs down the back of the head
@@ -117,15 +115,21 @@ def build_skeleton():
     return names, np.array(parents), trans, rots, tips
 
 
-def world_matrices(parents, trans, rots):
-    """Bind pose: parents (J,), trans (J, 3), rots (J, 4) -> world matrices (J, 4, 4)."""
+def bind_pose(parents, trans, rots, tips):
+    """parents (J,), trans (J, 3), rots (J, 4), tips {joint: local (3,)} -> world matrices
+    (J, 4, 4) and bone segments: starts (J, 3) at the joints, ends (J, 3) at the tip or else
+    at the first child."""
     local = np.tile(np.eye(4), (len(parents), 1, 1))
     local[:, :3, :3] = quat_to_matrix(rots)
     local[:, :3, 3] = trans
-    world = np.empty_like(local)
+    world, first_child = np.empty_like(local), {}
     for j, p in enumerate(parents):
         world[j] = local[j] if p < 0 else world[p] @ local[j]
-    return world
+        first_child.setdefault(p, j)
+    start = world[:, :3, 3]
+    end = np.array([(world[j] @ np.append(tips[j], 1.0))[:3] if j in tips
+                    else start[first_child[j]] for j in range(len(parents))])
+    return world, start, end
 
 
 def sweep(points, radii, sides, rings, caps, flat=1.0, up=None):
@@ -154,12 +158,11 @@ def sweep(points, radii, sides, rings, caps, flat=1.0, up=None):
     c_all = np.concatenate([centre[0] - np.outer(radius[0] * np.cos(phi), tangent[0]), centre,
                             centre[-1] + np.outer(radius[-1] * np.cos(phi[::-1]), tangent[-1])])
     r_all = np.concatenate([radius[0] * np.sin(phi), radius, radius[-1] * np.sin(phi[::-1])])
-    n_cap = caps + 1
-    e1_all = np.concatenate([np.repeat(e1[:1], n_cap, 0), e1, np.repeat(e1[-1:], n_cap, 0)])
-    e2_all = np.concatenate([np.repeat(e2[:1], n_cap, 0), e2, np.repeat(e2[-1:], n_cap, 0)])
+    e1, e2 = (np.concatenate([np.repeat(e[:1], caps + 1, 0), e, np.repeat(e[-1:], caps + 1, 0)])
+              for e in (e1, e2))  # cap rings keep the end frames
     theta = 2 * np.pi * np.arange(sides) / sides
-    ring_dir = (np.cos(theta)[None, :, None] * e1_all[:, None]
-                + flat * np.sin(theta)[None, :, None] * e2_all[:, None])  # (N, sides, 3)
+    ring_dir = (np.cos(theta)[None, :, None] * e1[:, None]
+                + flat * np.sin(theta)[None, :, None] * e2[:, None])  # (N, sides, 3)
     grid = c_all[:, None] + r_all[:, None, None] * ring_dir
     # surface normal = d/dtheta x d/dalong; periodic differences around, gradient along
     d_theta = np.roll(grid, -1, axis=1) - np.roll(grid, 1, axis=1)
@@ -167,11 +170,13 @@ def sweep(points, radii, sides, rings, caps, flat=1.0, up=None):
     normal[0], normal[-1] = -tangent[0], tangent[-1]  # the poles, where d/dtheta vanishes
     normal /= np.linalg.norm(normal, axis=2, keepdims=True)
 
-    n_rings = len(c_all) - 2  # rings without the two poles; each repeats its first column (seam)
-    seam = np.arange(sides + 1) % sides
-    positions = np.concatenate([grid[:1, 0], grid[1:-1][:, seam].reshape(-1, 3), grid[-1:, 0]])
-    normals = np.concatenate([normal[:1, 0], normal[1:-1][:, seam].reshape(-1, 3), normal[-1:, 0]])
-    centres = np.concatenate([c_all[:1], np.repeat(c_all[1:-1], sides + 1, 0), c_all[-1:]])
+    n_rings, seam = len(c_all) - 2, np.arange(sides + 1) % sides
+
+    def vertices(a):  # (N, sides, 3) -> (V, 3): one pole vertex, rings repeating their seam, a pole
+        return np.concatenate([a[0, :1], a[1:-1, seam].reshape(-1, 3), a[-1, :1]])
+
+    positions, normals = vertices(grid), vertices(normal)
+    centres = vertices(np.broadcast_to(c_all[:, None], grid.shape))
     u, v = np.meshgrid(np.arange(sides + 1) / sides, np.arange(1, n_rings + 1) / (n_rings + 1))
     uvs = np.concatenate([[[0.5, 0.0]], np.stack([u.ravel(), v.ravel()], 1), [[0.5, 1.0]]])
 
@@ -182,9 +187,9 @@ def sweep(points, radii, sides, rings, caps, flat=1.0, up=None):
     a, b, c, d = vid(i, j), vid(i, j + 1), vid(i + 1, j), vid(i + 1, j + 1)
     quads = np.stack([np.stack([a, b, c], -1), np.stack([b, d, c], -1)], -2).reshape(-1, 3)
     j = np.arange(sides)
-    last = len(positions) - 1
     start = np.stack([np.zeros_like(j), vid(0, j + 1), vid(0, j)], -1)
-    end = np.stack([vid(n_rings - 1, j), vid(n_rings - 1, j + 1), np.full_like(j, last)], -1)
+    end = np.stack([vid(n_rings - 1, j), vid(n_rings - 1, j + 1), np.full_like(j, vid(n_rings, 0))],
+                   -1)
     return positions, normals, uvs, centres, np.concatenate([start, quads, end])
 
 
@@ -237,7 +242,7 @@ def build_mesh(names, world, seg_a, seg_b):
         pos, nrm, uv, centres, tris = sweep(points, radii, sides, rings, caps, flat, up)
         joints, weights = skin_weights(centres, [idx[n] for n in cand], seg_a, seg_b, sigma)
         base = sum(len(p) for p in parts["POSITION"])
-        for key, arr in zip(parts, (pos, nrm, uv, joints, weights, tris + base)):
+        for key, arr in zip(parts, (pos, nrm, uv, joints, weights, tris + base), strict=True):
             parts[key].append(arr)
 
     spine = ["Hips", "Spine", "Spine1", "Spine2", "Chest", "Neck"]
@@ -316,7 +321,7 @@ def wave_clip(t):
            "RightShoulder": quat(Z, -10 * e), "RightUpperArm": quat(Z, -60 * e),
            # bend the elbow up and turn the palm forward (twist about the forearm)
            "RightLowerArm": qmul(quat(Z, -40 * e), quat(X, -90 * e)),
-           "RightHand": quat(Y, 25 * e * sin(8 * ph)),
+           "RightHand": quat(Y, 25 * e * sin(6 * ph)),
            "LeftUpperArm": quat(Z, -72 * e), "LeftLowerArm": quat(Y, -10 * e)}
     for f, (finger, _, _) in enumerate(FINGERS):
         for k in (1, 2, 3):
@@ -341,10 +346,8 @@ class Glb:
         data = np.ascontiguousarray(data, dtype=dtype)
         self.blob += bytes(-len(self.blob) % 4)
         view = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": data.nbytes}
-        if target is not None:
-            view["target"] = target
+        self.views.append(view if target is None else {**view, "target": target})
         self.blob += data.tobytes()
-        self.views.append(view)
         acc = {"bufferView": len(self.views) - 1, "componentType": self.TYPES[data.dtype],
                "count": len(data), "type": kind}
         if bounds:
@@ -372,9 +375,8 @@ def animation(glb, name, seconds, clip, names, trans, rots):
         if joint in rot:
             q = qmul(rots[j], rot[joint])  # the delta is applied in the joint's rest frame
             q /= np.linalg.norm(q, axis=1, keepdims=True)
-            for i in range(1, len(q)):  # keep neighbouring keys in one hemisphere
-                if q[i] @ q[i - 1] < 0:
-                    q[i] = -q[i]
+            # flip keys into the hemisphere of their predecessor so LINEAR takes the short way
+            q[1:] *= np.cumprod(np.where((q[1:] * q[:-1]).sum(axis=1) < 0, -1.0, 1.0))[:, None]
             channel(j + 2, "rotation", q, "VEC4")
         if joint == "Hips" and bob is not None:
             channel(j + 2, "translation", trans[j] + bob, "VEC3")
@@ -404,7 +406,7 @@ importance:
   "*Foot": 60
   "*Hand": 45
   "*Toe": 25
-  # the tail fades out towards its tip
+  # the tail and the ponytail fade out towards their tips
   Tail1: 40
   Tail2: 34
   Tail3: 28
@@ -450,13 +452,7 @@ def main():
     out = parser.parse_args().out
 
     names, parents, trans, rots, tips = build_skeleton()
-    world = world_matrices(parents, trans, rots)
-    first_child = {}
-    for j, p in enumerate(parents):
-        first_child.setdefault(p, j)
-    seg_a = world[:, :3, 3]
-    seg_b = np.array([(world[j] @ np.append(tips[j], 1.0))[:3] if j in tips
-                      else seg_a[first_child[j]] for j in range(len(names))])
+    world, seg_a, seg_b = bind_pose(parents, trans, rots, tips)
     mesh = build_mesh(names, world, seg_a, seg_b)
     check_sidecar(names)
 
@@ -481,11 +477,9 @@ def main():
     # node 0: the skinned mesh (a root, untransformed); node 1: armature root; joint j is node j+2
     nodes = [{"name": "Body", "mesh": 0, "skin": 0}, {"name": "Armature", "children": [2]}]
     for j, name in enumerate(names):
-        node = {"name": name, "translation": trans[j].tolist(), "rotation": rots[j].tolist()}
         children = [int(c) + 2 for c in np.flatnonzero(parents == j)]
-        if children:
-            node["children"] = children
-        nodes.append(node)
+        nodes.append({"name": name, "translation": trans[j].tolist(), "rotation": rots[j].tolist(),
+                      **({"children": children} if children else {})})
     gltf = {
         "asset": {"version": "2.0", "generator": "skellod make_humanoid"},
         "scene": 0,
@@ -512,11 +506,10 @@ def main():
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "humanoid.glb").write_bytes(data)
-    (out / "humanoid.skellod.yaml").write_text(SIDECAR, encoding="utf-8")
+    (out / "humanoid.skellod.yaml").write_bytes(SIDECAR.encode())  # "\n" on every platform
     influences = np.bincount((mesh["WEIGHTS_0"] > 0).sum(axis=1), minlength=5)[1:]
     print(f"{out / 'humanoid.glb'}: {len(names)} joints, {n_vert} vertices, "
           f"{len(mesh['idx'])} triangles, influences 1..4: {influences.tolist()}")
-    print(f"{out / 'humanoid.skellod.yaml'}")
 
 
 if __name__ == "__main__":

@@ -111,7 +111,8 @@ def build(input_path, importance, out_dir, fmt, resource_root, as_json):
         format=fmt or BUILD_DEFAULTS.format,
         resource_root=resource_root,
     )
-    result = run_build(input_path, options, log=_note if not as_json else (lambda _: None))
+    progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
+    result = run_build(input_path, options, log=progress)
     for w in result.warnings:
         _warn(w)
     if as_json:

@@ -125,7 +125,10 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
         in_joints = ch.skeleton.skins[s]
         skin["joints"] = [int(ch.skeleton.nodes[in_joints[e]]) for e in lod.entries]
         if "inverseBindMatrices" in ch.doc.json["skins"][s]:
-            ibm = ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"])
+            ibm, repaired = affine(ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"]))
+            if repaired:
+                warnings.append(f"skin {s}: {repaired} inverse bind matrices were not affine; "
+                                "their last row is set to 0 0 0 1")
             skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
         extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
         skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
@@ -145,6 +148,37 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
         node["mesh"] = copies[key]
     return stats
+
+
+def affine(ibm: np.ndarray) -> tuple[np.ndarray, int]:
+    """Inverse bind matrices (n, 16) column-major with the last row forced to 0 0 0 1.
+
+    glTF requires affine matrices; exporters that write a zero last row mean the identity row.
+    Returns the matrices and how many were changed.
+    """
+    last = ibm[:, [3, 7, 11, 15]]
+    bad = ~np.all(np.abs(last - [0.0, 0.0, 0.0, 1.0]) <= 1e-6, axis=1)
+    if not bad.any():
+        return ibm, 0
+    fixed = np.array(ibm, np.float32)
+    fixed[np.ix_(bad, [3, 7, 11, 15])] = [0.0, 0.0, 0.0, 1.0]
+    return fixed, int(bad.sum())
+
+
+def common_root_warnings(ch: Character) -> list[str]:
+    """Skins whose joints sit in separate node trees: only a new hierarchy could repair that."""
+    out = []
+    parents = ch.skeleton.node_parents
+    for s, skin in enumerate(ch.doc.json["skins"]):
+        tops = set()
+        for n in skin["joints"]:
+            while parents[n] != -1:
+                n = parents[n]
+            tops.add(int(n))
+        if len(tops) > 1:
+            out.append(f"skin {s}: its joints have no common root ({len(tops)} separate node "
+                       "trees); carried into the output unchanged")
+    return out
 
 
 def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
@@ -228,7 +262,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
     ch = load_character(input_path, options.importance, options.resource_root)
-    warnings = list(ch.notes)
+    warnings = list(ch.notes) + common_root_warnings(ch)
     plans = plan_lods(ch)
     stem = input_path.stem
     files: list[tuple[Path, bytes]] = []

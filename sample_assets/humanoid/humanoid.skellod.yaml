@@ -20,7 +20,7 @@ importance:
   "*Foot": 60
   "*Hand": 45
   "*Toe": 25
-  # the tail fades out towards its tip
+  # the tail and the ponytail fade out towards their tips
   Tail1: 40
   Tail2: 34
   Tail3: 28

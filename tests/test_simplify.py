@@ -1,0 +1,366 @@
+"""Nested VIPM LODs: layout invariants, triangle targets, closed seams, both backends."""
+
+from __future__ import annotations
+
+import ctypes
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from skellod_cli.ops import simplify as S
+
+FOX = Path("/work/shared/sample_assets/Khronos_Fox_glb/Fox.glb")
+BACKENDS = ["meshoptimizer", "fast-simplification"]
+FRACTIONS = [1.0, 0.5, 0.25, 0.1]
+
+
+# -- meshes built in code --------------------------------------------------------------------
+
+
+def uv_sphere(rows: int = 16, cols: int = 24):
+    """Unit sphere split like a glTF export: a UV seam (column `cols` repeats column 0) and one
+    pole vertex per column. Returns positions (n, 3) f32, indices (3t,), uv (n, 2)."""
+    theta = np.linspace(0.0, np.pi, rows + 1)
+    phi = np.linspace(0.0, 2 * np.pi, cols + 1)
+    s, c = np.sin(theta), np.cos(theta)
+    s[[0, -1]] = 0.0  # exact poles, so all pole vertices share one position
+    ring = phi.copy()
+    ring[-1] = 0.0  # the seam column has column 0's positions bit for bit
+    pos = np.stack([np.outer(s, np.cos(ring)), np.outer(s, np.sin(ring)),
+                    np.repeat(c[:, None], cols + 1, axis=1)], axis=-1).reshape(-1, 3)
+    uv = np.stack(np.meshgrid(phi / (2 * np.pi), theta / np.pi), axis=-1).reshape(-1, 2)
+    r, k = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    a, b = r * (cols + 1) + k, (r + 1) * (cols + 1) + k
+    lower = np.stack([a, b, b + 1], axis=-1)[r < rows - 1]  # the south pole row has no lower triangle
+    upper = np.stack([a, b + 1, a + 1], axis=-1)[r > 0]  # the north pole row has no upper triangle
+    return pos.astype(np.float32), np.concatenate([lower, upper]).reshape(-1), uv
+
+
+def cylinder(cols: int = 32, rows: int = 8, rings: int = 3, caps: bool = True):
+    """Tessellated cylinder: side with a UV seam, caps split from the side by their normals
+    (a hard edge) and tessellated in rings. Returns positions (n, 3) f32, indices, normals."""
+    ang = np.linspace(0.0, 2 * np.pi, cols + 1)
+    ang[-1] = 0.0
+    xy = np.stack([np.cos(ang), np.sin(ang)], axis=1).astype(np.float32)
+    z = np.linspace(-1.0, 1.0, rows + 1, dtype=np.float32)
+    side = np.concatenate([np.tile(xy, (rows + 1, 1)), np.repeat(z, cols + 1)[:, None]], axis=1)
+    r, k = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    a, b = (r * (cols + 1) + k).ravel(), ((r + 1) * (cols + 1) + k).ravel()
+    tris = [np.stack([a, a + 1, b + 1], 1), np.stack([a, b + 1, b], 1)]
+    pos, nrm = [side], [np.concatenate([np.tile(xy, (rows + 1, 1)), np.zeros((len(side), 1))], 1)]
+    if caps:
+        radii = np.linspace(0.0, 1.0, rings + 1, dtype=np.float32)[1:]
+        for zc, sign in ((z[-1], 1.0), (z[0], -1.0)):
+            base = sum(len(p) for p in pos)
+            ring_xy = (radii[:, None, None] * xy[None, :cols]).reshape(-1, 2)
+            cap = np.concatenate([[[0.0, 0.0, zc]], np.c_[ring_xy, np.full(len(ring_xy), zc)]])
+            pos.append(cap.astype(np.float32))
+            nrm.append(np.tile([0.0, 0.0, sign], (len(cap), 1)))
+            k = np.arange(cols)
+            kn = (k + 1) % cols
+            fan = np.stack([np.zeros(cols, int), 1 + k, 1 + kn], 1)
+            i, k2 = np.meshgrid(np.arange(rings - 1), k, indexing="ij")
+            i, k2 = i.ravel(), k2.ravel()
+            p0, p1 = 1 + i * cols + k2, 1 + i * cols + (k2 + 1) % cols
+            q0, q1 = p0 + cols, p1 + cols
+            band = np.concatenate([np.stack([p0, q0, q1], 1), np.stack([p0, q1, p1], 1)])
+            cap_tris = np.concatenate([fan, band]) + base
+            tris.append(cap_tris if sign > 0 else cap_tris[:, ::-1])
+    return (np.concatenate(pos).astype(np.float32), np.concatenate(tris).reshape(-1),
+            np.concatenate(nrm).astype(np.float32))
+
+
+def grid(size: int = 20):
+    """Flat (size x size)-quad grid in z = 0: positions (n, 3) f32, indices."""
+    g = np.linspace(0.0, 1.0, size + 1, dtype=np.float32)
+    x, y = np.meshgrid(g, g)
+    pos = np.stack([x.ravel(), y.ravel(), np.zeros(x.size, np.float32)], axis=1)
+    r, k = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+    a, b = (r * (size + 1) + k).ravel(), ((r + 1) * (size + 1) + k).ravel()
+    return pos, np.concatenate([np.stack([a, a + 1, b + 1], 1), np.stack([a, b + 1, b], 1)]).ravel()
+
+
+def fox():
+    """POSITION of the Khronos Fox (unindexed: every corner its own vertex) and its indices."""
+    pygltflib = pytest.importorskip("pygltflib")
+    if not FOX.exists():
+        pytest.skip("Fox sample asset not available")
+    gltf = pygltflib.GLTF2().load(str(FOX))
+    prim = gltf.meshes[0].primitives[0]
+    acc = gltf.accessors[prim.attributes.POSITION]
+    view = gltf.bufferViews[acc.bufferView]
+    blob = gltf.binary_blob()
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    pos = np.frombuffer(blob, np.float32, acc.count * 3, start).reshape(-1, 3).copy()
+    if prim.indices is None:
+        return pos, np.arange(len(pos))
+    ia = gltf.accessors[prim.indices]
+    iv = gltf.bufferViews[ia.bufferView]
+    dtype = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32}[ia.componentType]
+    return pos, np.frombuffer(blob, dtype, ia.count, (iv.byteOffset or 0) + (ia.byteOffset or 0))
+
+
+MESHES = {"sphere": lambda: uv_sphere()[:2], "cylinder": lambda: cylinder()[:2], "fox": fox}
+
+
+# -- checks ------------------------------------------------------------------------------------
+
+
+def input_lods(layout: S.VipmLayout) -> list[np.ndarray]:
+    """Each LOD's triangle list in input vertex numbering."""
+    return [layout.order[i.astype(np.int64)] for i in layout.indices]
+
+
+def check_layout(layout: S.VipmLayout, pos, idx, fractions):
+    n, t0 = len(pos), len(idx) // 3
+    order = layout.order
+    assert order.dtype == np.int64 and not order.flags.writeable
+    assert np.array_equal(np.sort(order), np.arange(n)), "order is a permutation"
+    assert layout.prefix[0] == n and len(layout.prefix) == len(fractions)
+    assert all(a >= b for a, b in zip(layout.prefix, layout.prefix[1:])), "prefixes non-increasing"
+    # LOD0 is the input triangles, unchanged and in input order
+    assert np.array_equal(order[layout.indices[0].astype(np.int64)], np.asarray(idx))
+    for k, lod in enumerate(layout.indices):
+        assert lod.dtype == np.uint32 and lod.size % 3 == 0 and not lod.flags.writeable
+        assert lod.size == 0 or int(lod.max()) < layout.prefix[k], f"LOD {k} leaves its prefix"
+        if k:
+            # the prefix is exactly the vertices the LOD uses, and they are the previous LOD's
+            assert np.array_equal(np.unique(lod), np.arange(layout.prefix[k])), f"LOD {k} prefix"
+            assert np.isin(lod, layout.indices[k - 1]).all(), f"LOD {k} not nested in LOD {k - 1}"
+    # every output vertex is an input vertex: the shared buffer is positions[order]
+    reordered = pos[order]
+    for k, lod in enumerate(layout.indices):
+        assert np.array_equal(reordered[lod], pos[order[lod]])
+    errors = np.asarray(layout.errors)
+    assert errors[0] == 0 and np.isfinite(errors).all() and (np.diff(errors) >= 0).all()
+    if t0 >= 200:
+        for k, f in enumerate(fractions):
+            target = max(1, int(np.floor(f * t0 + 0.5)))
+            got = layout.triangle_counts[k]
+            assert abs(got - target) <= 0.05 * target, f"LOD {k}: {got} triangles, target {target}"
+
+
+def welded_open_vertices(idx, wid) -> set[int]:
+    return set(S.boundary_edges(idx, wid).ravel().tolist())
+
+
+def check_seams_closed(layout: S.VipmLayout, pos, idx):
+    """Welded by position, no LOD has an open edge that does not lie on the input's open border."""
+    wid, _ = S.weld_positions(pos)
+    border = welded_open_vertices(idx, wid)
+    for k, lod in enumerate(input_lods(layout)):
+        opened = welded_open_vertices(lod, wid) - border
+        assert not opened, f"LOD {k} opens {len(opened)} welded vertices (a seam came apart)"
+
+
+# -- tests -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", list(MESHES))
+def test_invariants_targets_and_seams(name, backend):
+    pos, idx = MESHES[name]()
+    layout = S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend=backend))
+    assert layout.backend == backend
+    check_layout(layout, pos, idx, FRACTIONS)
+    check_seams_closed(layout, pos, idx)
+
+
+@pytest.mark.parametrize("name", ["sphere", "cylinder"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_closed_meshes_stay_closed(name, backend):
+    pos, idx = MESHES[name]()
+    wid, _ = S.weld_positions(pos)
+    assert len(S.boundary_edges(idx, wid)) == 0 and len(S.boundary_edges(idx)) > 0  # seams only
+    layout = S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend=backend))
+    for lod in input_lods(layout):
+        assert len(S.boundary_edges(lod, wid)) == 0
+
+
+def test_sphere_seam_sides_keep_their_uvs():
+    # meshoptimizer follows the seam, so no triangle takes a corner from the far side of it
+    pos, idx, uv = uv_sphere()
+    layout = S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend="meshoptimizer"))
+    for lod in input_lods(layout):
+        u = uv[lod.reshape(-1, 3), 0]
+        assert (u.max(axis=1) - u.min(axis=1)).max() < 0.5
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_open_borders(backend):
+    pos, idx, _ = cylinder(caps=False)
+    wid, _ = S.weld_positions(pos)
+    border = S.boundary_edges(idx, wid)
+    assert len(border) == 2 * 32
+    free = S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend=backend))
+    check_layout(free, pos, idx, FRACTIONS)
+    check_seams_closed(free, pos, idx)
+    locked = S.vipm_lods(pos, idx, [1.0, 0.5],
+                         options=S.SimplifyOptions(backend=backend, lock_border=True))
+    check_layout(locked, pos, idx, [1.0, 0.5])
+    for lod in input_lods(locked):
+        assert np.array_equal(S.boundary_edges(lod, wid), border), "locked border changed"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_deterministic(backend):
+    pos, idx, nrm = cylinder()
+    opts = S.SimplifyOptions(backend=backend)
+    a = S.vipm_lods(pos, idx, FRACTIONS, nrm, options=opts)
+    b = S.vipm_lods(pos.copy(), idx.copy(), list(FRACTIONS), nrm.copy(), options=opts)
+    assert np.array_equal(a.order, b.order) and a.prefix == b.prefix and a.errors == b.errors
+    assert all(np.array_equal(x, y) for x, y in zip(a.indices, b.indices))
+
+
+def test_attributes_weigh_in():
+    pos, idx, nrm = cylinder()
+    plain = S.vipm_lods(pos, idx, FRACTIONS)
+    shaded = S.vipm_lods(pos, idx, FRACTIONS, nrm, np.full(3, 2.0))
+    check_layout(shaded, pos, idx, FRACTIONS)
+    check_seams_closed(shaded, pos, idx)
+    assert not np.array_equal(input_lods(plain)[2], input_lods(shaded)[2])
+    # a zero weight switches an attribute off
+    off = S.vipm_lods(pos, idx, FRACTIONS, nrm, np.zeros(3))
+    assert all(np.array_equal(x, y) for x, y in zip(plain.indices, off.indices))
+
+
+def test_vipm_order_is_coarsest_first_then_first_use():
+    pos, idx, _ = uv_sphere()
+    extra = np.array([[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]], np.float32)  # no triangle uses these
+    pos = np.concatenate([pos, extra])
+    layout = S.vipm_lods(pos, idx, FRACTIONS)
+    unused = np.setdiff1d(np.arange(len(pos)), idx)  # the extras and two pole vertices
+    assert len(unused) == 4
+    assert np.array_equal(layout.order[-4:], unused), "unused vertices last, in input order"
+    prefix = (*layout.prefix, 0)
+    for k, lod in enumerate(layout.indices):
+        # the vertices LOD k adds appear in its index buffer in increasing order of first use
+        _, at = np.unique(lod, return_index=True)
+        first_seen = lod[np.sort(at)]
+        added = first_seen[(first_seen >= prefix[k + 1]) & (first_seen < prefix[k])]
+        assert np.array_equal(added, np.arange(prefix[k + 1], prefix[k] - (0 if k else 4)))
+
+
+def test_degenerate_inputs_are_not_errors():
+    pos, idx, _ = uv_sphere(rows=3, cols=3)  # 9 triangles... then fewer than MIN_TRIANGLES
+    small = idx[: 3 * (S.MIN_TRIANGLES - 1)]
+    layout = S.vipm_lods(pos, small, [1.0, 0.5, 0.1])
+    assert all(np.array_equal(i, layout.indices[0]) for i in layout.indices)
+    assert layout.errors == (0.0, 0.0, 0.0)
+    empty = S.vipm_lods(pos, np.zeros(0, np.uint32), [1.0, 0.5])
+    assert empty.prefix == (len(pos), 0) and all(i.size == 0 for i in empty.indices)
+    nothing = S.vipm_lods(np.zeros((0, 3), np.float32), [], [1.0])
+    assert nothing.order.size == 0 and nothing.prefix == (0,)
+    pos, idx = MESHES["sphere"]()
+    same = S.vipm_lods(pos, idx, [1.0, 1.0, 0.5])
+    assert np.array_equal(same.indices[0], same.indices[1]) and same.prefix[1] == same.prefix[0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"fractions": [0.5]}, "fractions\\[0\\]"),
+        ({"fractions": [1.0, 0.2, 0.5]}, "not increase"),
+        ({"fractions": [1.0, 0.0]}, "not increase"),
+        ({"indices": np.array([0, 1, 999])}, "indices must lie"),
+        ({"indices": np.array([0, 1])}, "multiple of 3"),
+        ({"attributes": np.zeros((1, 3))}, "attributes must be"),
+        ({"attributes": "many"}, "at most 32"),
+    ],
+)
+def test_bad_arguments(kwargs, message):
+    pos, idx = MESHES["sphere"]()
+    args = {"positions": pos, "indices": idx, "fractions": FRACTIONS, **kwargs}
+    if isinstance(args.get("attributes"), str):
+        args["attributes"] = np.zeros((len(pos), 33), np.float32)
+    with pytest.raises(ValueError, match=message):
+        S.vipm_lods(**args)
+    with pytest.raises(ValueError, match="backend"):
+        S.SimplifyOptions(backend="quadrics")
+
+
+def test_auto_falls_back_with_one_notice(monkeypatch):
+    monkeypatch.setattr(S, "_try_load_meshoptimizer", lambda: None)
+    pos, idx = MESHES["sphere"]()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        layout = S.vipm_lods(pos, idx, FRACTIONS)
+    assert layout.backend == "fast-simplification"
+    notices = [w for w in caught if issubclass(w.category, S.BackendFallbackWarning)]
+    assert len(notices) == 1 and "\n" not in str(notices[0].message)
+    with pytest.raises(ImportError, match="meshoptimizer"):
+        S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend="meshoptimizer"))
+
+
+def test_meshopt_signatures_and_calls():
+    lib = S.load_meshoptimizer()
+    fn = lib.meshopt_simplifyWithAttributes
+    assert list(fn.argtypes) == list(S.SIMPLIFY_WITH_ATTRIBUTES_ARGTYPES)
+    assert fn.restype is ctypes.c_size_t
+    pos, idx = grid(20)
+    attrs = np.c_[pos[:, :2], np.ones(len(pos))].astype(np.float32)
+    weights = np.ones(3, np.float32)
+    # no error limit: reaches the target
+    out, err = S.meshopt_simplify(lib, idx, pos, len(idx) // 4, attrs, weights)
+    assert out.dtype == np.uint32 and out.size % 3 == 0 and 0 < out.size <= len(idx) // 4
+    assert int(out.max()) < len(pos) and np.isfinite(err) and err >= 0
+    # a float target_error arrives as a float: a tiny limit on a curved mesh stops it early
+    spos, sidx, _ = uv_sphere()
+    held, tiny = S.meshopt_simplify(lib, sidx, spos, len(sidx) // 4, spos, weights,
+                                    target_error=1e-6)
+    assert held.size > len(sidx) // 2 and tiny <= 1e-6
+    # the lock array is read: locking every vertex keeps every triangle
+    locked, _ = S.meshopt_simplify(lib, idx, pos, len(idx) // 4, attrs, weights,
+                                   vertex_lock=np.ones(len(pos), bool))
+    assert locked.size == idx.size
+    # the package's own wrapper works too once the signature is set
+    import meshoptimizer
+
+    dst = np.zeros(idx.size, np.uint32)
+    count = meshoptimizer.simplify_with_attributes(
+        dst, idx.astype(np.uint32), pos, attrs, weights, target_index_count=len(idx) // 4,
+        target_error=3.0e38)
+    assert np.array_equal(dst[:count], out)
+
+
+def test_fast_simplification_collapse_history_matches_its_output():
+    fs = pytest.importorskip("fast_simplification")
+    pos, idx = MESHES["sphere"]()
+    wid, first = S.weld_positions(pos)
+    tri = wid[idx].reshape(-1, 3)
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
+    _, faces, collapses = fs.simplify(pos[first].astype(np.float64), tri.astype(np.int32),
+                                      target_count=len(tri) // 4, return_collapses=True)
+    root = np.arange(len(first))
+    root[collapses[:, 1]] = collapses[:, 0]
+    for _ in range(64):
+        root = root[root]
+    relabelled = root[tri]
+    relabelled = relabelled[(relabelled[:, 0] != relabelled[:, 1])
+                            & (relabelled[:, 1] != relabelled[:, 2])
+                            & (relabelled[:, 2] != relabelled[:, 0])]
+    survivors = np.unique(relabelled)  # it compacts surviving vertices in input order
+    assert np.array_equal(survivors[faces], relabelled)
+
+
+def test_weld_positions():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [-0.0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    ids, first = S.weld_positions(pos)
+    assert ids.tolist() == [0, 1, 0, 1, 2] and first.tolist() == [0, 1, 4]
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    st.lists(st.floats(0.1, 1.0), min_size=1, max_size=4).map(lambda f: sorted(f, reverse=True)),
+    st.sampled_from(BACKENDS),
+)
+def test_random_chains(fractions, backend):
+    pos, idx, _ = uv_sphere(rows=12, cols=20)
+    fr = [1.0, *fractions]
+    layout = S.vipm_lods(pos, idx, fr, options=S.SimplifyOptions(backend=backend))
+    check_layout(layout, pos, idx, fr)
+    check_seams_closed(layout, pos, idx)

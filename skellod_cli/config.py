@@ -8,6 +8,7 @@ the fix instead of silently matching nothing. All problems are collected before 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +79,7 @@ class Config:
     rules: tuple[ImportanceRule, ...] = ()
     lods: tuple[LodSpec, ...] = ()
     validate: ValidateTargets = field(default_factory=ValidateTargets)
+    problems: tuple[tuple[int | None, str], ...] = ()  # kept, not raised, by parse(strict=False)
 
     @property
     def file(self) -> str | None:
@@ -96,8 +98,12 @@ def sidecar_for(asset: Path) -> Path:
     return asset.with_name(asset.stem + SUFFIX)
 
 
-def load(path: Path) -> Config:
-    """Read and check a sidecar file. Raises ConfigError listing every problem with its line."""
+def load(path: Path, strict: bool = True) -> Config:
+    """Read and check a sidecar file. Raises ConfigError listing every problem with its line.
+
+    With `strict` False, problems of content (not of YAML syntax) are kept in `problems`, so
+    they can be reported together with those found against the skeleton.
+    """
     name = path.name
     try:
         size = path.stat().st_size
@@ -111,10 +117,10 @@ def load(path: Path) -> Config:
         raise ConfigError([(None, "sidecar is not UTF-8 text")], name) from None
     except OSError as exc:
         raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
-    return parse(text, path)
+    return parse(text, path, strict)
 
 
-def parse(text: str, path: Path | None = None) -> Config:
+def parse(text: str, path: Path | None = None, strict: bool = True) -> Config:
     """Check sidecar YAML text; `path` names it in messages."""
     name = path.name if path else "<sidecar>"
     try:
@@ -128,9 +134,9 @@ def parse(text: str, path: Path | None = None) -> Config:
         raise ConfigError([(None, "YAML is nested too deeply")], name) from None
     reader = _Reader(name)
     config = reader.config(root, path)
-    if reader.problems:
+    if reader.problems and strict:
         raise ConfigError(reader.problems, name)
-    return config
+    return dataclasses.replace(config, problems=tuple(reader.problems))
 
 
 class _Reader:

@@ -13,7 +13,7 @@ import numpy as np
 from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import Config, LodSpec
-from skellod_cli.errors import InputError, UsageError
+from skellod_cli.errors import ConfigError, InputError, UsageError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.accessors import DTYPES
 from skellod_cli.gltf_io.atomic import write_files
@@ -75,21 +75,21 @@ def _quiet(_: str) -> None:
 # --- stages shared by every command ---------------------------------------------------------
 
 
-def load_config(input_path: Path, importance: Path | None) -> Config:
+def load_config(input_path: Path, importance: Path | None, strict: bool = True) -> Config:
     """The sidecar given, or `<stem>.skellod.yaml` beside the input, or the built-in default."""
     if importance is not None:
-        return config_mod.load(Path(importance))
+        return config_mod.load(Path(importance), strict)
     candidate = config_mod.sidecar_for(Path(input_path))
-    return config_mod.load(candidate) if candidate.exists() else config_mod.DEFAULT
+    return config_mod.load(candidate, strict) if candidate.exists() else config_mod.DEFAULT
 
 
 def load_character(input_path: Path, importance: Path | None = None,
                    resource_root: Path | None = None, config: Config | None = None) -> Character:
     """Read the asset and the sidecar, resolve importances, sort the joints."""
     doc = read(input_path, resource_root)
-    config = config or load_config(Path(input_path), importance)
+    config = config or load_config(Path(input_path), importance, strict=False)
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
-    values = importance_mod.resolve(config, skeleton)
+    values = resolve_sidecar(config, skeleton)
     effective = importance_mod.effective(values, skeleton.parents)
     order = order_mod.sort(effective, skeleton.parents)
     notes = []
@@ -99,6 +99,21 @@ def load_character(input_path: Path, importance: Path | None = None,
                      "`skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
                      effective=effective, order=order, notes=notes)
+
+
+def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:
+    """Per-joint importance; every problem of the sidecar against this skeleton at once."""
+    problems = list(config.problems)
+    problems += [p for spec in config.lods
+                 if (p := order_mod.bones_problem(spec, len(skeleton))) is not None]
+    try:
+        values = importance_mod.resolve(config, skeleton)
+    except ConfigError as exc:
+        problems = exc.problems + problems
+        raise ConfigError(sorted(problems, key=lambda p: p[0] or 0), config.file, exc.hint) from None
+    if problems:
+        raise ConfigError(problems, config.file)
+    return values
 
 
 def plan_lods(ch: Character) -> list[LodPlan]:

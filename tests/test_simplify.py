@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import warnings
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +122,7 @@ def check_layout(layout: S.VipmLayout, pos, idx, fractions):
     assert order.dtype == np.int64 and not order.flags.writeable
     assert np.array_equal(np.sort(order), np.arange(n)), "order is a permutation"
     assert layout.prefix[0] == n and len(layout.prefix) == len(fractions)
-    assert all(a >= b for a, b in zip(layout.prefix, layout.prefix[1:])), "prefixes non-increasing"
+    assert all(a >= b for a, b in pairwise(layout.prefix)), "prefixes non-increasing"
     # LOD0 is the input triangles, unchanged and in input order
     assert np.array_equal(order[layout.indices[0].astype(np.int64)], np.asarray(idx))
     for k, lod in enumerate(layout.indices):
@@ -133,7 +134,7 @@ def check_layout(layout: S.VipmLayout, pos, idx, fractions):
             assert np.isin(lod, layout.indices[k - 1]).all(), f"LOD {k} not nested in LOD {k - 1}"
     # every output vertex is an input vertex: the shared buffer is positions[order]
     reordered = pos[order]
-    for k, lod in enumerate(layout.indices):
+    for lod in layout.indices:
         assert np.array_equal(reordered[lod], pos[order[lod]])
     errors = np.asarray(layout.errors)
     assert errors[0] == 0 and np.isfinite(errors).all() and (np.diff(errors) >= 0).all()
@@ -213,7 +214,7 @@ def test_deterministic(backend):
     a = S.vipm_lods(pos, idx, FRACTIONS, nrm, options=opts)
     b = S.vipm_lods(pos.copy(), idx.copy(), list(FRACTIONS), nrm.copy(), options=opts)
     assert np.array_equal(a.order, b.order) and a.prefix == b.prefix and a.errors == b.errors
-    assert all(np.array_equal(x, y) for x, y in zip(a.indices, b.indices))
+    assert all(np.array_equal(x, y) for x, y in zip(a.indices, b.indices, strict=True))
 
 
 def test_attributes_weigh_in():
@@ -225,7 +226,7 @@ def test_attributes_weigh_in():
     assert not np.array_equal(input_lods(plain)[2], input_lods(shaded)[2])
     # a zero weight switches an attribute off
     off = S.vipm_lods(pos, idx, FRACTIONS, nrm, np.zeros(3))
-    assert all(np.array_equal(x, y) for x, y in zip(plain.indices, off.indices))
+    assert all(np.array_equal(x, y) for x, y in zip(plain.indices, off.indices, strict=True))
 
 
 def test_vipm_order_is_coarsest_first_then_first_use():
@@ -257,7 +258,8 @@ def test_degenerate_inputs_are_not_errors():
     assert nothing.order.size == 0 and nothing.prefix == (0,)
     pos, idx = MESHES["sphere"]()
     same = S.vipm_lods(pos, idx, [1.0, 1.0, 0.5])
-    assert np.array_equal(same.indices[0], same.indices[1]) and same.prefix[1] == same.prefix[0]
+    assert np.array_equal(same.indices[0], same.indices[1])
+    assert same.prefix[:2] == (len(pos), len(np.unique(idx)))
 
 
 @pytest.mark.parametrize(
@@ -364,3 +366,15 @@ def test_random_chains(fractions, backend):
     layout = S.vipm_lods(pos, idx, fr, options=S.SimplifyOptions(backend=backend))
     check_layout(layout, pos, idx, fr)
     check_seams_closed(layout, pos, idx)
+
+
+def test_point_triangle_distance_matches_sampling():
+    rng = np.random.default_rng(7)
+    q, a, b, c = (rng.normal(size=(200, 3)) for _ in range(4))
+    got = S._point_triangle_distance(q, a, b, c)
+    u, v = np.meshgrid(np.linspace(0, 1, 81), np.linspace(0, 1, 81))
+    keep = u + v <= 1
+    u, v = u[keep], v[keep]
+    samples = a[:, None] + (b - a)[:, None] * u[None, :, None] + (c - a)[:, None] * v[None, :, None]
+    sampled = np.linalg.norm(samples - q[:, None], axis=2).min(axis=1)
+    assert (got <= sampled + 1e-9).all() and np.allclose(got, sampled, atol=0.05)

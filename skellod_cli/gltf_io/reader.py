@@ -110,7 +110,11 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror}", str(path)) from None
     root = Path(resource_root) if resource_root else path.parent
+    if not raw:
+        raise InputError("file is empty", name)
     is_glb = raw[:4] == b"glTF"
+    if not is_glb and path.suffix.lower() != ".gltf" and raw.lstrip()[:1] != b"{":
+        raise InputError("not a GLB file (bad magic) and not glTF JSON", name)
     if is_glb:
         json_bytes, bin_chunk = _split_glb(raw, name)
     else:

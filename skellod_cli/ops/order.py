@@ -68,10 +68,17 @@ def bone_count(spec: LodSpec, order: Order, file: str | None) -> int:
         return max(1, int(np.count_nonzero(order.effective >= spec.threshold)))
     if spec.percent is not None:
         return max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
-    if not 1 <= spec.bones <= n:
-        raise ConfigError([(spec.line, f"bones: {spec.bones} is out of range; the skeleton has "
-                                       f"{n} joints")], file)
+    problem = bones_problem(spec, n)
+    if problem:
+        raise ConfigError([problem], file)
     return spec.bones
+
+
+def bones_problem(spec: LodSpec, n: int) -> tuple[int, str] | None:
+    """(line, text) when a LOD's bone count cannot be cut from a skeleton of n joints."""
+    if spec.bones is not None and not 1 <= spec.bones <= n:
+        return spec.line, f"bones: {spec.bones} is out of range; the skeleton has {n} joints"
+    return None
 
 
 def threshold_exact(order: Order, k: int) -> bool:

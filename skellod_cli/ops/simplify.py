@@ -30,8 +30,9 @@ The fast-simplification backend (used when meshoptimizer cannot be imported) cos
 - it moves each surviving vertex to a quadric-optimal point; the vertex is snapped back to the
   input vertex its collapse history names, so the shape it optimized is not the shape returned
   (larger error, now and then a flipped triangle);
-- it reports no error: the error given is computed here, an upper bound of the distance from each
-  removed vertex to the vertex it collapsed into, not comparable with meshoptimizer's.
+- it reports no error: the error given is computed here, the largest distance from a removed
+  vertex to the triangles around the vertex it collapsed into (a bound of its distance to the
+  simplified surface), which is not meshoptimizer's quadric error.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -51,6 +53,7 @@ MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled 
 
 _FLT_MAX = float(np.finfo(np.float32).max)  # "no error limit" (meshoptimizer's documented way)
 _SLACK = 0.01  # seam-following simplification this close to the target needs no welded pass
+_RETRIES = 3  # seam-following attempts at the target (zero-area triangles make it undershoot)
 _LOCK_BORDER = 1 << 0  # meshopt_SimplifyLockBorder
 _ERROR_ABSOLUTE = 1 << 2  # meshopt_SimplifyErrorAbsolute
 
@@ -89,8 +92,8 @@ class SimplifyOptions:
     # "auto" | "meshoptimizer" | "fast-simplification"; "auto" takes meshoptimizer when it can be
     # imported, else fast-simplification with a one-line BackendFallbackWarning
     backend: str = "auto"
-    # multiplies every attribute weight; with weight w a change of 1/w in an attribute costs about
-    # as much as moving the vertex by the length of the edge (meshoptimizer only)
+    # multiplies every attribute weight; with weight w, a change of 1/w in an attribute over a
+    # distance d costs about as much as moving a vertex by d (meshoptimizer only)
     attribute_weight: float = 1.0
     # keep open borders (edges with one triangle after welding by position) in place; a UV seam
     # is not a border here
@@ -109,7 +112,7 @@ class SimplifyOptions:
 SIMPLIFY_DEFAULTS = SimplifyOptions()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class VipmLayout:
     """Nested LODs over one reordered vertex buffer; arrays are read-only.
 
@@ -152,7 +155,8 @@ def vipm_lods(
     attribute_weights (k,) float (default 1 each, times options.attribute_weight); the
     fast-simplification backend ignores them.
 
-    A LOD under MIN_TRIANGLES triangles, or with fraction 1.0, repeats the previous LOD. Data that
+    A LOD with fraction 1.0, or whose predecessor has fewer than MIN_TRIANGLES triangles, repeats
+    the previous LOD. Seams stay closed (see the module docstring). Data that
     cannot reach its target (locked borders, tangled topology) is not an error: the LOD keeps
     what the simplifier reached, and `errors` says how far it deviates.
     """
@@ -303,7 +307,7 @@ def meshopt_simplify(
 # -- internals ---------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Mesh:
     positions: np.ndarray  # (n, 3) float32, -0.0 folded into 0.0
     wid: np.ndarray  # (n,) int64 welded id per vertex
@@ -332,7 +336,7 @@ def _check(positions, indices, fractions, attributes, attribute_weights, attribu
     fracs = [float(f) for f in fractions]
     if not fracs or fracs[0] != 1.0:
         raise ValueError("fractions[0] must be 1.0: LOD0 keeps every triangle")
-    if any(not (0.0 < f <= 1.0) for f in fracs) or any(b > a for a, b in zip(fracs, fracs[1:])):
+    if any(not (0.0 < f <= 1.0) for f in fracs) or any(b > a for a, b in pairwise(fracs)):
         raise ValueError(f"fractions must lie in (0, 1] and not increase, got {fracs}")
     if attributes is None:
         return pos, idx, fracs, None, None
@@ -394,16 +398,25 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
     options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
     # (1) Seam-following simplification of the split vertices (compacted: cheaper than Sparse).
     used, local = np.unique(cur, return_inverse=True)
+    positions = mesh.positions[used]
     attrs = mesh.attributes[used] if mesh.attributes is not None else None
-    out, error = meshopt_simplify(mesh.lib, local, mesh.positions[used], 3 * target, attrs,
-                                  mesh.weights, options=options)
-    out = used[out].astype(np.uint32)
+    best, ask = None, target
+    for _ in range(_RETRIES):
+        out, error = meshopt_simplify(mesh.lib, local, positions, 3 * ask, attrs, mesh.weights,
+                                      options=options)
+        # where split vertices of one position meet (a pole, a corner of three UV charts) it can
+        # leave triangles with two corners at one position: zero area, so dropped and not counted
+        out = _drop_zero_area(mesh, used[out])
+        if best is None or abs(out.size - 3 * target) < abs(best[0].size - 3 * target):
+            best = (out, error)
+        if out.size >= 3 * math.floor(target * (1 - _SLACK)):
+            break
+        ask += target - out.size // 3  # undershot by the dropped triangles: ask for that many more
+    out, error = best
     if out.size <= 3 * math.floor(target * (1 + _SLACK)):
         return out, error
     # (2) Seams stopped it short of the target: finish on the welded topology.
     wused, tri = _welded_triangles(mesh, out)
-    if tri.size <= 3 * target:
-        return out, error
     wattrs = None
     if mesh.attributes is not None:
         # one value per welded vertex: the mean over the split vertices that LOD still uses
@@ -415,6 +428,13 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
     wout, werror = meshopt_simplify(mesh.lib, tri, mesh.wpositions[wused], 3 * target, wattrs,
                                     mesh.weights, options=options)
     return _unweld(mesh, out, wused[wout]), error + werror
+
+
+def _drop_zero_area(mesh: _Mesh, tris: np.ndarray) -> np.ndarray:
+    """(3t,) triangle list without the triangles that have two corners at one position."""
+    w = mesh.wid[tris].reshape(-1, 3)
+    keep = (w[:, 0] != w[:, 1]) & (w[:, 1] != w[:, 2]) & (w[:, 2] != w[:, 0])
+    return np.ascontiguousarray(tris.reshape(-1, 3)[keep].reshape(-1), np.uint32)
 
 
 def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
@@ -447,9 +467,67 @@ def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, f
     if len(out) != len(faces):
         raise RuntimeError(f"fast-simplification's collapse history gives {len(out)} triangles "
                            f"but it returned {len(faces)}")
-    moved = root != np.arange(len(p))
-    error = float(np.linalg.norm(p[moved] - p[root[moved]], axis=1).max()) if moved.any() else 0.0
+    error = _collapse_error(p, root, out)
     return _unweld(mesh, cur, wused[out].reshape(-1)), error
+
+
+def _collapse_error(p: np.ndarray, root: np.ndarray, tris: np.ndarray) -> float:
+    """Largest distance from a removed vertex to the triangles around the vertex it collapsed into.
+
+    An upper bound of its distance to the simplified surface (those triangles are part of it).
+    p (w, 3) float64, root (w,) int64 surviving vertex per vertex, tris (t, 3) int64 result.
+    """
+    moved = np.flatnonzero(root != np.arange(len(root)))
+    if not moved.size:
+        return 0.0
+    r = root[moved]
+    best = np.linalg.norm(p[moved] - p[r], axis=1)  # a root left without triangles: its distance
+    corners = tris.reshape(-1)
+    by_vertex = np.argsort(corners, kind="stable")
+    start = np.searchsorted(corners[by_vertex], r, side="left")
+    count = np.searchsorted(corners[by_vertex], r, side="right") - start
+    pair = np.repeat(np.arange(moved.size), count)
+    offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
+    tri = tris[by_vertex[np.repeat(start, count) + offset] // 3]
+    d = _point_triangle_distance(p[moved[pair]], p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]])
+    np.minimum.at(best, pair, d)
+    return float(best.max())
+
+
+def _point_triangle_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """(m,) distance from points q (m, 3) to triangles (a, b, c), each (m, 3) float64.
+
+    The closest point by Voronoi region of the triangle (Ericson, Real-Time Collision Detection).
+    """
+    ab, ac, aq = b - a, c - a, q - a
+    bq, cq = q - b, q - c
+    d1, d2 = np.einsum("ij,ij->i", ab, aq), np.einsum("ij,ij->i", ac, aq)
+    d3, d4 = np.einsum("ij,ij->i", ab, bq), np.einsum("ij,ij->i", ac, bq)
+    d5, d6 = np.einsum("ij,ij->i", ab, cq), np.einsum("ij,ij->i", ac, cq)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        inv = 1.0 / (va + vb + vc)
+        face = a + ab * (vb * inv)[:, None] + ac * (vc * inv)[:, None]
+    closest = np.select(
+        [
+            ((d1 <= 0) & (d2 <= 0))[:, None],
+            ((d3 >= 0) & (d4 <= d3))[:, None],
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None],
+            ((d6 >= 0) & (d5 <= d6))[:, None],
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None],
+            ((va <= 0) & (d4 >= d3) & (d5 >= d6))[:, None],
+        ],
+        [a, b, a + ab * t_ab[:, None], c, a + ac * t_ac[:, None], b + (c - b) * t_bc[:, None]],
+        face,
+    )
+    # a degenerate triangle can leave NaN; its corners are still points of the surface
+    corner = np.minimum(np.linalg.norm(q - a, axis=1), np.minimum(np.linalg.norm(bq, axis=1),
+                                                                   np.linalg.norm(cq, axis=1)))
+    d = np.linalg.norm(q - closest, axis=1)
+    return np.where(np.isfinite(d), np.minimum(d, corner), corner)
 
 
 def _unweld(mesh: _Mesh, cur: np.ndarray, wout: np.ndarray) -> np.ndarray:
@@ -514,7 +592,9 @@ def _optimize_vertex_cache(lib: ctypes.CDLL, indices: np.ndarray, n: int) -> np.
     return dst
 
 
-def _vipm_order(lods: list[np.ndarray], n: int) -> tuple[np.ndarray, tuple[int, ...], list]:
+def _vipm_order(
+    lods: list[np.ndarray], n: int
+) -> tuple[np.ndarray, tuple[int, ...], list[np.ndarray]]:
     """Coarsest-first vertex order for nested LODs over n vertices.
 
     lods: per LOD (3t_k,) uint32 into the input vertices, each using a subset of the previous

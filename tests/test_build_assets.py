@@ -1,0 +1,276 @@
+"""`build` on every real sample character: the invariants SPEC.md promises, checked independently."""
+
+from __future__ import annotations
+
+import heapq
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLE_FILES, distinct_sidecar, error_codes, validate_files
+from reference import Gltf, diagonal, skinned, turning_pose
+from skellod_cli.pipeline import BuildOptions, build
+
+# Validator errors only a new node hierarchy could repair: carried into the output (SPEC.md).
+CARRIED = {"SKIN_NO_COMMON_ROOT"}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Each sample built once with distinct importances and LODs at 50 % (4) and 25 % (2)."""
+    out = {}
+    for asset in SAMPLE_FILES:
+        folder = tmp_path_factory.mktemp(asset.stem)
+        sidecar = distinct_sidecar(asset, folder)
+        result = build(asset, BuildOptions(out_dir=folder / "out", importance=sidecar))
+        out[asset.name] = (asset, sidecar, result)
+    return out
+
+
+def ids(files):
+    return [p.name for p in files]
+
+
+def reference_order(gltf: dict, importance_by_node: dict[int, float]) -> tuple[list[int], list[int]]:
+    """SPEC.md's order computed from the JSON alone: (joint nodes in order, parent positions)."""
+    joints = list(dict.fromkeys(j for s in gltf["skins"] for j in s["joints"]))
+    node_parent = {c: i for i, n in enumerate(gltf["nodes"]) for c in n.get("children", [])}
+    is_joint = set(joints)
+    parent = {}
+    for j in joints:
+        p = node_parent.get(j)
+        while p is not None and p not in is_joint:
+            p = node_parent.get(p)
+        parent[j] = p
+    eff = {j: importance_by_node[j] for j in joints}
+    changed = True
+    while changed:  # fixed point of eff(p) = max(eff(p), eff(child))
+        changed = False
+        for j in joints:
+            p = parent[j]
+            if p is not None and eff[j] > eff[p]:
+                eff[p], changed = eff[j], True
+    # input position: parents-first order of first appearance (stable topological sort)
+    children = {j: [c for c in joints if parent[c] == j] for j in joints}
+    ready = [joints.index(j) for j in joints if parent[j] is None]
+    heapq.heapify(ready)
+    topo = []
+    while ready:
+        j = joints[heapq.heappop(ready)]
+        topo.append(j)
+        for c in children[j]:
+            heapq.heappush(ready, joints.index(c))
+    pos = {j: i for i, j in enumerate(topo)}
+    ready = [(-eff[j], pos[j], j) for j in topo if parent[j] is None]
+    heapq.heapify(ready)
+    order = []
+    while ready:
+        _, _, j = heapq.heappop(ready)
+        order.append(j)
+        for c in children[j]:
+            heapq.heappush(ready, (-eff[c], pos[c], c))
+    where = {j: i for i, j in enumerate(order)}
+    return order, [where[parent[j]] if parent[j] is not None else -1 for j in order]
+
+
+def sidecar_values(sidecar: Path) -> dict[int, float]:
+    values = {}
+    for line in sidecar.read_text().splitlines():
+        if line.strip().startswith('"#'):
+            key, value = line.split(":")
+            values[int(key.strip().strip('"#'))] = float(value)
+    return values
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_manifest_order_is_the_spec_order(built, name):
+    asset, sidecar, result = built[name]
+    gltf = Gltf(asset).json
+    order, parents = reference_order(gltf, sidecar_values(sidecar))
+    joints = result.manifest["joints"]
+    assert [j["node"] for j in joints] == order
+    assert [j["parent"] for j in joints] == parents
+    assert all(j["parent"] < i for i, j in enumerate(joints))
+    eff = [j["effective_importance"] for j in joints]
+    assert eff == sorted(eff, reverse=True)
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_outputs_pass_the_khronos_validator(built, name, input_validation):
+    asset, _, result = built[name]
+    reports = validate_files([p for p in result.files if p.suffix == ".glb"])
+    allowed = {c for c in input_validation[asset.name] if c in CARRIED}
+    for report in reports:
+        errors = error_codes(report)
+        assert set(errors) <= allowed, (report["file"], errors)
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_lod_skins_hold_their_prefix_plus_roots(built, name):
+    asset, _, result = built[name]
+    manifest = result.manifest
+    node_pos = {j["node"]: i for i, j in enumerate(manifest["joints"])}
+    parents = [j["parent"] for j in manifest["joints"]]
+    src = Gltf(asset).json
+    for lod in manifest["lods"]:
+        out = Gltf(result.files[0].parent / lod["file"]).json
+        assert len(out["skins"]) == len(src["skins"])
+        for s, (skin_in, skin_out) in enumerate(zip(src["skins"], out["skins"])):
+            positions = sorted(node_pos[n] for n in skin_in["joints"])
+            members = set(positions)
+            roots = []
+            for p in positions:
+                a = parents[p]
+                while a != -1 and a not in members:
+                    a = parents[a]
+                if a == -1:
+                    roots.append(p)
+            prefix = [p for p in positions if p < lod["bones"]]
+            expected = prefix + [r for r in roots if r >= lod["bones"]]
+            assert [node_pos[n] for n in skin_out["joints"]] == expected
+            assert skin_out.get("skeleton") == skin_in.get("skeleton")
+            assert manifest["skins"][s]["joints"] == positions
+            # IBMs of the LOD skin are the LOD0 ones of the same joints
+            if "inverseBindMatrices" in skin_in:
+                g = Gltf(result.files[0].parent / lod["file"])
+                g0 = Gltf(result.files[0].parent / manifest["lods"][0]["file"])
+                ibm = g.floats(skin_out["inverseBindMatrices"])
+                ibm0 = g0.floats(g0.json["skins"][s]["inverseBindMatrices"])
+                lod0_pos = [node_pos[n] for n in g0.json["skins"][s]["joints"]]
+                rows = [lod0_pos.index(node_pos[n]) for n in skin_out["joints"]]
+                np.testing.assert_array_equal(ibm, ibm0[rows])
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_influences_fold_onto_nearest_kept_ancestors(built, name):
+    asset, _, result = built[name]
+    manifest = result.manifest
+    node_pos = {j["node"]: i for i, j in enumerate(manifest["joints"])}
+    parents = [j["parent"] for j in manifest["joints"]]
+    src = Gltf(asset)
+    for lod in manifest["lods"][1:]:
+        g = Gltf(result.files[0].parent / lod["file"])
+        for n, node in enumerate(src.json["nodes"]):
+            if "skin" not in node or "mesh" not in node:
+                continue
+            skin_in = src.json["skins"][node["skin"]]
+            skin_out = g.json["skins"][node["skin"]]
+            kept = {node_pos[j] for j in skin_out["joints"]}
+            members = {node_pos[j] for j in skin_in["joints"]}
+
+            def target(p):
+                while p not in kept:
+                    p = parents[p]
+                    while p not in members:
+                        p = parents[p]
+                return p
+
+            out_mesh = g.json["meshes"][g.json["nodes"][n]["mesh"]]
+            for prim_in, prim_out in zip(src.json["meshes"][node["mesh"]]["primitives"],
+                                         out_mesh["primitives"]):
+                a_in, a_out = prim_in["attributes"], prim_out["attributes"]
+                if "JOINTS_0" not in a_in:
+                    continue
+                j_in = np.concatenate([src.raw(a_in[k]) for k in sorted(a_in) if k.startswith("JOINTS_")], 1)
+                w_in = np.concatenate([src.floats(a_in[k]) for k in sorted(a_in) if k.startswith("WEIGHTS_")], 1)
+                j_out = np.concatenate([g.raw(a_out[k]) for k in sorted(a_out) if k.startswith("JOINTS_")], 1)
+                w_out = np.concatenate([g.raw(a_out[k]) for k in sorted(a_out) if k.startswith("WEIGHTS_")], 1)
+                w_acc = g.json["accessors"][a_out["WEIGHTS_0"]]
+                assert (np.count_nonzero(w_out, axis=1) <= lod["max_influences"]).all()
+                units = {5121: 255, 5123: 65535}.get(w_acc["componentType"])
+                if units:
+                    assert (w_out.astype(np.int64).sum(1) == units).all()
+                else:
+                    assert (w_out.astype(np.float32).sum(1, dtype=np.float32) == 1.0).all()
+                    assert (w_out.astype(np.float64).sum(1) == 1.0).all()
+                assert (np.diff(w_out.astype(np.float64), axis=1) <= 0).all(), "sorted by weight"
+                assert (j_out[w_out == 0] == 0).all(), "zero slots point at joint 0"
+                in_pos = np.array([node_pos[j] for j in skin_in["joints"]])
+                out_pos = np.array([node_pos[j] for j in skin_out["joints"]])
+                for v in range(0, len(j_in), max(1, len(j_in) // 300)):
+                    allowed = {target(in_pos[j]) for j, w in zip(j_in[v], w_in[v]) if w > 0}
+                    got = {out_pos[j] for j, w in zip(j_out[v], w_out[v]) if w > 0}
+                    assert got <= allowed, (v, got, allowed)
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_nodes_and_animations_are_the_inputs(built, name):
+    asset, _, result = built[name]
+    src = Gltf(asset)
+    for lod in result.manifest["lods"]:
+        g = Gltf(result.files[0].parent / lod["file"])
+        assert len(g.json["nodes"]) == len(src.json["nodes"])
+        for a, b in zip(src.json["nodes"], g.json["nodes"]):
+            assert {k: v for k, v in a.items() if k != "mesh"} == {k: v for k, v in b.items() if k != "mesh"}
+        assert len(g.json.get("animations", [])) == len(src.json.get("animations", []))
+        for anim_in, anim_out in zip(src.json.get("animations", []), g.json.get("animations", [])):
+            assert anim_in["channels"] == anim_out["channels"]
+            for s_in, s_out in zip(anim_in["samplers"], anim_out["samplers"]):
+                np.testing.assert_array_equal(src.raw(s_in["input"]), g.raw(s_out["input"]))
+                np.testing.assert_array_equal(src.raw(s_in["output"]), g.raw(s_out["output"]))
+        assert len(g.json.get("materials", [])) == len(src.json.get("materials", []))
+        assert g.json.get("extensionsUsed") == src.json.get("extensionsUsed")
+
+
+@pytest.mark.parametrize("name", ids(SAMPLE_FILES))
+def test_lod0_skins_like_the_input_in_a_pose_that_turns_every_joint(built, name):
+    asset, _, result = built[name]
+    src = Gltf(asset)
+    lod0 = Gltf(result.files[0].parent / result.manifest["lods"][0]["file"])
+    for seed in (1, 2):
+        pose = turning_pose(src.json, seed=seed)
+        a, b = skinned(src, pose), skinned(lod0, pose)
+        assert a.keys() == b.keys()
+        size = diagonal(a.values())
+        for key in a:
+            dev = np.linalg.norm(a[key] - b[key], axis=1).max()
+            assert dev <= 1e-5 * size, (key, dev, size)
+
+
+def test_reduced_lods_deviate_when_a_joint_turns(built):
+    """A test that could fail: dropping bones must change the posed mesh of an animated rig."""
+    asset, _, result = built["Fox.glb"]
+    src = Gltf(asset)
+    lod = Gltf(result.files[0].parent / result.manifest["lods"][2]["file"])
+    pose = turning_pose(src.json, seed=1)
+    a, b = skinned(src, pose), skinned(lod, pose)
+    key = next(iter(a))
+    assert np.linalg.norm(a[key] - b[key], axis=1).max() > 1e-3 * diagonal(a.values())
+
+
+def test_rebuild_is_byte_identical(built, tmp_path):
+    asset, sidecar, result = built["RobotExpressive.glb"]
+    again = build(asset, BuildOptions(out_dir=tmp_path, importance=sidecar))
+    for a, b in zip(result.files, again.files):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_manifest_matches_spec_shape(built):
+    _, _, result = built["CesiumMan.glb"]
+    m = json.loads(result.files[-1].read_text())
+    assert m["skellod"] == 1
+    assert m["input"]["file"] == "CesiumMan.glb" and len(m["input"]["sha256"]) == 64
+    assert set(m["joints"][0]) >= {"name", "node", "parent", "importance", "effective_importance"}
+    lod = m["lods"][0]
+    assert set(lod) >= {"level", "file", "bones", "importance_threshold", "triangles", "vertices",
+                        "max_influences"}
+    assert (lod["bones"], lod["triangles"], lod["vertices"]) == (19, 4672, 3273)
+    for entry in m["lods"]:
+        k = entry["bones"]
+        assert entry["importance_threshold"] == m["joints"][k - 1]["effective_importance"]
+    extras = Gltf(result.files[0]).json["skins"][0]["extras"]["skellod"]
+    assert extras["order"] == m["skins"][0]["joints"]
+
+
+def test_gltf_format_writes_gltf_and_bin(tmp_path):
+    asset = next(p for p in SAMPLE_FILES if p.name == "CesiumMan.gltf")
+    result = build(asset, BuildOptions(out_dir=tmp_path, format="gltf"))
+    names = sorted(p.name for p in result.files)
+    assert "CesiumMan.lod0.gltf" in names and "CesiumMan.lod0.bin" in names
+    report = validate_files([tmp_path / "CesiumMan.lod0.gltf"])[0]
+    assert report["errors"] == 0
+    # the texture is embedded, so the output folder needs nothing from the input's
+    g = json.loads((tmp_path / "CesiumMan.lod0.gltf").read_text())
+    assert all("uri" not in im for im in g.get("images", []))

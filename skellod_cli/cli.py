@@ -103,7 +103,8 @@ def build(input_path, importance, out_dir, fmt, resource_root, as_json):
       skellod build CesiumMan.glb -i CesiumMan.skellod.yaml -o out/
       skellod build Fox.glb -o out/ --format gltf --json
     """
-    from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions, build as run_build
+    from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions
+    from skellod_cli.pipeline import build as run_build
 
     options = BuildOptions(
         out_dir=out_dir or BUILD_DEFAULTS.out_dir,

@@ -151,7 +151,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
     copies: dict[tuple[int, bytes], int] = {}
     used_meshes: set[int] = set()
     stats = {"max_influences": 0}
-    for n, node in enumerate(gltf.get("nodes", [])):
+    for node in gltf.get("nodes", []):
         if "mesh" not in node or "skin" not in node:
             continue
         m, s = node["mesh"], node["skin"]

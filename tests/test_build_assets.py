@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE_FILES, distinct_sidecar, error_codes, validate_files
 from reference import Gltf, diagonal, skinned, turning_pose
+
 from skellod_cli.pipeline import BuildOptions, build
 
 # Validator errors only a new node hierarchy could repair: carried into the output (SPEC.md).
@@ -160,7 +160,7 @@ def test_influences_fold_onto_nearest_kept_ancestors(built, name):
             kept = {node_pos[j] for j in skin_out["joints"]}
             members = {node_pos[j] for j in skin_in["joints"]}
 
-            def target(p):
+            def target(p, kept=kept, members=members):
                 while p not in kept:
                     p = parents[p]
                     while p not in members:

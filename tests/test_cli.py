@@ -5,10 +5,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from pathlib import Path
 
 import pytest
-
 from clitools import assert_clean_failure, digest, skellod
 from conftest import ROOT, sample
 

@@ -89,10 +89,18 @@ def cli():
               default=None, help="Output folder (default: the current folder).")
 @click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
               help="glb (default), or gltf for .gltf + .bin.")
+@click.option("--chain", is_flag=True,
+              help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex "
+                   "buffer, linked with MSFT_lod.")
+@click.option("--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
+              default=None,
+              help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
+                   "meshoptimizer when installed. fast-simplification needs no compiler but "
+                   "ignores normals and skinning, so limbs deform worse and errors are larger.")
 @resource_root_option
 @json_option
 @common
-def build(input_path, importance, out_dir, fmt, resource_root, as_json):
+def build(input_path, importance, out_dir, fmt, chain, simplifier, resource_root, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -111,13 +119,16 @@ def build(input_path, importance, out_dir, fmt, resource_root, as_json):
         importance=importance,
         format=fmt or BUILD_DEFAULTS.format,
         resource_root=resource_root,
+        chain=chain,
+        simplifier=simplifier or BUILD_DEFAULTS.simplifier,
     )
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
     result = run_build(input_path, options, log=progress)
     for w in result.warnings:
         _warn(w)
     if as_json:
-        _emit_json({"manifest": str(result.files[-1]), "files": [str(p) for p in result.files],
+        _emit_json({"manifest": str(Path(options.out_dir) / (input_path.stem + ".skellod.json")),
+                    "files": [str(p) for p in result.files],
                     "warnings": result.warnings, **result.manifest})
         return
     m = result.manifest
@@ -127,7 +138,9 @@ def build(input_path, importance, out_dir, fmt, resource_root, as_json):
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
                    f"{exact}  -> {Path(options.out_dir) / lod['file']}")
-    click.echo(f"  manifest -> {result.files[-1]}")
+    if "chain_file" in m:
+        click.echo(f"  chain    -> {Path(options.out_dir) / m['chain_file']}")
+    click.echo(f"  manifest -> {Path(options.out_dir) / (input_path.stem + '.skellod.json')}")
 
 
 @cli.command()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import hashlib
 import json
 from collections.abc import Callable
@@ -11,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli import config as config_mod
+from skellod_cli import mesh_lods
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import Config, LodSpec
 from skellod_cli.errors import ConfigError, InputError, UsageError
@@ -21,6 +24,7 @@ from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import reduce as reduce_mod
+from skellod_cli.ops import simplify
 from skellod_cli.ops.rebind import SkinLod, skin_lod
 from skellod_cli.skeleton import Skeleton
 
@@ -33,6 +37,8 @@ class BuildOptions:
     importance: Path | None = None     # sidecar YAML; default `<stem>.skellod.yaml` beside the input
     format: str = "glb"                # "glb", or "gltf" for .gltf + .bin
     resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
+    chain: bool = False                # also write <stem>.lods.glb: all LODs on one vertex buffer
+    simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
 
 
 BUILD_DEFAULTS = BuildOptions()
@@ -150,7 +156,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
     # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
     copies: dict[tuple[int, bytes], int] = {}
     used_meshes: set[int] = set()
-    stats = {"max_influences": 0}
+    stats = {"max_influences": 0, "mesh_source": {}}
     for node in gltf.get("nodes", []):
         if "mesh" not in node or "skin" not in node:
             continue
@@ -160,6 +166,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             target = m if m not in used_meshes else _copy_mesh(gltf, ch.doc.json, m)
             used_meshes.add(m)
             copies[key] = target
+            stats["mesh_source"][target] = m
             _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
         node["mesh"] = copies[key]
     return stats
@@ -279,30 +286,172 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     ch = load_character(input_path, options.importance, options.resource_root)
     warnings = list(ch.notes) + common_root_warnings(ch)
     plans = plan_lods(ch)
+    fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
+    if any(f < 1.0 for f in fractions):
+        log("simplifying meshes")
+    mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier)
+    with _backend_notice(warnings):
+        mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation_for(ch))
+    if list(mesh_plan.fractions) != fractions:
+        warnings.append("LOD triangle fractions must not grow with the level (each LOD is "
+                        f"simplified from the one before); using {list(mesh_plan.fractions)}")
     stem = input_path.stem
     files: list[tuple[Path, bytes]] = []
-    lods = []
+    lods, outputs = [], []
     for plan in plans:
         log(f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
         out = Output(ch.doc)
         stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+        if plan.level > 0:
+            stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
+                                         mesh_options))
+        outputs.append((out, stats))
         name = f"{stem}.lod{plan.level}.{options.format}"
-        if options.format == "glb":
-            files.append((options.out_dir / name, to_glb(out)))
-        else:
-            bin_name = f"{stem}.lod{plan.level}.bin"
-            text, binary = to_gltf(out, bin_name)
-            files.append((options.out_dir / name, text))
-            files.append((options.out_dir / bin_name, binary))
+        files += _encode(out, options.out_dir, name, options.format)
         if plan.level == 0:
             warnings.extend(out.warnings)
         lods.append(_lod_entry(ch, plan, name, out, stats))
     manifest = _manifest(ch, input_path, lods)
+    if mesh_plan.primitives:
+        manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}
+    if options.chain:
+        log("writing the LOD chain")
+        chain_name = f"{stem}.lods.{options.format}"
+        chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
+        files += _encode(chain, options.out_dir, chain_name, options.format)
+        manifest["chain_file"] = chain_name
     manifest_path = options.out_dir / f"{stem}.skellod.json"
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     _refuse_overwriting_inputs(ch, input_path, [p for p, _ in files])
     write_files(files)
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+
+
+def _encode(out: Output, folder: Path, name: str, fmt: str) -> list[tuple[Path, bytes]]:
+    if fmt == "glb":
+        return [(folder / name, to_glb(out))]
+    bin_name = name.rsplit(".", 1)[0] + ".bin"
+    text, binary = to_gltf(out, bin_name)
+    return [(folder / name, text), (folder / bin_name, binary)]
+
+
+def _backend(mesh_plan: mesh_lods.MeshPlan) -> str | None:
+    return next((p.layout.backend for p in mesh_plan.primitives.values() if p.layout), None)
+
+
+class _backend_notice:
+    """Turns the simplifier's fallback warning into one build warning."""
+
+    def __init__(self, sink: list[str]):
+        self.sink = sink
+
+    def __enter__(self):
+        import warnings as warnings_mod
+
+        self._catch = warnings_mod.catch_warnings(record=True)
+        self.caught = self._catch.__enter__()
+        warnings_mod.simplefilter("always", simplify.BackendFallbackWarning)
+        return self
+
+    def __exit__(self, *exc):
+        self._catch.__exit__(*exc)
+        notes = {str(w.message) for w in self.caught
+                 if issubclass(w.category, simplify.BackendFallbackWarning)}
+        self.sink.extend(sorted(notes))
+        return False
+
+
+def deformation_for(ch: Character):
+    """Per-vertex posed positions for the simplifier, or None where nothing is known."""
+    return None
+
+
+def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshPlan,
+                 outputs: list[tuple[Output, dict]], mesh_options: mesh_lods.MeshOptions) -> Output:
+    """One document holding every LOD: LOD0's nodes as in the input, and for each mesh node one
+    node per coarser LOD (linked with MSFT_lod), whose primitives read prefixes of LOD0's
+    vertex buffers and use that LOD's reduced skin."""
+    chain = Output(ch.doc)
+    stats0 = rebind_skins(chain, ch, plans[0], [])
+    mesh_lods.apply(chain, mesh_plan, 0, stats0["mesh_source"],
+                    dataclasses.replace(mesh_options, source_attribute=False))
+    gltf = chain.json
+    skin_copies: dict[tuple[int, int], int] = {}
+    for n in range(len(gltf.get("nodes", []))):
+        node = gltf["nodes"][n]
+        if "mesh" not in node:
+            continue
+        ids = []
+        for plan, (out_k, stats_k) in zip(plans[1:], outputs[1:]):
+            k = plan.level
+            node_k = out_k.json["nodes"][n]
+            mesh_k = out_k.json["meshes"][node_k["mesh"]]
+            m_in = stats_k["mesh_source"].get(node_k["mesh"], node_k["mesh"])
+            base = gltf["meshes"][node["mesh"]]
+            new_mesh = {key: copy.deepcopy(v) for key, v in mesh_k.items() if key != "primitives"}
+            new_mesh["primitives"] = [
+                _chain_primitive(chain, out_k, prim_k, base["primitives"][p],
+                                 mesh_plan.primitives.get((m_in, p)), k)
+                for p, prim_k in enumerate(mesh_k["primitives"])]
+            gltf["meshes"].append(new_mesh)
+            lod_node = {"name": f"{node.get('name', f'node{n}')}_LOD{k}",
+                        "mesh": len(gltf["meshes"]) - 1}
+            if "skin" in node_k:
+                key = (k, node_k["skin"])
+                if key not in skin_copies:
+                    skin = copy.deepcopy(out_k.json["skins"][node_k["skin"]])
+                    if "inverseBindMatrices" in skin:
+                        skin["inverseBindMatrices"] = chain.add_accessor(
+                            out_k.values(skin["inverseBindMatrices"]), 5126, "MAT4")
+                    gltf["skins"].append(skin)
+                    skin_copies[key] = len(gltf["skins"]) - 1
+                lod_node["skin"] = skin_copies[key]
+            gltf["nodes"].append(lod_node)
+            ids.append(len(gltf["nodes"]) - 1)
+        if ids:
+            node.setdefault("extensions", {})["MSFT_lod"] = {"ids": ids}
+            extras = node.get("extras") if isinstance(node.get("extras"), dict) else {}
+            node["extras"] = {**extras, "MSFT_screencoverage": _coverage(plans)}
+    if any("MSFT_lod" in nd.get("extensions", {}) for nd in gltf.get("nodes", [])):
+        used = gltf.setdefault("extensionsUsed", [])
+        if "MSFT_lod" not in used:
+            used.append("MSFT_lod")
+    return chain
+
+
+def _chain_primitive(chain: Output, out_k: Output, prim_k: dict, base: dict,
+                     entry: mesh_lods.PrimitiveLayout | None, level: int) -> dict:
+    """LOD `level`'s primitive in the chain: skin data of its own, the rest prefixes of LOD0's."""
+    prim = {key: copy.deepcopy(v) for key, v in prim_k.items()
+            if key not in ("attributes", "indices", "targets")}
+    lay = entry.layout if entry else None
+    n_k = lay.prefix[level] if lay else None
+    attrs = {}
+    for name, index in prim_k["attributes"].items():
+        if name.startswith(("JOINTS_", "WEIGHTS_")):
+            # the LOD file's own skin data, already in the coarsest-first order and cut to n_k
+            attrs[name] = chain.like_from(out_k, index, out_k.values(index))
+        elif name in base["attributes"]:
+            attrs[name] = (chain.add_prefix(base["attributes"][name], n_k) if lay
+                           else base["attributes"][name])
+    prim["attributes"] = attrs
+    if "targets" in base:
+        prim["targets"] = [{name: chain.add_prefix(a, n_k) if lay else a for name, a in t.items()}
+                           for t in base["targets"]]
+    if lay:
+        prim["indices"] = mesh_lods._indices(chain, lay.indices[level], n_k)
+    elif "indices" in base:
+        prim["indices"] = base["indices"]
+    return prim
+
+
+def _coverage(plans: list[LodPlan]) -> list[float]:
+    """Screen coverage below which each LOD gives way: the sidecar's, else halving per level."""
+    out = [0.5]
+    for plan in plans[1:]:
+        given = plan.spec.screen_coverage if plan.spec else None
+        out.append(given if given is not None else round(out[-1] / 2, 6))
+    return out
 
 
 def _refuse_overwriting_inputs(ch: Character, input_path: Path, outputs: list[Path]) -> None:
@@ -332,6 +481,9 @@ def _lod_entry(ch: Character, plan: LodPlan, name: str, out: Output, stats: dict
         "vertices": vertices,
         "max_influences": stats["max_influences"],
     }
+    if stats.get("primitives"):
+        entry["simplifier_error"] = round(stats["simplifier_error"], 8)
+        entry["primitives"] = stats["primitives"]
     if plan.spec is not None:
         entry["triangle_fraction"] = plan.spec.triangles
         if plan.spec.max_error is not None:

@@ -32,6 +32,7 @@ class Output:
     doc: Document
     json: dict = None
     data: dict[int, np.ndarray] = field(default_factory=dict)
+    prefix_of: dict[int, int] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self):
@@ -57,6 +58,33 @@ class Output:
         accessors.append(acc)
         self.data[len(accessors) - 1] = values.astype(DTYPES[ctype], copy=False)
         return len(accessors) - 1
+
+    def like(self, index: int, values: np.ndarray) -> int:
+        """Append an accessor of the same kind as accessor `index` (type, normalized) with `values`."""
+        acc = self.json["accessors"][index]
+        return self.add_accessor(values, acc["componentType"], acc["type"],
+                                 acc.get("normalized", False))
+
+    def like_from(self, other: Output, index: int, values: np.ndarray) -> int:
+        """Append an accessor of the same kind as accessor `index` of another output."""
+        acc = other.json["accessors"][index]
+        return self.add_accessor(values, acc["componentType"], acc["type"],
+                                 acc.get("normalized", False))
+
+    def add_prefix(self, base: int, count: int) -> int:
+        """Append an accessor reading the first `count` elements of accessor `base`'s buffer view.
+
+        This is how LODs share one vertex buffer: each LOD's accessors have their own count on
+        the same buffer views.
+        """
+        acc = {k: v for k, v in self.json["accessors"][base].items() if k in
+               ("componentType", "type", "normalized", "name")}
+        acc["count"] = int(count)
+        self.json["accessors"].append(acc)
+        index = len(self.json["accessors"]) - 1
+        self.data[index] = self.values(base)[:count]
+        self.prefix_of[index] = base
+        return index
 
 
 def accessor_refs(gltf: dict):
@@ -119,7 +147,8 @@ def _dump(gltf: dict, indent: bool = False) -> bytes:
 def _pack(out: Output) -> tuple[dict, bytes]:
     gltf = copy.deepcopy(out.json)
     data = dict(out.data)
-    source = _prune_accessors(gltf, data)
+    prefix_of = dict(out.prefix_of)
+    source = _prune_accessors(gltf, data, prefix_of)
     usage = _usage(gltf)
     blob = bytearray()
     views: list[dict] = []
@@ -136,15 +165,23 @@ def _pack(out: Output) -> tuple[dict, bytes]:
         return len(views) - 1
 
     inputs = _animation_inputs(gltf)
+    shared = set(prefix_of.values())
     for i, acc in enumerate(gltf.get("accessors", [])):
         if i not in data and "bufferView" not in acc and "sparse" not in acc:
             continue  # all zeros by definition; nothing to store
         values = data[i] if i in data else out.doc.accessor(source[i])
-        raw, stride = _encode(values, acc, usage.get(i) == ARRAY_BUFFER)
         acc.pop("sparse", None)
         acc.pop("byteOffset", None)
         acc["count"] = int(len(values))
-        acc["bufferView"] = add_view(raw, usage.get(i), stride)
+        if i in prefix_of:
+            acc["bufferView"] = gltf["accessors"][prefix_of[i]]["bufferView"]
+        else:
+            vertex = usage.get(i) == ARRAY_BUFFER
+            raw, stride = _encode(values, acc, vertex)
+            # vertex accessors sharing a buffer view need an explicit byteStride
+            if vertex and i in shared and stride is None:
+                stride = len(raw) // max(1, len(values))
+            acc["bufferView"] = add_view(raw, usage.get(i), stride)
         if "min" in acc or "max" in acc or usage.get(("POSITION", i)) or i in inputs:
             _bounds(acc, values)
     for i, image in enumerate(gltf.get("images", [])):
@@ -209,8 +246,10 @@ def _usage(gltf: dict) -> dict:
                 if name == "POSITION":
                     usage[("POSITION", a)] = True
             for target in prim.get("targets", []):
-                for a in target.values():
+                for name, a in target.items():
                     usage[a] = ARRAY_BUFFER
+                    if name == "POSITION":
+                        usage[("POSITION", a)] = True
             if "indices" in prim:
                 usage[prim["indices"]] = ELEMENT_ARRAY_BUFFER
     return usage
@@ -220,13 +259,14 @@ def _animation_inputs(gltf: dict) -> set[int]:
     return {s["input"] for a in gltf.get("animations", []) for s in a.get("samplers", [])}
 
 
-def _prune_accessors(gltf: dict, data: dict) -> list[int]:
+def _prune_accessors(gltf: dict, data: dict, prefix_of: dict) -> list[int]:
     """Drop accessors nothing refers to any more (replaced skin data), remapping every reference.
 
     Returns, for each kept accessor, its index before pruning.
     """
     accessors = gltf.get("accessors", [])
-    used = sorted({c[k] for c, k in accessor_refs(gltf)})
+    referenced = {c[k] for c, k in accessor_refs(gltf)}
+    used = sorted(referenced | {prefix_of[i] for i in referenced if i in prefix_of})
     if len(used) == len(accessors):
         return used
     remap = {old: new for new, old in enumerate(used)}
@@ -236,6 +276,9 @@ def _prune_accessors(gltf: dict, data: dict) -> list[int]:
     moved = {remap[i]: v for i, v in data.items() if i in remap}
     data.clear()
     data.update(moved)
+    bases = {remap[i]: remap[b] for i, b in prefix_of.items() if i in remap}
+    prefix_of.clear()
+    prefix_of.update(bases)
     if not gltf["accessors"]:
         del gltf["accessors"]
     return used

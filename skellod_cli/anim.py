@@ -1,0 +1,562 @@
+"""Playing glTF 2.0 animations with numpy: sampling, node world matrices, morphing, skinning.
+
+Everything is batched over a set of T times: a clip is sampled into per-node local matrices
+(T, N, 4, 4), composed down the node hierarchy one depth level at a time, and vertices are
+morphed and skinned as (T, V, 3) arrays. Python loops run over channels, hierarchy levels and
+influence slots, never over vertices or frames. All arithmetic is float64; matrices are
+row-major numpy arrays (`M @ p` with column vectors), converted from glTF's column-major storage.
+
+Skinning follows the glTF spec: world(v) = sum_i w_i * jointWorld_i * inverseBind_i * v, with the
+skinned node's own transform ignored. Weights are normalized (engines do; glTF requires a sum
+of 1 but real exports miss it), negative or non-finite weights count as zero, and a vertex with
+no weight at all follows the skin's first joint, as skellod's LOD skins bind it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skellod_cli.errors import InputError, UsageError
+from skellod_cli.gltf_io import Document
+
+TRS = {"translation": 3, "rotation": 4, "scale": 3}
+IDENTITY = np.eye(4)
+# Below this sin(angle) slerp falls back to normalized lerp, which is exact in the limit.
+SLERP_EPS = 1e-8
+# Up to this many joints per skin the weight blend is a dense matrix product (BLAS); beyond,
+# a gather per influence slot does less work.
+DENSE_JOINTS = 96
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One clip sampled at T times.
+
+    times    (T,) float64        sample times in seconds (0.0 for the rest pose)
+    local    (T, N, 4, 4) float64 local matrix of every node (rest TRS where not animated)
+    weights  node -> (T, M) float64 morph weights of nodes with an animated `weights` channel
+    """
+
+    times: np.ndarray
+    local: np.ndarray
+    weights: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
+# --- clips and times ------------------------------------------------------------------------
+
+
+def clip_index(doc: Document, clip: int | str) -> int:
+    """Index of the animation named `clip`, or `clip` itself as an index ("2" works too).
+
+    A name wins over an index when a clip is literally named "2". Raises UsageError otherwise.
+    """
+    anims = doc.json.get("animations", [])
+    if isinstance(clip, str):
+        named = [a for a, anim in enumerate(anims) if anim.get("name") == clip]
+        if named:
+            return named[0]
+        if not clip.strip().lstrip("-").isdigit():
+            names = ", ".join(repr(a.get("name") or f"#{i}") for i, a in enumerate(anims)) or "none"
+            raise UsageError(f"no animation named '{clip}' in {doc.name} (clips: {names})")
+        clip = int(clip)
+    if not 0 <= clip < len(anims):
+        raise UsageError(f"animation index {clip} is out of range; {doc.name} has {len(anims)}")
+    return int(clip)
+
+
+def clip_duration(doc: Document, clip: int) -> float:
+    """Largest key time of any sampler that a channel of clip `clip` uses."""
+    anim = doc.json["animations"][clip]
+    used = {c["sampler"] for c in anim.get("channels", [])}
+    ends = [float(doc.floats(anim["samplers"][s]["input"]).max()) for s in used]
+    return max(ends, default=0.0)
+
+
+def clip_times(doc: Document, clip: int | str | None, fps: float = 30.0) -> np.ndarray:
+    """(T,) float64 sorted unique times: every 1/fps over [0, duration], the end, and every key.
+
+    `clip` None is the rest pose: one time, 0.0.
+    """
+    if clip is None:
+        return np.zeros(1)
+    if not fps > 0:
+        raise UsageError(f"fps must be greater than 0, not {fps}")
+    a = clip_index(doc, clip)
+    anim = doc.json["animations"][a]
+    duration = clip_duration(doc, a)
+    parts = [np.arange(int(np.floor(duration * fps + 1e-9)) + 1) / fps, [duration]]
+    for c in anim.get("channels", []):
+        parts.append(doc.floats(anim["samplers"][c["sampler"]]["input"])[:, 0])
+    times = np.unique(np.concatenate([np.asarray(p, np.float64) for p in parts]))
+    return times[np.isfinite(times)]
+
+
+# --- sampling -------------------------------------------------------------------------------
+
+
+def sample(keys: np.ndarray, values: np.ndarray, interpolation: str, times: np.ndarray,
+           rotation: bool = False) -> np.ndarray:
+    """Values of one glTF sampler at `times`, clamped to the first and last key.
+
+    keys (K,) float64 non-decreasing; values (K, C) for STEP and LINEAR or (K, 3, C) for
+    CUBICSPLINE (in-tangent, value, out-tangent per key); times (T,). Returns (T, C) float64.
+    With `rotation` the values are xyzw quaternions: LINEAR is a shortest-path slerp and every
+    result is normalized.
+    """
+    keys = np.asarray(keys, np.float64)
+    values = np.asarray(values, np.float64)
+    times = np.asarray(times, np.float64)
+    cubic = interpolation == "CUBICSPLINE"
+    points = values[:, 1] if cubic else values
+    if rotation:
+        points = _normalize(points)
+    if len(keys) == 1:
+        return np.broadcast_to(points[0], (len(times), points.shape[1])).copy()
+    # Last key at or before t; before the first key that is key 0 (clamped below).
+    i = np.searchsorted(keys, times, side="right") - 1
+    if interpolation == "STEP":
+        return points[np.clip(i, 0, len(keys) - 1)].copy()
+    i = np.clip(i, 0, len(keys) - 2)
+    dt = keys[i + 1] - keys[i]
+    # Duplicate key times give an empty interval: take its end, as a jump.
+    u = np.where(dt > 0, (times - keys[i]) / np.where(dt > 0, dt, 1.0), 1.0)
+    u = np.clip(u, 0.0, 1.0)[:, None]
+    if cubic:
+        u2, u3 = u * u, u * u * u
+        d = dt[:, None]
+        out = ((2 * u3 - 3 * u2 + 1) * values[i, 1] + (u3 - 2 * u2 + u) * d * values[i, 2]
+               + (-2 * u3 + 3 * u2) * values[i + 1, 1] + (u3 - u2) * d * values[i + 1, 0])
+        return _normalize(out) if rotation else out
+    a, b = points[i], points[i + 1]
+    if not rotation:
+        return a + u * (b - a)
+    return slerp(a, b, u[:, 0])
+
+
+def slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Shortest-path spherical interpolation of unit quaternions a, b (T, 4) at u (T,); normalized."""
+    dot = np.sum(a * b, axis=-1)
+    b = np.where(dot[:, None] < 0, -b, b)
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    small = sin < SLERP_EPS
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / safe)
+    wb = np.where(small, u, np.sin(u * theta) / safe)
+    return _normalize(wa[:, None] * a + wb[:, None] * b)
+
+
+def _normalize(q: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length; zero rows become the identity quaternion (0, 0, 0, 1)."""
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    out = q / np.where(n > 0, n, 1.0)
+    if q.shape[-1] == 4:
+        out[..., 3] = np.where(n[..., 0] > 0, out[..., 3], 1.0)
+    return out
+
+
+def _sampler_values(doc: Document, anim: dict, a: int, c: int, channel: dict,
+                    width: int | None) -> tuple[np.ndarray, np.ndarray, str]:
+    """(keys (K,), values (K, C) or (K, 3, C), interpolation) of channel c, shapes checked.
+
+    `width` is C for TRS paths; None for weights, where C follows from the counts.
+    """
+    sampler = anim["samplers"][channel["sampler"]]
+    interpolation = sampler.get("interpolation", "LINEAR")
+    keys = doc.floats(sampler["input"])[:, 0]
+    out = doc.floats(sampler["output"]).reshape(-1)
+    k = len(keys)
+    per_key = 3 if interpolation == "CUBICSPLINE" else 1
+    where = f"animation {a} channel {c} ({channel['target'].get('path')})"
+    if width is None:
+        if len(out) % (k * per_key):
+            raise InputError(f"{where}: {len(out)} output values do not divide into {k} keys", doc.name)
+        width = len(out) // (k * per_key)
+    if len(out) < k * per_key * width:
+        raise InputError(f"{where}: {len(out) // width} output values for {k} keys"
+                         f"{' (times 3 for CUBICSPLINE)' if per_key == 3 else ''}", doc.name)
+    values = out[:k * per_key * width].reshape((k, 3, width) if per_key == 3 else (k, width))
+    if np.any(np.diff(keys) < 0):  # invalid but seen in the wild: play it as sorted
+        by_time = np.argsort(keys, kind="stable")
+        keys, values = keys[by_time], values[by_time]
+    return keys, values, interpolation
+
+
+def sample_locals(doc: Document, clip: int | str | None, times: np.ndarray | None = None,
+                  fps: float = 30.0) -> Pose:
+    """Every node's local matrix, and animated morph weights, at `times` of clip `clip`.
+
+    `clip` is an index or a name; None is the rest pose (T = 1). `times` (T,) defaults to
+    `clip_times(doc, clip, fps)`. Nodes a clip does not animate keep their rest TRS or matrix.
+    """
+    nodes = doc.json.get("nodes", [])
+    if clip is None:
+        times = np.zeros(1) if times is None else np.asarray(times, np.float64)
+        rest = rest_matrices(doc)
+        return Pose(times=times, local=np.broadcast_to(rest, (len(times),) + rest.shape).copy())
+    a = clip_index(doc, clip)
+    times = clip_times(doc, a, fps) if times is None else np.asarray(times, np.float64).reshape(-1)
+    anim = doc.json["animations"][a]
+    t_rest, r_rest, s_rest = rest_trs(doc)
+    n_times = len(times)
+    # (1) Sample each channel: TRS into per-node columns, weights per node.
+    animated: dict[int, dict[str, np.ndarray]] = {}
+    weights: dict[int, np.ndarray] = {}
+    for c, channel in enumerate(anim.get("channels", [])):
+        target = channel["target"]
+        node, path = target.get("node"), target.get("path")
+        if node is None:  # e.g. KHR_animation_pointer: nothing skellod plays
+            continue
+        if path in TRS:
+            keys, values, interp = _sampler_values(doc, anim, a, c, channel, TRS[path])
+            animated.setdefault(node, {})[path] = sample(keys, values, interp, times,
+                                                         rotation=path == "rotation")
+        elif path == "weights":
+            keys, values, interp = _sampler_values(doc, anim, a, c, channel, None)
+            weights[node] = sample(keys, values, interp, times)
+    # (2) Rest matrices everywhere, TRS matrices for the animated nodes in one batch.
+    rest = rest_matrices(doc)
+    local = np.broadcast_to(rest, (n_times, len(nodes), 4, 4)).copy()
+    if animated:
+        ids = np.fromiter(animated, np.int64)
+        t = np.broadcast_to(t_rest[ids], (n_times, len(ids), 3)).copy()
+        r = np.broadcast_to(r_rest[ids], (n_times, len(ids), 4)).copy()
+        s = np.broadcast_to(s_rest[ids], (n_times, len(ids), 3)).copy()
+        for col, node in enumerate(animated):
+            paths = animated[node]
+            if "translation" in paths:
+                t[:, col] = paths["translation"]
+            if "rotation" in paths:
+                r[:, col] = paths["rotation"]
+            if "scale" in paths:
+                s[:, col] = paths["scale"]
+        local[:, ids] = trs_matrices(t, r, s)
+    return Pose(times=times, local=local, weights=weights)
+
+
+# --- node transforms ------------------------------------------------------------------------
+
+
+def quaternion_matrices(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of xyzw quaternions q (..., 4), normalized first."""
+    q = _normalize(np.asarray(q, np.float64))
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - z * w)
+    out[..., 0, 2] = 2 * (x * z + y * w)
+    out[..., 1, 0] = 2 * (x * y + z * w)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - x * w)
+    out[..., 2, 0] = 2 * (x * z - y * w)
+    out[..., 2, 1] = 2 * (y * z + x * w)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) float64 T * R * S from translations (..., 3), xyzw rotations (..., 4), scales (..., 3)."""
+    t = np.asarray(t, np.float64)
+    out = np.zeros(t.shape[:-1] + (4, 4))
+    out[..., :3, :3] = quaternion_matrices(r) * np.asarray(s, np.float64)[..., None, :]
+    out[..., :3, 3] = t
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def column_major(values) -> np.ndarray:
+    """(..., 4, 4) row-major matrices from glTF column-major 16-element arrays (..., 16)."""
+    m = np.asarray(values, np.float64)
+    return np.swapaxes(m.reshape(m.shape[:-1] + (4, 4)), -1, -2)
+
+
+def rest_trs(doc: Document) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest translation (N, 3), rotation (N, 4) and scale (N, 3) of every node.
+
+    Nodes given by `matrix` are decomposed; glTF forbids animating them, but a file that does
+    so still plays its animated paths over the matrix's own TRS.
+    """
+    nodes = doc.json.get("nodes", [])
+    t = np.array([n.get("translation", (0.0, 0.0, 0.0)) for n in nodes], np.float64).reshape(-1, 3)
+    r = np.array([n.get("rotation", (0.0, 0.0, 0.0, 1.0)) for n in nodes], np.float64).reshape(-1, 4)
+    s = np.array([n.get("scale", (1.0, 1.0, 1.0)) for n in nodes], np.float64).reshape(-1, 3)
+    with_matrix = [i for i, n in enumerate(nodes) if "matrix" in n]
+    if with_matrix:
+        dt, dr, ds = decompose(column_major([nodes[i]["matrix"] for i in with_matrix]))
+        t[with_matrix], r[with_matrix], s[with_matrix] = dt, dr, ds
+    return t, r, s
+
+
+def rest_matrices(doc: Document) -> np.ndarray:
+    """(N, 4, 4) float64 rest local matrix of every node: its `matrix`, or T * R * S."""
+    nodes = doc.json.get("nodes", [])
+    t, r, s = rest_trs(doc)
+    out = trs_matrices(t, r, s)
+    with_matrix = [i for i, n in enumerate(nodes) if "matrix" in n]
+    if with_matrix:
+        out[with_matrix] = column_major([nodes[i]["matrix"] for i in with_matrix])
+    return out
+
+
+def decompose(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Translation (n, 3), xyzw rotation (n, 4), scale (n, 3) of affine matrices m (n, 4, 4).
+
+    A negative determinant goes into the x scale; shear is dropped (TRS cannot hold it).
+    """
+    t = m[:, :3, 3].copy()
+    basis = m[:, :3, :3]
+    s = np.linalg.norm(basis, axis=1)
+    s[np.linalg.det(basis) < 0, 0] *= -1
+    rot = basis / np.where(s != 0, s, 1.0)[:, None, :]
+    return t, _matrix_quaternions(rot), s
+
+
+def _matrix_quaternions(m: np.ndarray) -> np.ndarray:
+    """xyzw unit quaternions (n, 4) of rotation matrices m (n, 3, 3) (Shepperd's method)."""
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    diag = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], tr], axis=1)
+    pick = np.argmax(diag, axis=1)
+    q = np.zeros((len(m), 4))
+    for k in range(4):  # one formula per largest component, each numerically stable
+        sel = pick == k
+        if not sel.any():
+            continue
+        a = m[sel]
+        if k == 3:
+            w = np.sqrt(np.maximum(1 + tr[sel], 0)) / 2
+            f = 4 * np.where(w > 0, w, 1)
+            q[sel] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / f, (a[:, 0, 2] - a[:, 2, 0]) / f,
+                               (a[:, 1, 0] - a[:, 0, 1]) / f, w], axis=1)
+            continue
+        i, j, l = k, (k + 1) % 3, (k + 2) % 3
+        v = np.sqrt(np.maximum(1 + a[:, i, i] - a[:, j, j] - a[:, l, l], 0)) / 2
+        f = 4 * np.where(v > 0, v, 1)
+        out = np.empty((len(a), 4))
+        out[:, i] = v
+        out[:, j] = (a[:, j, i] + a[:, i, j]) / f
+        out[:, l] = (a[:, l, i] + a[:, i, l]) / f
+        out[:, 3] = (a[:, l, j] - a[:, j, l]) / f
+        q[sel] = out
+    return _normalize(q)
+
+
+def hierarchy_levels(doc: Document) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(parent (N,) int64 with -1 for roots, nodes of each depth >= 1 as int64 arrays)."""
+    nodes = doc.json.get("nodes", [])
+    parent = np.full(len(nodes), -1, np.int64)
+    for i, node in enumerate(nodes):
+        for c in node.get("children", []):
+            parent[c] = i
+    depth = np.full(len(nodes), -1, np.int64)
+    depth[parent < 0] = 0
+    frontier = np.flatnonzero(parent < 0)
+    levels = []
+    # Breadth-first over the forest; the reader has ruled out cycles, a stray one simply stops here.
+    while len(frontier):
+        children = np.flatnonzero(np.isin(parent, frontier) & (depth < 0))
+        if not len(children):
+            break
+        depth[children] = len(levels) + 1
+        levels.append(children)
+        frontier = children
+    return parent, levels
+
+
+def world_matrices(doc: Document, local: np.ndarray | Pose) -> np.ndarray:
+    """(T, N, 4, 4) float64 world matrix of every node from local matrices (T, N, 4, 4).
+
+    Composed one depth level at a time: world(n) = world(parent(n)) @ local(n).
+    """
+    if isinstance(local, Pose):
+        local = local.local
+    world = np.array(local, np.float64, copy=True)
+    parent, levels = hierarchy_levels(doc)
+    for level in levels:
+        world[:, level] = world[:, parent[level]] @ local[:, level]
+    return world
+
+
+# --- vertices -------------------------------------------------------------------------------
+
+
+def affine(m: np.ndarray) -> np.ndarray:
+    """Matrices (..., 4, 4) with the last row forced to 0 0 0 1 (glTF requires affine IBMs)."""
+    out = np.array(m, np.float64, copy=True)
+    out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+    return out
+
+
+def affine_inverse(m: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) float64 inverses of affine matrices m (..., 4, 4), last row taken as 0 0 0 1.
+
+    A singular linear part (a joint scaled to zero) gets its pseudo-inverse instead of failing.
+    """
+    m = np.asarray(m, np.float64)
+    a, t = m[..., :3, :3], m[..., :3, 3]
+    flat = a.reshape(-1, 3, 3)
+    inv = np.empty_like(flat)
+    ok = np.abs(np.linalg.det(flat)) > 1e-300
+    if ok.any():
+        inv[ok] = np.linalg.inv(flat[ok])
+    if not ok.all():
+        inv[~ok] = np.linalg.pinv(flat[~ok])
+    inv = inv.reshape(a.shape)
+    out = np.zeros(m.shape)
+    out[..., :3, :3] = inv
+    out[..., :3, 3] = -(inv @ t[..., None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def inverse_bind_matrices(doc: Document, skin: int) -> np.ndarray:
+    """(J_s, 4, 4) float64 affine inverse bind matrices of skin `skin`; identity when absent."""
+    entry = doc.json["skins"][skin]
+    n = len(entry["joints"])
+    if "inverseBindMatrices" not in entry:
+        return np.broadcast_to(IDENTITY, (n, 4, 4)).copy()
+    return affine(column_major(doc.floats(entry["inverseBindMatrices"])[:n]))
+
+
+def skin_matrices(doc: Document, skin: int, world: np.ndarray) -> np.ndarray:
+    """(T, J_s, 3, 4) float64 top rows of jointWorld @ inverseBind for each joint of skin `skin`.
+
+    world (T, N, 4, 4) node world matrices.
+    """
+    joints = np.asarray(doc.json["skins"][skin]["joints"], np.int64)
+    return world[:, joints, :3, :] @ inverse_bind_matrices(doc, skin)
+
+
+def influence_sets(attrs: dict) -> int:
+    """Number of consecutive JOINTS_n/WEIGHTS_n pairs of a primitive's attributes."""
+    n = 0
+    while f"JOINTS_{n}" in attrs and f"WEIGHTS_{n}" in attrs:
+        n += 1
+    return n
+
+
+def influences(doc: Document, prim: dict, skin_size: int, where: str = "primitive"
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """joints (V, 4*sets) int64 and weights (V, 4*sets) float64 of a primitive, normalized.
+
+    Negative and non-finite weights count as zero; rows are scaled to sum to 1; a row with no
+    weight follows joint 0. Raises InputError for a weighted joint index past the skin.
+    """
+    attrs = prim["attributes"]
+    sets = influence_sets(attrs)
+    joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)], axis=1)
+    weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+    joints = joints.astype(np.int64)
+    w = np.where(np.isfinite(weights) & (weights > 0), weights, 0.0)
+    bad = (joints >= skin_size) & (w > 0)
+    if bad.any():
+        raise InputError(f"{where}: JOINTS index {int(joints[bad].max())} is past the "
+                         f"{skin_size} joints of its skin", doc.name)
+    joints = np.where(w > 0, joints, 0)
+    total = w.sum(axis=1)
+    empty = total <= 0
+    w[empty, 0], total[empty] = 1.0, 1.0
+    return joints, w / total[:, None]
+
+
+def morph_weights(doc: Document, node: int, pose: Pose) -> np.ndarray | None:
+    """(T, M) float64 morph weights of node `node`, or None when its mesh has no targets.
+
+    Animated weights win; otherwise node.weights, then mesh.weights, then zeros.
+    """
+    entry = doc.json["nodes"][node]
+    mesh = doc.json["meshes"][entry["mesh"]]
+    m = max((len(p.get("targets", [])) for p in mesh["primitives"]), default=0)
+    if not m:
+        return None
+    if node in pose.weights:
+        w = pose.weights[node]
+    else:
+        w = np.asarray(entry.get("weights", mesh.get("weights", [0.0] * m)), np.float64)[None]
+    out = np.zeros((len(pose) if node in pose.weights else 1, m))
+    k = min(m, w.shape[1])
+    out[:, :k] = w[:, :k]
+    return out
+
+
+def primitive_points(doc: Document, prim: dict, weights: np.ndarray | None) -> np.ndarray:
+    """(T, V, 3) float64 morphed POSITION of a primitive; (1, V, 3) without active weights.
+
+    weights (T, M) or None; targets without a POSITION delta contribute nothing.
+    """
+    base = doc.floats(prim["attributes"]["POSITION"])
+    targets = prim.get("targets", [])
+    if weights is None or not targets or not np.any(weights[:, :len(targets)]):
+        return base[None]
+    out = np.broadcast_to(base, (len(weights),) + base.shape).copy()
+    for k, target in enumerate(targets):
+        if "POSITION" in target and k < weights.shape[1] and np.any(weights[:, k]):
+            out += weights[:, k, None, None] * doc.floats(target["POSITION"])[None]
+    return out
+
+
+def skin_points(points: np.ndarray, joints: np.ndarray, weights: np.ndarray,
+                matrices: np.ndarray) -> np.ndarray:
+    """(T, V, 3) float64 skinned points.
+
+    points (T or 1, V, 3) float64; joints (V, I) int64 and weights (V, I) float64 per influence
+    slot; matrices (T, J_s, 3, 4) skin matrices (jointWorld @ inverseBind, top rows).
+    """
+    n_times, n_joints = matrices.shape[:2]
+    n_verts, slots = joints.shape
+    # Blend matrices as (V, T * 12): one row per vertex, rows of joints contiguous.
+    by_joint = np.ascontiguousarray(np.moveaxis(matrices, 1, 0).reshape(n_joints, -1))
+    if n_joints <= DENSE_JOINTS:
+        # A dense (V, J) weight matrix turns the blend into one BLAS product.
+        dense = np.zeros((n_verts, n_joints))
+        np.add.at(dense, (np.repeat(np.arange(n_verts), slots), joints.ravel()), weights.ravel())
+        blend = dense @ by_joint
+    else:
+        blend = np.zeros((n_verts, n_times * 12))
+        for i in range(slots):
+            w = weights[:, i]
+            if w.any():
+                blend += w[:, None] * by_joint[joints[:, i]]
+    blend = blend.reshape(n_verts, n_times, 3, 4)
+    p = np.moveaxis(points, 0, 1)[:, :, None, :]  # (V, T or 1, 1, 3)
+    out = (blend[..., 0] * p[..., 0] + blend[..., 1] * p[..., 1] + blend[..., 2] * p[..., 2]
+           + blend[..., 3])
+    return np.moveaxis(out, 0, 1)
+
+
+def skinned_positions(doc: Document, node: int, pose: Pose,
+                      world: np.ndarray | None = None) -> list[np.ndarray]:
+    """World positions (T, V, 3) float64 of each primitive of node `node`'s mesh.
+
+    A skinned node is skinned (its own transform ignored, as glTF says); an unskinned one is its
+    world matrix times the morphed positions. `world` (T, N, 4, 4) defaults to
+    `world_matrices(doc, pose)`; pass it to reuse it, or to skin with other joint matrices.
+    """
+    if world is None:
+        world = world_matrices(doc, pose)
+    entry = doc.json["nodes"][node]
+    mesh_index = entry["mesh"]
+    weights = morph_weights(doc, node, pose)
+    skin = entry.get("skin")
+    matrices = skin_matrices(doc, skin, world) if skin is not None else None
+    out = []
+    for p, prim in enumerate(doc.json["meshes"][mesh_index]["primitives"]):
+        points = primitive_points(doc, prim, weights)
+        if matrices is not None and influence_sets(prim["attributes"]):
+            joints, w = influences(doc, prim, matrices.shape[1], f"mesh {mesh_index} primitive {p}")
+            out.append(skin_points(points, joints, w, matrices))
+        else:
+            m = world[:, node]
+            out.append(np.einsum("tij,tvj->tvi", m[:, :3, :3], np.broadcast_to(
+                points, (len(world),) + points.shape[1:])) + m[:, None, :3, 3])
+    return out
+
+
+def skinned_nodes(doc: Document) -> list[int]:
+    """Indices of the nodes that have both a mesh and a skin."""
+    return [n for n, node in enumerate(doc.json.get("nodes", [])) if "mesh" in node and "skin" in node]

@@ -1,0 +1,164 @@
+"""The mesh stage of `build`: VIPM layouts per primitive, applied to each LOD's output.
+
+Layouts are computed once per input primitive for all LODs together (each LOD simplified from
+the previous one), then each LOD file takes its prefix of the coarsest-first vertex order, and
+the `--chain` file shares one vertex buffer between all LODs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skellod_cli.gltf_io import Document
+from skellod_cli.gltf_io.writer import Output
+from skellod_cli.ops import simplify
+
+TRIANGLES = 4
+SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex (float), for `verify`
+
+
+@dataclass(frozen=True)
+class MeshOptions:
+    simplifier: str = "auto"      # "auto", "meshoptimizer" or "fast-simplification"
+    normal_weight: float = 0.5    # weight of normals in the simplifier's error (unit vectors)
+    pose_weight: float = 1.0      # weight of posed positions (in units of the mesh extent)
+    source_attribute: bool = True  # write _SKELLOD_SOURCE so `verify` can match vertices
+
+
+MESH_DEFAULTS = MeshOptions()
+
+
+@dataclass
+class PrimitiveLayout:
+    """How one input primitive is simplified: `layout` is None when it is kept as it is."""
+
+    mesh: int
+    primitive: int
+    status: str                     # simplified, unskinned, too-small, not-triangles
+    layout: simplify.VipmLayout | None = None
+
+
+@dataclass
+class MeshPlan:
+    fractions: tuple[float, ...]    # per LOD, the fraction of triangles kept (nested: non-increasing)
+    primitives: dict[tuple[int, int], PrimitiveLayout] = field(default_factory=dict)
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for p in self.primitives.values():
+            out[p.status] = out.get(p.status, 0) + 1
+        return dict(sorted(out.items()))
+
+
+# A function giving extra per-vertex attributes (n, k) float32 for (mesh, primitive), or None.
+Deformation = Callable[[int, int], "np.ndarray | None"]
+
+
+def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFAULTS,
+         deformation: Deformation | None = None) -> MeshPlan:
+    """Simplify every triangle primitive of the input for all LOD fractions at once.
+
+    fractions[0] must be 1.0; later ones are clamped so each LOD is nested in the one before.
+    """
+    nested = [1.0]
+    for f in fractions[1:]:
+        nested.append(min(nested[-1], f))
+    result = MeshPlan(fractions=tuple(nested))
+    if all(f >= 1.0 for f in nested):
+        return result
+    skinned = {node["mesh"] for node in doc.json.get("nodes", []) if "mesh" in node and "skin" in node}
+    sim = simplify.SimplifyOptions(backend=options.simplifier)
+    for m, mesh in enumerate(doc.json.get("meshes", [])):
+        for p, prim in enumerate(mesh["primitives"]):
+            key = (m, p)
+            attrs = prim["attributes"]
+            if prim.get("mode", TRIANGLES) != TRIANGLES or "POSITION" not in attrs:
+                result.primitives[key] = PrimitiveLayout(m, p, "not-triangles")
+                continue
+            positions = doc.floats(attrs["POSITION"]).astype(np.float32)
+            n = len(positions)
+            indices = (doc.accessor(prim["indices"])[:, 0].astype(np.uint32) if "indices" in prim
+                       else np.arange(n - n % 3, dtype=np.uint32))
+            if indices.size // 3 < simplify.MIN_TRIANGLES or (indices.size and indices.max() >= n):
+                result.primitives[key] = PrimitiveLayout(m, p, "too-small")
+                continue
+            extra, weights = _attributes(doc, prim, positions, options,
+                                         deformation(m, p) if deformation and m in skinned else None)
+            layout = simplify.vipm_lods(positions, indices, nested, extra, weights, sim)
+            status = "simplified" if m in skinned else "unskinned"
+            result.primitives[key] = PrimitiveLayout(m, p, status, layout)
+    return result
+
+
+def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,
+                posed: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Normals and posed positions, scaled so the simplifier weighs them against the extent."""
+    columns, weights = [], []
+    attrs = prim["attributes"]
+    if "NORMAL" in attrs:
+        normals = doc.floats(attrs["NORMAL"])
+        if len(normals) == len(positions):
+            columns.append(normals.astype(np.float32))
+            weights += [options.normal_weight] * 3
+    if posed is not None and len(posed) == len(positions):
+        extent = float(np.ptp(positions, axis=0).max()) or 1.0
+        # meshoptimizer compares attributes in their own units: bring poses to the extent's scale
+        columns.append((posed / extent).astype(np.float32))
+        weights += [options.pose_weight] * posed.shape[1]
+    if not columns:
+        return None, None
+    return np.ascontiguousarray(np.concatenate(columns, axis=1)), np.asarray(weights, np.float32)
+
+
+def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, int],
+          options: MeshOptions = MESH_DEFAULTS) -> dict:
+    """Give every simplified primitive of `out` its LOD `level` prefix. Returns manifest stats.
+
+    mesh_source maps each output mesh to the input mesh it was copied from.
+    """
+    stats = {"simplifier_error": 0.0, "primitives": []}
+    if mesh_plan.fractions[level] >= 1.0 and level > 0:
+        return stats
+    cache: dict[tuple, int] = {}
+    for m_out, mesh in enumerate(out.json.get("meshes", [])):
+        m_in = mesh_source.get(m_out, m_out)
+        for p, prim in enumerate(mesh["primitives"]):
+            entry = mesh_plan.primitives.get((m_in, p))
+            if entry is None or entry.layout is None:
+                continue
+            lay = entry.layout
+            n_k = lay.prefix[level]
+            select = lay.order[:n_k]
+
+            def take(index: int, lay=lay, select=select) -> int:
+                key = (index, id(lay), level)
+                if key not in cache:
+                    cache[key] = out.like(index, out.values(index)[select])
+                return cache[key]
+
+            for name in list(prim["attributes"]):
+                prim["attributes"][name] = take(prim["attributes"][name])
+            for target in prim.get("targets", []):
+                for name in list(target):
+                    target[name] = take(target[name])
+            prim["indices"] = _indices(out, lay.indices[level], n_k)
+            if options.source_attribute and level > 0:
+                # float, as glTF allows no 32-bit integer attributes; exact below 2**24 vertices
+                prim["attributes"][SOURCE_ATTRIBUTE] = out.add_accessor(
+                    select.astype(np.float32), 5126, "SCALAR")
+            stats["simplifier_error"] = max(stats["simplifier_error"], float(lay.errors[level]))
+            if m_out == m_in:
+                stats["primitives"].append({"mesh": m_in, "primitive": p,
+                                            "triangles": int(lay.indices[level].size // 3),
+                                            "vertices": int(n_k),
+                                            "error": round(float(lay.errors[level]), 8)})
+    return stats
+
+
+def _indices(out: Output, indices: np.ndarray, vertex_count: int) -> int:
+    if vertex_count <= 65535:
+        return out.add_accessor(indices.astype(np.uint16), 5123, "SCALAR")
+    return out.add_accessor(indices.astype(np.uint32), 5125, "SCALAR")

@@ -53,6 +53,7 @@ MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled 
 
 _FLT_MAX = float(np.finfo(np.float32).max)  # "no error limit" (meshoptimizer's documented way)
 _SLACK = 0.01  # seam-following simplification this close to the target needs no welded pass
+_UNDERSHOOT = 0.04  # seam-following output this far under the target is kept as it is
 _RETRIES = 3  # seam-following attempts at the target (zero-area triangles make it undershoot)
 _LOCK_BORDER = 1 << 0  # meshopt_SimplifyLockBorder
 _ERROR_ABSOLUTE = 1 << 2  # meshopt_SimplifyErrorAbsolute
@@ -413,8 +414,13 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
             break
         ask += target - out.size // 3  # undershot by the dropped triangles: ask for that many more
     out, error = best
-    if out.size <= 3 * math.floor(target * (1 + _SLACK)):
+    if abs(out.size // 3 - target) <= target * _SLACK:
         return out, error
+    if out.size < 3 * target:
+        if out.size // 3 >= target * (1 - _UNDERSHOOT):
+            return out, error  # a little short keeps the seams: better than stretched UVs
+        # dropped slivers left it far under the target: redo the step on the welded topology
+        out, error = cur, 0.0
     # (2) Seams stopped it short of the target: finish on the welded topology.
     wused, tri = _welded_triangles(mesh, out)
     wattrs = None
@@ -425,9 +431,20 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
         sums = np.zeros((len(wused), mesh.attributes.shape[1]))
         np.add.at(sums, slot, mesh.attributes[split])
         wattrs = sums / np.bincount(slot, minlength=len(wused))[:, None]
-    wout, werror = meshopt_simplify(mesh.lib, tri, mesh.wpositions[wused], 3 * target, wattrs,
-                                    mesh.weights, options=options)
-    return _unweld(mesh, out, wused[wout]), error + werror
+    best, ask = None, target
+    for _ in range(2 * _RETRIES):
+        wout, werror = meshopt_simplify(mesh.lib, tri, mesh.wpositions[wused], 3 * ask, wattrs,
+                                        mesh.weights, options=options)
+        got = _unweld(mesh, out, wused[wout])
+        if best is None or abs(got.size - 3 * target) < abs(best[0].size - 3 * target):
+            best = (got, werror)
+        miss = target - got.size // 3
+        if abs(miss) <= target * _SLACK:
+            break
+        # a collapse removes two or more triangles at once, and unwelding can drop slivers:
+        # step the request towards the target, by halves when overshooting so it cannot oscillate
+        ask = int(min(len(tri), max(1, ask + (miss if miss > 0 else math.floor(miss / 2)))))
+    return best[0], error + best[1]
 
 
 def _drop_zero_area(mesh: _Mesh, tris: np.ndarray) -> np.ndarray:

@@ -405,7 +405,10 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
         mask = np.zeros(n, bool)
         mask[joints] = True
         depends[node] = np.flatnonzero(runtime.with_ancestors(mask, r.parents))
-    masks = [runtime.animated_mask(r.parents, k, r.pinned) for k in range(1, n + 1)]
+    states = []
+    for k in range(1, n + 1):
+        animated, based = runtime.states(r.parents, k, r.pinned)
+        states.append(animated.astype(np.int8) + based)  # 0 rest, 1 animated, 2 sub-skeleton root
     worst = np.zeros(n)
     for clip in select_clips(doc, options):
         times = sample_times(doc, clip, options)
@@ -414,22 +417,25 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
             world = anim.world_matrices(doc, pose)
             ref = positions(doc, nodes, pose, world)
             local = runtime.joint_locals(world, r.nodes, r.parents)
+            base = runtime.joint_bases(world, r.nodes, r.parents)
             cache: dict[tuple[int, bytes], float] = {}
             for k in range(1, n + 1):
-                lazy = None
+                played = None
                 for node in nodes:
-                    key = (node, masks[k - 1][depends[node]].tobytes())
+                    state = states[k - 1][depends[node]]
+                    key = (node, state.tobytes())
                     if key not in cache:
-                        if masks[k - 1][depends[node]].all():
+                        if state.all():  # every joint it depends on moves as in the full pose
                             cache[key] = 0.0
                         else:
-                            if lazy is None:
-                                lazy = world.copy()
-                                lazy[:, r.nodes] = runtime.update_count(
-                                    local, r.parents, r.rest_relative, k, pinned=r.pinned)
-                            got = anim.skinned_positions(doc, node, pose, lazy)
-                            cache[key] = max((float(np.linalg.norm(g - ref[(node, p)], axis=-1).max(
-                                initial=0.0)) for p, g in enumerate(got)), default=0.0)
+                            if played is None:
+                                played = world.copy()
+                                played[:, r.nodes] = runtime.update_count(
+                                    local, r.parents, r.rest_relative, k, base, r.pinned)
+                            got = anim.skinned_positions(doc, node, pose, played)
+                            cache[key] = max((float(np.linalg.norm(g - ref[(node, p)], axis=-1)
+                                                    .max(initial=0.0)) for p, g in enumerate(got)),
+                                             default=0.0)
                     worst[k - 1] = max(worst[k - 1], cache[key])
     return np.arange(1, n + 1, dtype=np.int64), worst
 

@@ -11,11 +11,15 @@ skins do:
 
     skin(j) = world(j) @ IBM_j = world(p) @ IBM_p @ inverse(IBM_j) @ IBM_j = skin(p)
 
-Every LOD skin also keeps its skin's own root joints, whatever their importance, and a glTF
-engine playing the LOD file animates every node. So joints in `pinned` (by default the roots,
-parent -1; `skin_roots` gives every skin's roots) are animated past the cut too, together with
-their ancestors, whose animation their world matrix depends on. With `pinned = skin_roots(...)`
-the loop at k reproduces the LOD skin of k bones exactly.
+Every LOD skin also keeps its skin's own root joints, whatever their importance, and they
+move with their full animation. So `pinned` joints (by default the roots, parent -1;
+`skin_roots` gives every skin's roots) are animated past the cut too, each as the root of a
+sub-skeleton: world = base @ local, where base is the world matrix its parent has in the full
+pose (for a skeleton root, the scene-graph transform above it). A skin root deeper in another
+skin's tree (a chain of skins, as in a tentacle made of 84 skins) therefore keeps its real
+motion even where its parent joint is cut, exactly as in the LOD file, while the parent's own
+vertices fold as that LOD's skin folds them. With `pinned = skin_roots(...)` and such a base
+the loop at k reproduces the LOD skins of k bones.
 
 Matrices are row-major numpy (4, 4) float64 (`M @ p`); the stored rest-relative transforms are
 column-major 16-element rows like glTF's.
@@ -113,6 +117,15 @@ def joint_locals(world: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> n
     return out
 
 
+def joint_bases(world: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(T, J, 4, 4) float64 base matching `joint_locals`: the full-pose world of each joint's
+    parent joint, identity for roots (whose local is already their world)."""
+    out = np.broadcast_to(np.eye(4), (len(world), len(nodes), 4, 4)).copy()
+    has_parent = parents >= 0
+    out[:, has_parent] = world[:, nodes[parents[has_parent]]]
+    return out
+
+
 def update_count_for(effective: np.ndarray, importance_needed: float) -> int:
     """How many leading joints the loop animates: up to the first with effective < needed.
 
@@ -133,9 +146,10 @@ def update(local: np.ndarray, parents: np.ndarray, effective: np.ndarray,
 
     local (..., J, 4, 4) joint local-to-parent-joint transforms in the new order (e.g. (T, J, 4, 4)
     or (J, 4, 4)); parents (J,) int64; effective (J,) float64 non-increasing; rest_relative
-    (J, 4, 4); base: world matrix of each root's parent (4, 4), (J, 4, 4) or (..., J, 4, 4),
-    default identity; pinned (J,) bool joints animated past the cut (default the roots).
-    Returns world (..., J, 4, 4) float64 and the updated count (joints before the cut).
+    (J, 4, 4); base (4, 4), (J, 4, 4) or (..., J, 4, 4): for each root, and each pinned joint past
+    the cut, the world matrix its parent has in the full pose (default identity); pinned (J,) bool
+    joints animated past the cut (default the roots). Returns world (..., J, 4, 4) float64 and the
+    updated count (joints before the cut; pinned joints past it are not counted).
     """
     count = update_count_for(effective, importance_needed)
     return update_count(local, parents, rest_relative, count, base, pinned), count
@@ -145,28 +159,42 @@ def update_count(local: np.ndarray, parents: np.ndarray, rest_relative: np.ndarr
                  base: np.ndarray | None = None, pinned: np.ndarray | None = None) -> np.ndarray:
     """(..., J, 4, 4) float64 joint world matrices with exactly the first `k` joints updated.
 
-    Same arrays as `update`. Joints past k get world(parent) @ rest_relative, except `pinned`
-    joints and their ancestors, which stay animated (every LOD skin keeps its skin's roots).
+    Same arrays as `update`. Joint j < k: world(parent) @ local(j). Roots, and pinned joints past
+    k: base(j) @ local(j), the root of a sub-skeleton. Every other joint: world(parent) @
+    rest_relative(j).
     """
     local = np.asarray(local, np.float64)
     parents = np.asarray(parents, np.int64)
     n = len(parents)
     if not 1 <= k <= n:
         raise UsageError(f"bone count {k} is out of range 1..{n}")
-    animated = animated_mask(parents, k, pinned)
+    animated, based = states(parents, k, pinned)
     lead = local.shape[:-3]
-    # (1) What each joint multiplies onto its parent: its animation or its rest-relative transform.
+    # (1) What each joint multiplies onto: its animation, or its rest-relative transform.
     step = np.where(animated[:, None, None], local, np.asarray(rest_relative, np.float64))
-    # (2) Roots start from their base; parents-first levels need one batched product each.
-    world = np.empty(lead + (n, 4, 4))
-    roots = parents < 0
     base = np.eye(4) if base is None else np.asarray(base, np.float64)
-    if base.ndim >= 3:
-        base = np.broadcast_to(base, lead + (n, 4, 4))[..., roots, :, :]
-    world[..., roots, :, :] = base @ step[..., roots, :, :]
-    for level in _levels(parents):
-        world[..., level, :, :] = world[..., parents[level], :, :] @ step[..., level, :, :]
+    base = np.broadcast_to(base, lead + (n, 4, 4))
+    # (2) Parents-first depth levels: one batched product per level.
+    world = np.empty(lead + (n, 4, 4))
+    for level in _levels(parents, based):
+        above = np.where(based[level, None, None], base[..., level, :, :],
+                         world[..., np.maximum(parents[level], 0), :, :])
+        world[..., level, :, :] = above @ step[..., level, :, :]
     return world
+
+
+def states(parents: np.ndarray, k: int, pinned: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(animated (J,) bool, based (J,) bool) of `update_count` at k.
+
+    animated: the first k joints and the pinned ones; based: joints that start from `base`
+    instead of their parent's world (roots, and pinned joints past the cut).
+    """
+    parents = np.asarray(parents, np.int64)
+    pinned = parents == NO_PARENT if pinned is None else np.asarray(pinned, bool)
+    prefix = np.arange(len(parents)) < k
+    based = (parents == NO_PARENT) | (pinned & ~prefix)
+    return prefix | based, based
 
 
 def with_ancestors(mask: np.ndarray, parents: np.ndarray) -> np.ndarray:
@@ -178,17 +206,11 @@ def with_ancestors(mask: np.ndarray, parents: np.ndarray) -> np.ndarray:
     return out
 
 
-def _levels(parents: np.ndarray) -> list[np.ndarray]:
-    """Joints of each depth >= 1 as int64 arrays (depth 0 are the roots)."""
+def _levels(parents: np.ndarray, based: np.ndarray) -> list[np.ndarray]:
+    """Joints grouped so each group only needs groups before it: depth below the nearest based
+    joint, which is depth 0 (parents-first, so one forward pass)."""
     depth = np.zeros(len(parents), np.int64)
-    for i, p in enumerate(parents):  # parents-first: the parent's depth is known
-        if p >= 0:
+    for i, p in enumerate(parents):
+        if not based[i]:
             depth[i] = depth[p] + 1
-    return [np.flatnonzero(depth == d) for d in range(1, int(depth.max(initial=0)) + 1)]
-
-
-def animated_mask(parents: np.ndarray, k: int, pinned: np.ndarray | None = None) -> np.ndarray:
-    """(J,) bool joints `update_count(..., k, pinned=pinned)` animates."""
-    parents = np.asarray(parents, np.int64)
-    pinned = parents == NO_PARENT if pinned is None else np.asarray(pinned, bool)
-    return (np.arange(len(parents)) < k) | with_ancestors(pinned, parents)
+    return [np.flatnonzero(depth == d) for d in range(int(depth.max(initial=0)) + 1)]

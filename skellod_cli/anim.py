@@ -522,11 +522,15 @@ def skin_points(points: np.ndarray, joints: np.ndarray, weights: np.ndarray,
             w = weights[:, i]
             if w.any():
                 blend += w[:, None] * by_joint[joints[:, i]]
-    blend = blend.reshape(n_verts, n_times, 3, 4)
-    p = np.moveaxis(points, 0, 1)[:, :, None, :]  # (V, T or 1, 1, 3)
-    out = (blend[..., 0] * p[..., 0] + blend[..., 1] * p[..., 1] + blend[..., 2] * p[..., 2]
-           + blend[..., 3])
-    return np.moveaxis(out, 0, 1)
+    homogeneous = np.concatenate([np.moveaxis(points, 0, 1),
+                                  np.ones((n_verts, points.shape[0], 1))], axis=2)  # (V, T|1, 4)
+    if points.shape[0] == 1:
+        # One point per vertex: a (T * 3, 4) @ (4,) product per vertex.
+        out = np.matmul(blend.reshape(n_verts, n_times * 3, 4), homogeneous[:, 0, :, None])
+    else:
+        b = blend.reshape(n_verts, n_times, 3, 4)
+        out = sum(b[..., c] * homogeneous[:, :, None, c] for c in range(4))
+    return np.ascontiguousarray(np.moveaxis(out.reshape(n_verts, n_times, 3), 0, 1))
 
 
 def skinned_positions(doc: Document, node: int, pose: Pose,

@@ -197,6 +197,110 @@ def init(input_path, out_path, force, resource_root, as_json):
         click.echo(f"wrote {path} ({text.count(chr(10))} lines)")
 
 
+@cli.command()
+@click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
+@click.argument("manifest", type=click.Path(path_type=Path))
+@click.option("--clip", "clips", multiple=True, metavar="NAME|INDEX",
+              help="Clip to play (repeatable); default every clip.")
+@click.option("--fps", type=float, default=None, help="Samples per second, plus every key time "
+              "(default 30).")
+@click.option("--times", default=None, metavar="T1,T2,...", help="Explicit sample times in seconds.")
+@click.option("--max-error", type=float, default=None,
+              help="Allowed deviation as a fraction of the bind-pose diagonal (default: each "
+                   "LOD's max_error from the sidecar; LOD0 is always held to 1e-5).")
+@click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the error against every bone count, as .png or .csv.")
+@resource_root_option
+@json_option
+@common
+def verify(input_path, manifest, clips, fps, times, max_error, curve, resource_root, as_json):
+    """Play every animation on the input and on each LOD and report the deviation.
+
+    Exit 0 when every LOD is within its bound, 1 when any is over, 2 on bad input.
+
+    \b
+    Example:
+      skellod verify CesiumMan.glb out/CesiumMan.skellod.json
+      skellod verify Fox.glb out/Fox.skellod.json --clip Run --max-error 0.02 --json
+      skellod verify Fox.glb out/Fox.skellod.json --curve fox.png
+    """
+    from skellod_cli import verify as verify_mod
+    from skellod_cli.errors import UsageError
+
+    try:
+        parsed = tuple(float(t) for t in times.split(",") if t.strip()) if times else None
+    except ValueError:
+        raise UsageError(f"--times takes numbers separated by commas, not '{times}'") from None
+    options = verify_mod.VerifyOptions(
+        clips=tuple(clips),
+        fps=fps if fps is not None else verify_mod.VERIFY_DEFAULTS.fps,
+        times=parsed,
+        max_error=max_error,
+        resource_root=resource_root,
+    )
+    report = verify_mod.run(input_path, manifest, options)
+    if curve is not None:
+        ks, errors = verify_mod.error_curve(input_path, manifest, options)
+        lod_bones = [lod["bones"] for lod in report["lods"]]
+        verify_mod.write_curve(curve, ks, errors, lod_bones, report["diagonal"])
+        report["curve"] = str(curve)
+    if as_json:
+        _emit_json(report)
+    else:
+        click.echo(verify_mod.render(report), nl=False)
+        if curve is not None:
+            click.echo(f"error curve -> {curve}")
+    if not report["passed"]:
+        sys.exit(1)
+
+
+@cli.command()
+@click.argument("paths", nargs=-1, required=True, type=click.Path(path_type=Path))
+@importance_option
+@click.option("--max-bones", type=click.IntRange(min=1), default=None, help="Joints per skin.")
+@click.option("--max-influences", type=click.IntRange(1, 8), default=None,
+              help="Weighted joints per vertex.")
+@click.option("--max-depth", type=click.IntRange(min=1), default=None,
+              help="Joints on the longest chain from a root.")
+@click.option("--profile", default=None, metavar="NAME",
+              help="Named limits: mobile, webgl, desktop (see docs/validate-codes.md).")
+@click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]),
+              default=None, help="Report format (default text).")
+@click.option("--strict", is_flag=True, help="Treat warnings as errors.")
+@click.option("--ignore", default=None, metavar="CODE,...", help="Codes to leave out.")
+@resource_root_option
+@json_option
+@common
+def validate(paths, importance, max_bones, max_influences, max_depth, profile, fmt, strict,
+             ignore, resource_root, as_json):
+    """Lint skeletons for CI: every finding of every file, with stable codes.
+
+    PATH may be files or folders (searched recursively for .gltf, .glb, .vrm). Exit 0 when no
+    errors, 1 when any error, 2 when an input cannot be read at all.
+
+    \b
+    Example:
+      skellod validate characters/ --profile mobile
+      skellod validate hero.glb -i hero.skellod.yaml --format json
+      skellod validate exports/ --format junit --strict > report.xml
+    """
+    from skellod_cli import validate as validate_mod
+
+    options = validate_mod.ValidateOptions(
+        importance=importance, max_bones=max_bones, max_influences=max_influences,
+        max_depth=max_depth, profile=profile, strict=strict,
+        ignore=validate_mod.split_codes(ignore), resource_root=resource_root,
+    )
+    report = validate_mod.run(list(paths), options)
+    fmt = "json" if as_json else (fmt or "text")
+    if fmt == "json":
+        _emit_json(validate_mod.render_json(report))
+    else:
+        color = fmt == "text" and sys.stdout.isatty()
+        click.echo(validate_mod.render(report, fmt, color), nl=False)
+    sys.exit(report.exit_code)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the command, maps failures to exit codes and one-line messages."""
     signal.signal(signal.SIGTERM, _interrupt)

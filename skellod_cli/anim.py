@@ -334,14 +334,14 @@ def _matrix_quaternions(m: np.ndarray) -> np.ndarray:
             q[sel] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / f, (a[:, 0, 2] - a[:, 2, 0]) / f,
                                (a[:, 1, 0] - a[:, 0, 1]) / f, w], axis=1)
             continue
-        i, j, l = k, (k + 1) % 3, (k + 2) % 3
-        v = np.sqrt(np.maximum(1 + a[:, i, i] - a[:, j, j] - a[:, l, l], 0)) / 2
+        i, j, h = k, (k + 1) % 3, (k + 2) % 3
+        v = np.sqrt(np.maximum(1 + a[:, i, i] - a[:, j, j] - a[:, h, h], 0)) / 2
         f = 4 * np.where(v > 0, v, 1)
         out = np.empty((len(a), 4))
         out[:, i] = v
         out[:, j] = (a[:, j, i] + a[:, i, j]) / f
-        out[:, l] = (a[:, l, i] + a[:, i, l]) / f
-        out[:, 3] = (a[:, l, j] - a[:, j, l]) / f
+        out[:, h] = (a[:, h, i] + a[:, i, h]) / f
+        out[:, 3] = (a[:, h, j] - a[:, j, h]) / f
         q[sel] = out
     return _normalize(q)
 
@@ -513,8 +513,9 @@ def skin_points(points: np.ndarray, joints: np.ndarray, weights: np.ndarray,
     by_joint = np.ascontiguousarray(np.moveaxis(matrices, 1, 0).reshape(n_joints, -1))
     if n_joints <= DENSE_JOINTS:
         # A dense (V, J) weight matrix turns the blend into one BLAS product.
-        dense = np.zeros((n_verts, n_joints))
-        np.add.at(dense, (np.repeat(np.arange(n_verts), slots), joints.ravel()), weights.ravel())
+        cells = (np.arange(n_verts)[:, None] * n_joints + joints).ravel()
+        dense = np.bincount(cells, weights.ravel(), minlength=n_verts * n_joints).reshape(
+            n_verts, n_joints)
         blend = dense @ by_joint
     else:
         blend = np.zeros((n_verts, n_times * 12))

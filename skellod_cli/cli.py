@@ -92,6 +92,9 @@ def cli():
 @click.option("--chain", is_flag=True,
               help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex "
                    "buffer, linked with MSFT_lod.")
+@click.option("--verify", "run_verify", is_flag=True,
+              help="Play every clip on the written LODs and record each LOD's error in the "
+                   "manifest.")
 @click.option("--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
               default=None,
               help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
@@ -100,7 +103,8 @@ def cli():
 @resource_root_option
 @json_option
 @common
-def build(input_path, importance, out_dir, fmt, chain, simplifier, resource_root, as_json):
+def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, resource_root,
+          as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -120,6 +124,7 @@ def build(input_path, importance, out_dir, fmt, chain, simplifier, resource_root
         format=fmt or BUILD_DEFAULTS.format,
         resource_root=resource_root,
         chain=chain,
+        verify=run_verify,
         simplifier=simplifier or BUILD_DEFAULTS.simplifier,
     )
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
@@ -135,6 +140,8 @@ def build(input_path, importance, out_dir, fmt, chain, simplifier, resource_root
     click.echo(f"{input_path.name}: {len(m['joints'])} joints in {len(m['skins'])} skin(s)")
     for lod in m["lods"]:
         exact = "" if lod["threshold_exact"] else " (threshold tied)"
+        if "max_error_rel" in lod:
+            exact += f"  error {100 * lod['max_error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
                    f"{exact}  -> {Path(options.out_dir) / lod['file']}")

@@ -38,6 +38,7 @@ class BuildOptions:
     format: str = "glb"                # "glb", or "gltf" for .gltf + .bin
     resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
     chain: bool = False                # also write <stem>.lods.glb: all LODs on one vertex buffer
+    verify: bool = False               # play the written LODs and record their error
     simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
 
 
@@ -324,7 +325,27 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     _refuse_overwriting_inputs(ch, input_path, [p for p, _ in files])
     write_files(files)
+    if options.verify:
+        log("verifying")
+        _record_errors(input_path, manifest_path, manifest, options, warnings)
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+
+
+def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,
+                   warnings: list[str]) -> None:
+    """Play every clip on what was written and store each LOD's error in the manifest."""
+    from skellod_cli import verify
+
+    report = verify.run(input_path, manifest_path,
+                        verify.VerifyOptions(resource_root=options.resource_root))
+    for lod, measured in zip(manifest["lods"], report["lods"]):
+        lod["max_error"] = measured["max_error"]
+        lod["max_error_rel"] = measured["max_error_rel"]
+        if not measured["passed"]:
+            warnings.append(f"LOD{lod['level']}: deviation {measured['max_error_rel']:.3g} of the "
+                            f"size is over its bound {measured.get('allowed')}")
+    manifest["verify"] = {"diagonal": report["diagonal"], "passed": report["passed"]}
+    write_files([(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())])
 
 
 def _encode(out: Output, folder: Path, name: str, fmt: str) -> list[tuple[Path, bytes]]:
@@ -361,9 +382,47 @@ class _backend_notice:
         return False
 
 
-def deformation_for(ch: Character):
-    """Per-vertex posed positions for the simplifier, or None where nothing is known."""
-    return None
+POSE_SAMPLES = 4  # poses of the animations the simplifier weighs: enough to see every limb bend
+
+
+def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
+    """Positions of each skinned primitive's vertices in a few poses sampled from the animations.
+
+    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
+    """
+    from skellod_cli import anim
+
+    doc = ch.doc
+    clips = doc.json.get("animations", [])
+    if not clips:
+        return None
+    # spread the poses over the clips, each at evenly spaced inner times
+    per_clip = max(1, POSE_SAMPLES // len(clips))
+    picks: list[tuple[int, float]] = []
+    for c in range(len(clips)):
+        duration = anim.clip_duration(doc, c)
+        picks += [(c, duration * (i + 1) / (per_clip + 1)) for i in range(per_clip)]
+        if len(picks) >= POSE_SAMPLES:
+            break
+    posed: dict[tuple[int, int], list[np.ndarray]] = {}
+    owner: dict[int, int] = {}
+    for n in anim.skinned_nodes(doc):
+        owner.setdefault(doc.json["nodes"][n]["mesh"], n)
+    for c in sorted({c for c, _ in picks}):
+        times = np.array([t for cc, t in picks if cc == c])
+        pose = anim.sample_locals(doc, c, times)
+        world = anim.world_matrices(doc, pose)
+        for m, n in owner.items():
+            for p, points in enumerate(anim.skinned_positions(doc, n, pose, world)):
+                posed.setdefault((m, p), []).extend(points)
+
+    def attributes(mesh: int, prim: int) -> np.ndarray | None:
+        frames = posed.get((mesh, prim))
+        if not frames:
+            return None
+        return np.concatenate(frames, axis=1).astype(np.float32)
+
+    return attributes
 
 
 def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshPlan,
@@ -515,6 +574,9 @@ def _mesh_counts(out: Output) -> tuple[int, int]:
 def _manifest(ch: Character, input_path: Path, lods: list[dict]) -> dict:
     order, sk = ch.order, ch.skeleton
     joints = []
+    from skellod_cli.ops import runtime
+
+    rest = runtime.rest_relative(ch.doc, sk, order)
     for pos, j in enumerate(order.new_to_old):
         joints.append({
             "name": sk.names[j],
@@ -522,6 +584,7 @@ def _manifest(ch: Character, input_path: Path, lods: list[dict]) -> dict:
             "parent": int(order.parents[pos]),
             "importance": _num(ch.importance[j]),
             "effective_importance": _num(ch.effective[j]),
+            "rest_relative": [_num(float(f"{x:.9g}")) for x in rest[pos]],
         })
     skins = [{"skin": s, "joints": [int(x) for x in np.sort(order.old_to_new[sk.skins[s]])]}
              for s in range(len(sk.skins))]

@@ -715,7 +715,7 @@ class _FileCheck:
                 if not 1 <= k <= n:
                     self.add("lod-bones-out-of-range", f"{at}: LOD{level} keeps bones: {k}, but the "
                              f"skeleton has {n} joints", line=spec.line, sidecar=side)
-                    k = min(max(k, 1), n)
+                    k = None  # one cause, one finding: the later LOD checks skip it
             elif spec.percent is not None:
                 k = max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
             elif order is None:
@@ -727,7 +727,7 @@ class _FileCheck:
                              f"{spec.threshold:g} is above every joint's effective importance (at "
                              f"most {order.effective[0]:g}); the LOD would keep only the first "
                              "joint", line=spec.line, sidecar=side)
-                    k = 1
+                    k = None
             counts.append(k)
             if order is not None and k is not None:
                 threshold = spec.threshold if spec.threshold is not None else order.effective[k - 1]

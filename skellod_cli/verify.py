@@ -24,8 +24,7 @@ import numpy as np
 from skellod_cli import anim
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import InputError, UsageError
-from skellod_cli.gltf_io import Document, read
-from skellod_cli.gltf_io import resources
+from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import runtime

@@ -308,6 +308,53 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
     sys.exit(report.exit_code)
 
 
+@cli.command()
+@click.argument("paths", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              required=True, help="Output folder; each input's outputs go to the same relative "
+                                  "folder below it.")
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=0,
+              help="Worker processes (default: one per CPU).")
+@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None)
+@click.option("--chain", is_flag=True, help="Also write each character's LOD chain file.")
+@click.option("--verify", "run_verify", is_flag=True, help="Verify every LOD written.")
+@json_option
+@common
+def batch(paths, out_dir, jobs, fmt, chain, run_verify, as_json):
+    """Build every character in the given folders (recursively), in parallel.
+
+    Each character uses its own sidecar (<stem>.skellod.yaml beside it). Exit 0 when every
+    character built, 1 when some failed; a failed character leaves no output.
+
+    \b
+    Example:
+      skellod batch characters/ -o build/lods
+      skellod batch a.glb b.glb props/ -o out/ -j 4 --json > report.json
+    """
+    from skellod_cli import batch as batch_mod
+
+    options = batch_mod.BatchOptions(out_dir=out_dir, jobs=jobs,
+                                     format=fmt or batch_mod.BATCH_DEFAULTS.format,
+                                     chain=chain, verify=run_verify)
+
+    def progress(done, total, result):
+        if not as_json:
+            state = "ok" if result["ok"] else "FAILED"
+            click.echo(f"[{done}/{total}] {state}  {result['file']}", err=True)
+
+    report = batch_mod.run(list(paths), options, progress)
+    if as_json:
+        _emit_json(report)
+    else:
+        for f in report["files"]:
+            if not f["ok"]:
+                click.echo(f["error"], err=True)
+        s = report["summary"]
+        click.echo(f"{s['ok']} of {s['files']} character(s) built into {out_dir}"
+                   + (f"; {s['failed']} failed" if s["failed"] else ""))
+    sys.exit(1 if report["summary"]["failed"] else 0)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the command, maps failures to exit codes and one-line messages."""
     signal.signal(signal.SIGTERM, _interrupt)

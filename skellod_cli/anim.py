@@ -9,7 +9,7 @@ row-major numpy arrays (`M @ p` with column vectors), converted from glTF's colu
 Skinning follows the glTF spec: world(v) = sum_i w_i * jointWorld_i * inverseBind_i * v, with the
 skinned node's own transform ignored. Weights are normalized (engines do; glTF requires a sum
 of 1 but real exports miss it), negative or non-finite weights count as zero, and a vertex with
-no weight at all follows the skin's first joint, as skellod's LOD skins bind it.
+no weight at all follows joint 0 of its skin.
 """
 
 from __future__ import annotations
@@ -222,9 +222,11 @@ def sample_locals(doc: Document, clip: int | str | None, times: np.ndarray | Non
             weights[node] = sample(keys, values, interp, times)
     # (2) Rest matrices everywhere, TRS matrices for the animated nodes in one batch.
     rest = rest_matrices(doc)
-    local = np.broadcast_to(rest, (n_times, len(nodes), 4, 4)).copy()
+    local = np.empty((n_times, len(nodes), 4, 4))
+    ids = np.fromiter(animated, np.int64, len(animated))
+    still = np.setdiff1d(np.arange(len(nodes)), ids)
+    local[:, still] = rest[still]
     if animated:
-        ids = np.fromiter(animated, np.int64)
         t = np.broadcast_to(t_rest[ids], (n_times, len(ids), 3)).copy()
         r = np.broadcast_to(r_rest[ids], (n_times, len(ids), 4)).copy()
         s = np.broadcast_to(s_rest[ids], (n_times, len(ids), 3)).copy()
@@ -245,27 +247,32 @@ def sample_locals(doc: Document, clip: int | str | None, times: np.ndarray | Non
 
 def quaternion_matrices(q: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices of xyzw quaternions q (..., 4), normalized first."""
-    q = _normalize(np.asarray(q, np.float64))
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - z * w)
-    out[..., 0, 2] = 2 * (x * z + y * w)
-    out[..., 1, 0] = 2 * (x * y + z * w)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - x * w)
-    out[..., 2, 0] = 2 * (x * z - y * w)
-    out[..., 2, 1] = 2 * (y * z + x * w)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    out = np.empty(np.shape(q)[:-1] + (3, 3))
+    _rotation_into(out, np.asarray(q, np.float64), None)
     return out
+
+
+def _rotation_into(out: np.ndarray, q: np.ndarray, scale: np.ndarray | None) -> None:
+    """Write R(q) (columns times `scale` (..., 3) if given) into out (..., >=3, >=3)."""
+    q = _normalize(q)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = 2 * x * x, 2 * y * y, 2 * z * z
+    xy, xz, yz, xw, yw, zw = 2 * x * y, 2 * x * z, 2 * y * z, 2 * x * w, 2 * y * w, 2 * z * w
+    rows = ((1 - yy - zz, xy - zw, xz + yw),
+            (xy + zw, 1 - xx - zz, yz - xw),
+            (xz - yw, yz + xw, 1 - xx - yy))
+    for i in range(3):
+        for j in range(3):
+            out[..., i, j] = rows[i][j] if scale is None else rows[i][j] * scale[..., j]
 
 
 def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     """(..., 4, 4) float64 T * R * S from translations (..., 3), xyzw rotations (..., 4), scales (..., 3)."""
     t = np.asarray(t, np.float64)
-    out = np.zeros(t.shape[:-1] + (4, 4))
-    out[..., :3, :3] = quaternion_matrices(r) * np.asarray(s, np.float64)[..., None, :]
+    out = np.empty(t.shape[:-1] + (4, 4))
+    _rotation_into(out, np.asarray(r, np.float64), np.asarray(s, np.float64))
     out[..., :3, 3] = t
+    out[..., 3, :3] = 0.0
     out[..., 3, 3] = 1.0
     return out
 
@@ -536,7 +543,8 @@ def skin_points(points: np.ndarray, joints: np.ndarray, weights: np.ndarray,
 
 def skinned_positions(doc: Document, node: int, pose: Pose,
                       world: np.ndarray | None = None) -> list[np.ndarray]:
-    """World positions (T, V, 3) float64 of each primitive of node `node`'s mesh.
+    """World positions (T, V, 3) float64 of each primitive of node `node`'s mesh (V = 0 without
+    a POSITION attribute).
 
     A skinned node is skinned (its own transform ignored, as glTF says); an unskinned one is its
     world matrix times the morphed positions. `world` (T, N, 4, 4) defaults to
@@ -551,6 +559,9 @@ def skinned_positions(doc: Document, node: int, pose: Pose,
     matrices = skin_matrices(doc, skin, world) if skin is not None else None
     out = []
     for p, prim in enumerate(doc.json["meshes"][mesh_index]["primitives"]):
+        if "POSITION" not in prim["attributes"]:  # allowed by glTF; nothing to place
+            out.append(np.zeros((len(world), 0, 3)))
+            continue
         points = primitive_points(doc, prim, weights)
         if matrices is not None and influence_sets(prim["attributes"]):
             joints, w = influences(doc, prim, matrices.shape[1], f"mesh {mesh_index} primitive {p}")

@@ -9,7 +9,10 @@ the fix instead of silently matching nothing. All problems are collected before 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +23,8 @@ from skellod_cli.errors import ConfigError
 FORMAT_VERSION = 1
 MAX_BYTES = 1024 * 1024
 MAX_NODES = 100_000  # bounds the work of alias expansion ("billion laughs")
+MAX_DEPTH = 20  # a sidecar nests three levels; thousands would overflow the YAML composer
+MAX_NUMBER = 1e300  # larger numbers overflow on the way to float64 arithmetic
 MAX_INFLUENCES = 8
 SUFFIX = ".skellod.yaml"
 
@@ -104,26 +109,50 @@ def load(path: Path, strict: bool = True) -> Config:
     With `strict` False, problems of content (not of YAML syntax) are kept in `problems`, so
     they can be reported together with those found against the skeleton.
     """
+    path = Path(path)
+    data = _read_sidecar(path)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ConfigError([(None, "sidecar is not UTF-8 text")], path.name) from None
+    return parse(text, path, strict)
+
+
+def _read_sidecar(path: Path) -> bytes:
+    """The file's bytes; a pipe, a device or a file over MAX_BYTES is refused before reading."""
     name = path.name
     try:
-        size = path.stat().st_size
-    except OSError:
+        # Non-blocking, so a named pipe fails at fstat instead of waiting for a writer.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
         raise ConfigError([(None, "sidecar file not found")], str(path)) from None
-    if size > MAX_BYTES:
-        raise ConfigError([(None, f"sidecar is {size} bytes; the limit is {MAX_BYTES}")], name)
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise ConfigError([(None, "sidecar is not UTF-8 text")], name) from None
     except OSError as exc:
         raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
-    return parse(text, path, strict)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError([(None, "sidecar is not a regular file")], name)
+        if st.st_size > MAX_BYTES:
+            raise ConfigError([(None, f"sidecar is {st.st_size} bytes; the limit is {MAX_BYTES}")],
+                              name)
+        data = os.read(fd, MAX_BYTES + 1)
+        if len(data) > MAX_BYTES:
+            raise ConfigError([(None, f"sidecar is larger than the limit of {MAX_BYTES} bytes")],
+                              name)
+        return data
+    except OSError as exc:
+        raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
+    finally:
+        os.close(fd)
 
 
 def parse(text: str, path: Path | None = None, strict: bool = True) -> Config:
     """Check sidecar YAML text; `path` names it in messages."""
     name = path.name if path else "<sidecar>"
+    if len(text) > MAX_BYTES:
+        raise ConfigError([(None, f"sidecar is larger than the limit of {MAX_BYTES} bytes")], name)
     try:
+        _check_nesting(text, name)
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 if exc.problem_mark else None
@@ -137,6 +166,24 @@ def parse(text: str, path: Path | None = None, strict: bool = True) -> Config:
     if reader.problems and strict:
         raise ConfigError(reader.problems, name)
     return dataclasses.replace(config, problems=tuple(reader.problems))
+
+
+def _check_nesting(text: str, file: str) -> None:
+    """Refuse YAML nested deeper than MAX_DEPTH before composing it.
+
+    PyYAML's parser is a state machine, but its composer recurses once per level, so depth is
+    measured on the event stream first.
+    """
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = event.start_mark.line + 1 if event.start_mark else None
+                raise ConfigError([(line, f"YAML is nested more than {MAX_DEPTH} levels deep")],
+                                  file)
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
 
 
 class _Reader:
@@ -197,8 +244,11 @@ class _Reader:
         except (ValueError, yaml.YAMLError):
             self.add(node, f"{what}: '{node.value}' is not a number")
             return None
-        if value != value or value in (float("inf"), float("-inf")):
+        if isinstance(value, float) and not math.isfinite(value):
             self.add(node, f"{what} must be a finite number")
+            return None
+        if abs(value) > MAX_NUMBER:
+            self.add(node, f"{what}: {node.value[:30]} is out of range")
             return None
         if integer and not isinstance(value, int):
             if float(value).is_integer():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +11,7 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
 from skellod_cli.gltf_io.atomic import write_files
-from skellod_cli.inspect import _tree_order
+from skellod_cli.inspect import influence_summary, tree_order
 from skellod_cli.ops import weights as weights_mod
 
 
@@ -27,31 +26,43 @@ def suggest(subtree_share: np.ndarray) -> np.ndarray:
 
 def sidecar_text(input_path: Path, resource_root: Path | None = None) -> str:
     """YAML listing every joint in tree order, indented in comments, with suggested importances."""
-    doc = read(input_path, resource_root)
+    return _sidecar(Path(input_path), resource_root)[0]
+
+
+def _sidecar(input_path: Path, resource_root: Path | None):
+    """(YAML text, the Document it describes)."""
+    # Joints come from the JSON, so compressed files work; their weights are left out.
+    doc = read(input_path, resource_root, allow_compressed=True)
     sk = skeleton_mod.from_gltf(doc.json, doc.name)
-    carried = weights_mod.joint_totals(doc, sk)
+    summary = influence_summary(doc, sk)
+    carried = summary["totals"]
     subtree = weights_mod.subtree_totals(carried, sk.parents)
     total = carried.sum() or 1.0
     values = suggest(subtree / total)
     depth = sk.depth
     lines = [
-        f"# skellod sidecar for {doc.name}: {len(sk)} joints.",
+        f"# skellod sidecar for {_comment(doc.name)}: {len(sk)} joints.",
         "# Higher importance keeps a joint in more LODs. The numbers below are suggestions from",
         "# the share of skin weight each joint's subtree carries; edit them freely.",
+    ]
+    if summary["skipped"]:
+        lines.append(f"# The weights of {summary['skipped']} compressed primitive(s) could not "
+                     "be read and are not counted.")
+    lines += [
         "skellod: 1",
         "default_importance: 1      # for joints not listed",
         "importance:",
     ]
     used: set[str] = set()
-    width = max(len(json.dumps(n)) for n in sk.names) + 2
-    for j in _tree_order(sk.parents):
+    width = max(len(_quoted(n)) for n in sk.names) + 2
+    for j in tree_order(sk.parents):
         key = sk.names[j]
         if key in used:  # a duplicate name would be a duplicate YAML key: use the node token
             key = f"#{sk.nodes[j]}"
         used.add(key)
         share = 100.0 * carried[j] / total
         value = f"{values[j]:g}"
-        lines.append(f"  {json.dumps(key) + ':':<{width}} {value:<6} # {'. ' * int(depth[j])}"
+        lines.append(f"  {_quoted(key) + ':':<{width}} {value:<6} # {'. ' * int(depth[j])}"
                      f"weight {share:.1f}%, subtree {100.0 * subtree[j] / total:.1f}%")
     lines += [
         "lods:                      # LOD0 (every joint, every triangle) is always written",
@@ -61,7 +72,31 @@ def sidecar_text(input_path: Path, resource_root: Path | None = None) -> str:
         "    max_influences: 2",
         "",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines), doc
+
+
+def _quoted(name: str) -> str:
+    """`name` as a YAML double-quoted key that loads back to exactly `name`.
+
+    JSON quoting is not enough: it writes emoji as surrogate pairs, which YAML reads as two
+    separate characters, and leaves characters YAML refuses (U+2028, C1 controls) raw.
+    """
+    out = []
+    for c in name:
+        if c in '"\\':
+            out.append("\\" + c)
+        elif c.isprintable() and c not in "\u2028\u2029\ufeff":
+            out.append(c)
+        elif ord(c) <= 0xFFFF:
+            out.append(f"\\u{ord(c):04x}")
+        else:
+            out.append(f"\\U{ord(c):08x}")
+    return '"' + "".join(out) + '"'
+
+
+def _comment(text: str) -> str:
+    """Text safe inside a YAML comment: a line break in a file name would end the comment."""
+    return "".join(c if c.isprintable() else "?" for c in text)
 
 
 def write_sidecar(input_path: Path, out_path: Path | None, force: bool,
@@ -69,11 +104,10 @@ def write_sidecar(input_path: Path, out_path: Path | None, force: bool,
     """Write the starter sidecar; refuses to overwrite an existing file unless `force`."""
     input_path = Path(input_path)
     target = Path(out_path) if out_path else config_mod.sidecar_for(input_path)
-    text = sidecar_text(input_path, resource_root)
+    text, doc = _sidecar(input_path, resource_root)
     if target.exists() and not force:
         raise UsageError(f"{target} exists", hint="pass --force to overwrite it")
-    if target.resolve() == input_path.resolve():
-        raise UsageError(f"output {target} is the input file")
     config_mod.parse(text, target)  # what init writes must load
-    write_files([(target, text.encode())])
+    # never the asset, its buffers or its images, also through a link
+    write_files([(target, text.encode())], inputs=doc.source_paths())
     return target, text

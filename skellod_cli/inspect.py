@@ -1,4 +1,9 @@
-"""`inspect`: what a character holds, as a dict (for --json) and as text."""
+"""`inspect`: what a glTF file holds, as a dict (for --json) and as text.
+
+Any valid glTF can be inspected, not only characters: a file without skins shows its nodes,
+meshes and animations and says "no skins"; a Draco or meshopt file is read without decoding
+its compressed geometry (what cannot be decoded is counted as skipped, never guessed).
+"""
 
 from __future__ import annotations
 
@@ -6,87 +11,248 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import pipeline
+from skellod_cli import config as config_mod
+from skellod_cli import skeleton as skeleton_mod
+from skellod_cli.config import Config
+from skellod_cli.errors import ConfigError
+from skellod_cli.gltf_io import Document, read
+from skellod_cli.ops import importance as importance_mod
+from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import weights as weights_mod
+from skellod_cli.skeleton import Skeleton
+
+MODES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip", 4: "triangles",
+         5: "triangle strip", 6: "triangle fan"}
+COMPRESSION = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
 
 
 def report(input_path: Path, importance: Path | None = None,
            resource_root: Path | None = None) -> dict:
-    """Joints (tree order), skins, influence histogram and animations of `input_path`."""
-    ch = pipeline.load_character(Path(input_path), importance, resource_root)
-    doc, sk = ch.doc, ch.skeleton
-    carried = weights_mod.joint_totals(doc, sk)
-    total = carried.sum() or 1.0
-    depth = sk.depth
-    with_sidecar = ch.config.path is not None
-    joints = []
-    for j in _tree_order(sk.parents):
-        entry = {"name": sk.names[j], "node": int(sk.nodes[j]), "parent": int(sk.parents[j]),
-                 "depth": int(depth[j]), "weight_share": round(float(carried[j] / total), 6)}
-        if with_sidecar:
-            entry.update(importance=pipeline._num(ch.importance[j]),
-                         effective_importance=pipeline._num(ch.effective[j]),
-                         position=int(ch.order.old_to_new[j]))
-        joints.append(entry)
-    skins = []
-    for s, skin in enumerate(doc.json["skins"]):
-        users = [n for n, node in enumerate(doc.json.get("nodes", [])) if node.get("skin") == s]
-        skins.append({"skin": s, "name": skin.get("name"), "joints": len(skin["joints"]),
-                      "skeleton": skin.get("skeleton"), "nodes": users,
-                      "inverse_bind_matrices": "inverseBindMatrices" in skin})
-    animations = []
-    for a, anim in enumerate(doc.json.get("animations", [])):
-        ends = [float(doc.floats(s["input"]).max()) for s in anim.get("samplers", [])]
-        targets = {c["target"].get("node") for c in anim.get("channels", [])}
-        animations.append({"index": a, "name": anim.get("name"), "channels": len(anim.get("channels", [])),
-                           "duration": round(max(ends, default=0.0), 6),
-                           "joints_animated": int(np.isin(sk.nodes, list(t for t in targets if t is not None)).sum())})
+    """Nodes, meshes, joints (tree order), skins, influence histogram and animations.
+
+    With a sidecar (given, or `<stem>.skellod.yaml` beside the input) each joint also gets its
+    importance, effective importance and position in the new order; a sidecar problem raises
+    ConfigError, as `build` would.
+    """
+    input_path = Path(input_path)
+    doc = read(input_path, resource_root, allow_compressed=True)
+    config = _load_config(input_path, importance)
+    warnings = list(doc.warnings)
+    skinned = bool(doc.json.get("skins"))
+    sk = skeleton_mod.from_gltf(doc.json, doc.name) if skinned else None
+    ranks = _sidecar_ranks(config, sk) if config.path is not None and sk is not None else None
+    if config.path is not None and sk is None:
+        if config.problems:
+            raise ConfigError(list(config.problems), config.file)
+        warnings.append(f"{config.file} is not used: the file has no skins")
+    summary = influence_summary(doc, sk)
+    if summary["skipped"]:
+        warnings.append(f"{summary['skipped']} skinned primitive(s) hold compressed data; their "
+                        "influences are not counted")
+    joints = _joints(sk, summary["totals"], ranks) if sk is not None else []
+    used = gltf_extensions(doc.json)
     return {
         "file": doc.name,
-        "sidecar": str(ch.config.path) if with_sidecar else None,
+        "sidecar": str(config.path) if config.path is not None else None,
         "joints": joints,
-        "roots": int(np.count_nonzero(sk.parents < 0)),
-        "skins": skins,
-        "influences": {str(k): v for k, v in weights_mod.influence_histogram(doc).items()},
-        "animations": animations,
+        "roots": int(np.count_nonzero(sk.parents < 0)) if sk is not None else 0,
+        "skins": _skins(doc),
+        "influences": {str(k): v for k, v in summary["histogram"].items()},
+        "animations": _animations(doc, sk),
+        "nodes": len(doc.json.get("nodes", [])),
+        "scenes": len(doc.json.get("scenes", [])),
+        "meshes": _meshes(doc),
+        "compression": [e for e in COMPRESSION if e in used],
+        "warnings": warnings,
     }
+
+
+def gltf_extensions(gltf: dict) -> set[str]:
+    """Extension names the file declares as used or required."""
+    return {e for key in ("extensionsUsed", "extensionsRequired") for e in gltf.get(key, [])}
+
+
+def _load_config(input_path: Path, importance: Path | None) -> Config:
+    if importance is not None:
+        return config_mod.load(Path(importance), strict=False)
+    candidate = config_mod.sidecar_for(input_path)
+    return config_mod.load(candidate, strict=False) if candidate.exists() else config_mod.DEFAULT
+
+
+def _sidecar_ranks(config: Config, sk: Skeleton) -> dict:
+    """Importance, effective importance and new position of each joint; every sidecar
+    problem against this skeleton raised at once."""
+    problems = list(config.problems)
+    problems += [p for spec in config.lods
+                 if (p := order_mod.bones_problem(spec, len(sk))) is not None]
+    try:
+        values = importance_mod.resolve(config, sk)
+    except ConfigError as exc:
+        raise ConfigError(sorted(exc.problems + problems, key=lambda p: p[0] or 0), config.file,
+                          exc.hint) from None
+    if problems:
+        raise ConfigError(problems, config.file)
+    effective = importance_mod.effective(values, sk.parents)
+    order = order_mod.sort(effective, sk.parents)
+    return {"importance": values, "effective": effective, "position": order.old_to_new}
+
+
+def influence_summary(doc: Document, sk: Skeleton | None) -> dict:
+    """Weight each joint carries and influence counts, over every skinned primitive with data.
+
+    Returns {"totals": (J,) float64, "histogram": {influences: vertices}, "skipped": number of
+    skinned primitives whose JOINTS/WEIGHTS are compressed and so not read}.
+    """
+    totals = np.zeros(len(sk) if sk is not None else 0)
+    histogram: dict[int, int] = {}
+    skipped = 0
+    if sk is None:
+        return {"totals": totals, "histogram": histogram, "skipped": 0}
+    for mesh, prim, skin, sets in weights_mod.skinned_primitives(doc.json):
+        attrs = doc.json["meshes"][mesh]["primitives"][prim]["attributes"]
+        names = [f"{kind}_{i}" for i in range(sets) for kind in ("JOINTS", "WEIGHTS")]
+        if not all(doc.has_data(attrs[n]) for n in names):
+            skipped += 1
+            continue
+        joints, weights = weights_mod.influences(doc, mesh, prim, sets)
+        live = np.isfinite(weights) & (weights > 0)
+        skin_joints = sk.skins[skin]
+        ok = live & (joints < len(skin_joints))
+        totals += np.bincount(skin_joints[joints[ok]], weights[ok], minlength=len(sk))
+        per_vertex = np.count_nonzero(live, axis=1)
+        for n, c in zip(*np.unique(per_vertex, return_counts=True)):
+            histogram[int(n)] = histogram.get(int(n), 0) + int(c)
+    return {"totals": totals, "histogram": dict(sorted(histogram.items())), "skipped": skipped}
+
+
+def _joints(sk: Skeleton, carried: np.ndarray, ranks: dict | None) -> list[dict]:
+    total = carried.sum() or 1.0
+    depth = sk.depth
+    out = []
+    for j in tree_order(sk.parents):
+        entry = {"name": sk.names[j], "node": int(sk.nodes[j]), "parent": int(sk.parents[j]),
+                 "depth": int(depth[j]), "weight_share": round(float(carried[j] / total), 6)}
+        if ranks is not None:
+            entry.update(importance=_num(ranks["importance"][j]),
+                         effective_importance=_num(ranks["effective"][j]),
+                         position=int(ranks["position"][j]))
+        out.append(entry)
+    return out
+
+
+def _skins(doc: Document) -> list[dict]:
+    users: dict[int, list[int]] = {}
+    for n, node in enumerate(doc.json.get("nodes", [])):
+        if "skin" in node:
+            users.setdefault(node["skin"], []).append(n)
+    return [{"skin": s, "name": skin.get("name"), "joints": len(skin["joints"]),
+             "skeleton": skin.get("skeleton"), "nodes": users.get(s, []),
+             "inverse_bind_matrices": "inverseBindMatrices" in skin}
+            for s, skin in enumerate(doc.json.get("skins", []))]
+
+
+def _meshes(doc: Document) -> list[dict]:
+    """Per mesh: primitives with their mode and counts, read from the JSON (nothing decoded)."""
+    accessors = doc.json.get("accessors", [])
+    users: dict[int, list[int]] = {}
+    for n, node in enumerate(doc.json.get("nodes", [])):
+        if "mesh" in node:
+            users.setdefault(node["mesh"], []).append(n)
+    out = []
+    for m, mesh in enumerate(doc.json.get("meshes", [])):
+        prims = []
+        for prim in mesh["primitives"]:
+            pos = prim["attributes"].get("POSITION")
+            vertices = accessors[pos]["count"] if pos is not None else 0
+            mode = prim.get("mode", 4)
+            count = accessors[prim["indices"]]["count"] if "indices" in prim else vertices
+            triangles = count // 3 if mode == 4 else max(count - 2, 0) if mode in (5, 6) else 0
+            ext = prim.get("extensions", {})
+            prims.append({"mode": MODES.get(mode, str(mode)), "vertices": vertices,
+                          "triangles": triangles, "targets": len(prim.get("targets", [])),
+                          "skinned": "JOINTS_0" in prim["attributes"],
+                          "compressed": any(e in ext for e in COMPRESSION)})
+        out.append({"mesh": m, "name": mesh.get("name"), "nodes": users.get(m, []),
+                    "primitives": prims})
+    return out
+
+
+def _animations(doc: Document, sk: Skeleton | None) -> list[dict]:
+    joint_nodes = set(int(n) for n in sk.nodes) if sk is not None else set()
+    out = []
+    for a, anim in enumerate(doc.json.get("animations", [])):
+        ends = []
+        for s in anim.get("samplers", []):
+            if doc.has_data(s["input"]):
+                keys = doc.floats(s["input"])
+                if keys.size:
+                    ends.append(float(keys.max()))
+        decoded = len(ends) == len(anim.get("samplers", []))
+        targets = {c["target"]["node"] for c in anim.get("channels", []) if "node" in c["target"]}
+        out.append({"index": a, "name": anim.get("name"), "channels": len(anim.get("channels", [])),
+                    "duration": round(max(ends, default=0.0), 6) if decoded else None,
+                    "nodes_animated": len(targets),
+                    "joints_animated": len(targets & joint_nodes)})
+    return out
 
 
 def render(rep: dict) -> str:
     """The report as indented text."""
-    lines = [f"{rep['file']}: {len(rep['joints'])} joints, {rep['roots']} root(s), "
-             f"{len(rep['skins'])} skin(s), {len(rep['animations'])} animation(s)"]
+    n_anims = len(rep["animations"])
+    if rep["skins"]:
+        lines = [f"{rep['file']}: {len(rep['joints'])} joints, {rep['roots']} root(s), "
+                 f"{len(rep['skins'])} skin(s), {n_anims} animation(s)"]
+    else:
+        lines = [f"{rep['file']}: no skins, {rep.get('nodes', 0)} node(s), "
+                 f"{len(rep.get('meshes', []))} mesh(es), {n_anims} animation(s)"]
     if rep["sidecar"]:
         lines.append(f"sidecar: {rep['sidecar']}")
-    lines.append("")
-    lines.append("joints" + ("  (importance / effective, new position)" if rep["sidecar"] else ""))
-    for j in rep["joints"]:
-        label = f"{'  ' * (j['depth'] + 1)}{j['name']}"
-        extra = f"  node {j['node']}, weight {100 * j['weight_share']:.1f}%"
-        if "importance" in j:
-            extra += f", {j['importance']} / {j['effective_importance']}, #{j['position']}"
-        lines.append(label + extra)
+    if rep.get("compression"):
+        lines.append(f"compressed with {', '.join(rep['compression'])}: geometry not decoded")
+    if rep["skins"]:
+        lines.append("")
+        lines.append("joints" + ("  (importance / effective, new position)" if rep["sidecar"] else ""))
+        for j in rep["joints"]:
+            label = f"{'  ' * (j['depth'] + 1)}{j['name']}"
+            extra = f"  node {j['node']}, weight {100 * j['weight_share']:.1f}%"
+            if "importance" in j:
+                extra += f", {j['importance']} / {j['effective_importance']}, #{j['position']}"
+            lines.append(label + extra)
     lines.append("")
     lines.append("skins")
     for s in rep["skins"]:
         name = f" '{s['name']}'" if s["name"] else ""
         lines.append(f"  skin {s['skin']}{name}: {s['joints']} joints, used by node(s) "
                      f"{', '.join(map(str, s['nodes'])) or 'none'}")
-    lines.append("")
-    lines.append("influences per vertex")
-    for k, v in rep["influences"].items():
-        lines.append(f"  {k}: {v}")
+    if not rep["skins"]:
+        lines.append("  no skins")
+    if rep.get("meshes"):
+        lines.append("")
+        lines.append("meshes")
+        for m in rep["meshes"]:
+            name = f" '{m['name']}'" if m["name"] else ""
+            prims = ", ".join(f"{p['vertices']} vertices {p['mode']}"
+                              + (" (compressed)" if p["compressed"] else "") for p in m["primitives"])
+            lines.append(f"  mesh {m['mesh']}{name}: {prims}")
+    if rep["skins"]:
+        lines.append("")
+        lines.append("influences per vertex")
+        for k, v in rep["influences"].items():
+            lines.append(f"  {k}: {v}")
     lines.append("")
     lines.append("animations")
     for a in rep["animations"]:
-        lines.append(f"  {a['index']}: {a['name'] or '(unnamed)'}  {a['duration']:.3f} s, "
+        duration = "?" if a["duration"] is None else f"{a['duration']:.3f}"
+        lines.append(f"  {a['index']}: {a['name'] or '(unnamed)'}  {duration} s, "
                      f"{a['channels']} channels, {a['joints_animated']} joints animated")
     if not rep["animations"]:
         lines.append("  none")
+    for w in rep.get("warnings", []):
+        lines.append(f"warning: {w}")
     return "\n".join(lines) + "\n"
 
 
-def _tree_order(parents: np.ndarray) -> list[int]:
+def tree_order(parents: np.ndarray) -> list[int]:
     """Depth-first order of a parents-first forest, children in index order (iterative)."""
     children: list[list[int]] = [[] for _ in parents]
     roots = []
@@ -98,3 +264,12 @@ def _tree_order(parents: np.ndarray) -> list[int]:
         out.append(i)
         stack.extend(reversed(children[i]))
     return out
+
+
+_tree_order = tree_order  # the name other modules import
+
+
+def _num(x: float) -> float | int:
+    """JSON number: integers stay integers so reports read as the sidecar was written."""
+    x = float(x)
+    return int(x) if x.is_integer() and abs(x) < 2**53 else x

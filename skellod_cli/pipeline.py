@@ -232,6 +232,11 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
                              f"{skin_size} joints of skin {s}", doc.name)
         capacity = joints.shape[1]
         limit = capacity if plan.spec is None else min(plan.spec.max_influences, capacity)
+        # a vertex with no weight follows the input skin's joint 0, as players do; fold that
+        empty = ~(np.where(np.isfinite(weights), weights, 0.0) > 0).any(axis=1)
+        if empty.any():
+            joints, weights = joints.copy(), weights.copy()
+            joints[empty, 0], weights[empty, 0] = 0, 1.0
         folded = lod.remap[np.minimum(joints, skin_size - 1)]
         if plan.level == 0:
             raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in sets], axis=1)
@@ -240,9 +245,9 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
                 warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")
         w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else 5126
         cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
-        if plan.level == 0 and cleaned.unweighted:
-            warnings.append(f"{where}: {cleaned.unweighted} vertices have no weight; bound to the "
-                            "skin's first joint")
+        if plan.level == 0 and empty.any():
+            warnings.append(f"{where}: {int(empty.sum())} vertices have no weight; bound to the "
+                            "skin's joint 0, as players do")
         stats["max_influences"] = max(stats["max_influences"], limit)
         j_type = j_acc["componentType"] if len(lod.entries) <= 256 or j_acc["componentType"] != 5121 else 5123
         stored = reduce_mod.stored_weights(cleaned, w_type)

@@ -98,7 +98,8 @@ def from_gltf(gltf: dict, file: str) -> Skeleton:
     seen: dict[int, int] = {}
     for s, skin in enumerate(skins):
         if len(set(skin["joints"])) != len(skin["joints"]):
-            dup = next(j for j in skin["joints"] if skin["joints"].count(j) > 1)
+            listed: set[int] = set()
+            dup = next(j for j in skin["joints"] if j in listed or listed.add(j))
             raise InputError(f"skin {s} lists node {dup} twice in its joints", file,
                              hint="run `skellod validate` for every problem of the skeleton")
         for j in skin["joints"]:

@@ -16,6 +16,7 @@ Renderers turn a Report into text (grouped by file), JSON, JUnit XML or GitHub a
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import fnmatch
@@ -28,7 +29,7 @@ import numpy as np
 
 from skellod_cli import config as config_mod
 from skellod_cli.config import Config, ValidateTargets
-from skellod_cli.errors import ConfigError, InputError, SkellodError, UsageError
+from skellod_cli.errors import ConfigError, InputError, SkellodError, Unsupported, UsageError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.reader import SUFFIXES
 
@@ -54,8 +55,10 @@ RULES: dict[str, tuple[str, str]] = {
                                     "sidecar rules by name"),
     "joint-unnamed": (WARNING, "joints without a name (sidecars must use `#<node>`; retargeting "
                                "by name cannot find them)"),
+    "skin-attributes-invalid": (ERROR, "JOINTS_n/WEIGHTS_n are not VEC4, use a component type "
+                                       "glTF does not allow, or differ in count from POSITION"),
     "joints-out-of-range": (ERROR, "a JOINTS_n index is not smaller than the skin's joint count"),
-    "weights-negative": (ERROR, "a vertex has a negative weight"),
+    "weights-negative": (ERROR, "a vertex has a negative weight (or NaN or infinity)"),
     "weights-not-normalized": (WARNING, "a vertex's weights do not sum to 1 (build renormalizes)"),
     "weights-duplicate-joint": (WARNING, "a vertex has the same joint in two slots with weight "
                                          "(build merges them)"),
@@ -83,10 +86,11 @@ RULES: dict[str, tuple[str, str]] = {
     "anim-target-missing": (ERROR, "an animation channel targets a node that does not exist"),
 }
 
-SKELETON_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "joint-duplicate", "ibm-count",
+HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents")
+SKELETON_RULES = ("joint-duplicate", "ibm-count",
                   "ibm-not-affine", "ibm-not-invertible", "no-common-root",
                   "skeleton-not-common-ancestor", "joint-name-duplicate", "joint-unnamed",
-                  "joints-out-of-range", "weights-negative", "weights-not-normalized",
+                  "skin-attributes-invalid", "joints-out-of-range", "weights-negative", "weights-not-normalized",
                   "weights-duplicate-joint", "joint-unweighted")
 ANIMATION_RULES = ("anim-times-not-increasing", "anim-rotation-not-unit", "anim-target-missing")
 
@@ -235,6 +239,8 @@ def run(paths: list[Path], options: ValidateOptions = VALIDATE_DEFAULTS) -> Repo
             checker = _FileCheck(path, options)
             checker.run()
             findings.extend(checker.findings)
+            # Every code with a finding is a rule that ran, so JUnit shows each finding.
+            checker.mark(*(f.code for f in checker.findings))
             results.append(FileResult(checker.label, checker.readable, tuple(checker.ran)))
     findings = [f for f in findings if f.code not in options.ignore]
     if options.strict:
@@ -290,11 +296,10 @@ class _FileCheck:
 
     def run(self) -> None:
         try:
-            self.doc, patched = _read(self.path, self.options.resource_root)
+            self.doc, self.gltf, patched = _read(self.path, self.options.resource_root)
         except SkellodError as exc:
             self.unreadable(exc)
             return
-        self.gltf = self.doc.json
         try:
             self.stages(patched)
         except SkellodError as exc:  # data that only decoding reveals, e.g. a bad sparse accessor
@@ -312,6 +317,7 @@ class _FileCheck:
             self.add(code, message, pointer)
         config, sidecar = self.sidecar()
         targets = self.targets(config, sidecar)
+        self.mark(*HIERARCHY_RULES)
         fixed = self.hierarchy()
         if self.gltf.get("skins"):
             self.mark(*SKELETON_RULES)
@@ -319,7 +325,8 @@ class _FileCheck:
             sk = skeleton_mod.from_gltf(fixed, self.doc.name)
             self.names(sk)
             stats = self.vertices(sk)
-            self.unweighted(sk, stats["totals"])
+            if stats["complete"]:  # unread weights would make their joints look unweighted
+                self.unweighted(sk, stats["totals"])
             self.target_checks(sk, stats, targets)
             if config is not None and config.path is not None:
                 self.importance(config, sidecar, sk)
@@ -328,6 +335,17 @@ class _FileCheck:
             self.add("no-skins", "has no skins; the skeleton rules do not apply")
         self.mark(*ANIMATION_RULES)
         self.animations()
+
+    def decoded(self, index: int, code: str, where: str, pointer: str) -> np.ndarray | None:
+        """Accessor `index` as floats, or None after reporting under `code` the values the
+        reader refuses to decode (NaN or infinity where they must be finite)."""
+        try:
+            return self.doc.floats(index)
+        except Unsupported:
+            raise
+        except InputError as exc:
+            self.add(code, f"{where}: {exc.message}", pointer)
+            return None
 
     # (1) The sidecar and the targets.
 
@@ -376,18 +394,23 @@ class _FileCheck:
     def hierarchy(self) -> dict:
         nodes = self.gltf.get("nodes", [])
         parent = [-1] * len(nodes)
-        dropped: set[tuple[int, int]] = set()  # (parent, child) edges left out of the copy
+        dropped: set[tuple[int, int]] = set()  # (node, slot in its children) left out of the copy
         for i, node in enumerate(nodes):
             for k, c in enumerate(node.get("children", [])):
                 if c == i:
                     self.add("hierarchy-cycle", f"{_node(self.gltf, i)} lists itself as a child",
                              _ptr("nodes", i, "children", k))
-                    dropped.add((i, c))
+                    dropped.add((i, k))
+                elif parent[c] == i:
+                    self.add("hierarchy-two-parents", f"{_node(self.gltf, i)} lists "
+                             f"{_node(self.gltf, c)} twice as a child",
+                             _ptr("nodes", i, "children", k))
+                    dropped.add((i, k))
                 elif parent[c] != -1:
                     self.add("hierarchy-two-parents", f"{_node(self.gltf, c)} is a child of both "
                              f"{_node(self.gltf, parent[c])} and {_node(self.gltf, i)}",
                              _ptr("nodes", i, "children", k))
-                    dropped.add((i, c))
+                    dropped.add((i, k))
                 else:
                     parent[c] = i
         # Walk up from every node; a walk that meets its own path has found a cycle.
@@ -401,18 +424,19 @@ class _FileCheck:
             if n != -1 and state[n] == 1:
                 loop = path[path.index(n):]  # child -> parent order; `n` is the parent of loop[-1]
                 shown = " -> ".join(_node(self.gltf, x) for x in [*reversed(loop), loop[-1]])
-                k = nodes[n]["children"].index(loop[-1])
+                k = next(k for k, c in enumerate(nodes[n]["children"])
+                         if c == loop[-1] and (n, k) not in dropped)
                 self.add("hierarchy-cycle", f"nodes form a cycle: {shown}",
                          _ptr("nodes", n, "children", k))
-                dropped.add((n, loop[-1]))
+                dropped.add((n, k))
                 parent[loop[-1]] = -1
             for x in path:
                 state[x] = 2
         if not dropped:
             return self.gltf
         fixed = dict(self.gltf)
-        fixed["nodes"] = [dict(node, children=[c for c in node.get("children", [])
-                                               if (i, c) not in dropped])
+        fixed["nodes"] = [dict(node, children=[c for k, c in enumerate(node.get("children", []))
+                                               if (i, k) not in dropped])
                           for i, node in enumerate(nodes)]
         return fixed
 
@@ -435,7 +459,7 @@ class _FileCheck:
                 else:
                     first[j] = k
             deduped.append(dict(skin, joints=list(first)))
-            if "inverseBindMatrices" in skin:
+            if skin.get("inverseBindMatrices") is not None:  # null counts as absent, as in the reader
                 self.inverse_bind_matrices(s, skin)
             self.roots(s, skin, list(first), parents)
         return dict(fixed, skins=deduped)
@@ -443,15 +467,18 @@ class _FileCheck:
     def inverse_bind_matrices(self, s: int, skin: dict) -> None:
         gltf, joints = self.gltf, skin["joints"]
         acc = skin["inverseBindMatrices"]
+        where = f"{_skin(gltf, s)} (accessor {acc})"
+        values = self.decoded(acc, "ibm-not-invertible", where, _ptr("skins", s, "inverseBindMatrices"))
+        if values is None:
+            return
         # Column-major storage: element (r, c) is flat[4c + r], so transposing gives rows.
-        m = np.asarray(self.doc.floats(acc)[:len(joints)]).reshape(-1, 4, 4).transpose(0, 2, 1)
+        m = np.asarray(values[:len(joints)]).reshape(-1, 4, 4).transpose(0, 2, 1)
         finite = np.isfinite(m).all(axis=(1, 2))
         last = np.where(finite[:, None], m[:, 3, :], 0.0)
         not_affine = finite & (np.abs(last - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > AFFINE_TOLERANCE)
         linear = np.where(finite[:, None, None], m[:, :3, :3], np.eye(3))
         sv = np.linalg.svd(linear, compute_uv=False)
         singular = ~finite | (sv[:, 0] == 0) | (sv[:, -1] <= SINGULAR_RATIO * sv[:, 0])
-        where = f"{_skin(gltf, s)} (accessor {acc})"
         if not_affine.any():
             k = int(np.flatnonzero(not_affine)[0])
             row = ", ".join(f"{x:g}" for x in m[k, 3])
@@ -518,8 +545,13 @@ class _FileCheck:
         totals = np.zeros(len(sk))
         influence: list[tuple[int, int, np.ndarray]] = []
         seen: set[tuple[int, int]] = set()
+        complete = True  # every skinned primitive's weights were read
         for m, p, s, sets in weights_mod.skinned_primitives(gltf):
             attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
+            if not self.skin_attributes(m, p, attrs, sets, (m, p) in seen):
+                seen.add((m, p))
+                complete = False
+                continue
             joints, w = weights_mod.influences(doc, m, p, sets)
             where = _prim(gltf, m, p)
             count = len(entry_joint[s])
@@ -538,11 +570,16 @@ class _FileCheck:
                 continue
             seen.add((m, p))
             v = len(w)
-            # (b) Negative weights.
-            neg = (w < 0).any(axis=1)
+            # (b) Negative weights, and NaN or infinity, which no sum check would catch.
+            finite = np.isfinite(w)
+            neg = ((w < 0) | ~finite).any(axis=1)
             if neg.any():
+                lowest = float(np.min(w, where=finite, initial=0.0))
+                nonfinite = int((~finite).any(axis=1).sum())
+                detail = f"down to {lowest:.6g}" + (f"; {nonfinite} with NaN or infinity"
+                                                    if nonfinite else "")
                 self.add("weights-negative", f"{where}: {int(neg.sum())} of {v} vertices have "
-                         f"negative weights (down to {float(w.min()):.6g})",
+                         f"negative weights ({detail})",
                          _ptr("meshes", m, "primitives", p, "attributes", "WEIGHTS_0"))
             # (c) Sums, with the stored type's own tolerance (exact for normalized integers).
             ctypes = {gltf["accessors"][attrs[f"WEIGHTS_{i}"]]["componentType"] for i in range(sets)}
@@ -575,7 +612,35 @@ class _FileCheck:
             fresh = np.ones_like(srt, bool)
             fresh[:, 1:] = srt[:, 1:] != srt[:, :-1]
             influence.append((m, p, ((srt >= 0) & fresh).sum(axis=1)))
-        return {"totals": totals, "influence": influence}
+        return {"totals": totals, "influence": influence, "complete": complete}
+
+    def skin_attributes(self, m: int, p: int, attrs: dict, sets: int, reported: bool) -> bool:
+        """Whether the influence accessors can be read as (v, 4*sets) arrays at all."""
+        accessors = self.gltf["accessors"]
+        problems = []
+        counts = {}
+        for i in range(sets):
+            for kind, allowed in _INFLUENCE_FORMATS.items():
+                a = attrs[f"{kind}_{i}"]
+                if not _is_index(a, len(accessors)):  # only a salvaged read lets this through
+                    problems.append(f"{kind}_{i} refers to accessor {a!r}, which does not exist")
+                    continue
+                acc = accessors[a]
+                counts[f"{kind}_{i}"] = acc["count"]
+                if acc["type"] != "VEC4":
+                    problems.append(f"{kind}_{i} is {acc['type']}, not VEC4")
+                elif (acc["componentType"], bool(acc.get("normalized", False))) not in allowed:
+                    problems.append(f"{kind}_{i} has component type {acc['componentType']}"
+                                    f"{' (normalized)' if acc.get('normalized') else ''}, which "
+                                    f"glTF does not allow for {kind}")
+        if "POSITION" in attrs:
+            counts["POSITION"] = accessors[attrs["POSITION"]]["count"]
+        if len(set(counts.values())) > 1:
+            problems.append("counts differ: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        if problems and not reported:
+            self.add("skin-attributes-invalid", f"{_prim(self.gltf, m, p)}: {'; '.join(problems)}; "
+                     "its weights were not checked", _ptr("meshes", m, "primitives", p, "attributes"))
+        return not problems
 
     # (6) Joints that move nothing.
 
@@ -640,7 +705,7 @@ class _FileCheck:
             over = depth > limit
             if over.any():
                 deepest = int(np.argmax(depth))
-                self.add("depth-over-target", f"{int(over.sum())} joints are deeper than the target "
+                self.add("depth-over-target", f"{int(over.sum())} joint(s) are deeper than the target "
                          f"of {limit} ({source}); the deepest, {_node(gltf, int(sk.nodes[deepest]))}, "
                          f"is at depth {int(depth[deepest])}", _ptr("nodes", int(sk.nodes[deepest])))
 
@@ -691,10 +756,11 @@ class _FileCheck:
             child, parent = int(sk.nodes[c]), int(sk.nodes[sk.parents[c]])
             lod_text = (f"; it forces {', '.join(effects)}: joints kept though their own "
                         "importance is below that LOD's threshold") if effects else ""
-            self.add("importance-inversion", f"joint {_node(gltf, child)} (importance "
-                     f"{values[c]:g}) is more important than its parent {_node(gltf, parent)} "
-                     f"({values[sk.parents[c]]:g}): effective importance keeps the parent, and every "
-                     f"ancestor below {values[c]:g}, as long as the child{lod_text}",
+            self.add("importance-inversion", f"joint {_node(gltf, child, f'importance {values[c]:g}')} "
+                     f"is more important than its parent "
+                     f"{_node(gltf, parent, f'importance {values[sk.parents[c]]:g}')}: effective "
+                     f"importance keeps the parent, and every ancestor below {values[c]:g}, as long "
+                     f"as the child{lod_text}",
                      _ptr("nodes", child), line=rule_lines[c], sidecar=side)
 
     def lods(self, config: Config, sidecar: Path, sk, order) -> list[tuple[str, float]]:
@@ -759,7 +825,7 @@ class _FileCheck:
     # (9) Animations.
 
     def animations(self) -> None:
-        gltf, doc = self.gltf, self.doc
+        gltf = self.gltf
         for a, anim in enumerate(gltf.get("animations", [])):
             drives: dict[int, list[str]] = {}
             rotations: set[int] = set()
@@ -773,7 +839,12 @@ class _FileCheck:
             name = _anim(gltf, a)
             for s, sampler in enumerate(anim.get("samplers", [])):
                 driven = ", ".join(drives.get(s, [])[:LISTED]) or "nothing"
-                t = np.asarray(doc.floats(sampler["input"]))[:, 0]
+                times = self.decoded(sampler["input"], "anim-times-not-increasing",
+                                     f"{name} sampler {s} (drives {driven})",
+                                     _ptr("animations", a, "samplers", s, "input"))
+                if times is None:
+                    continue
+                t = np.asarray(times)[:, 0]
                 bad = ~np.isfinite(t)
                 bad[1:] |= ~(np.diff(t) > 0)
                 if bad.any():
@@ -790,7 +861,11 @@ class _FileCheck:
         from skellod_cli.gltf_io.accessors import NORM_MAX
 
         acc = self.gltf["accessors"][sampler["output"]]
-        q = np.asarray(self.doc.floats(sampler["output"]))
+        q = self.decoded(sampler["output"], "anim-rotation-not-unit", where,
+                         _ptr("animations", a, "samplers", s, "output"))
+        if q is None:
+            return
+        q = np.asarray(q)
         if q.shape[1] != 4:
             return
         if sampler.get("interpolation") == "CUBICSPLINE":
@@ -811,20 +886,28 @@ class _FileCheck:
 # --- reading ----------------------------------------------------------------------------------
 
 
-def _read(path: Path, resource_root: Path | None) -> tuple[Document, list[tuple[str, str, str]]]:
-    """The document, and (code, message, pointer) of each dangling reference patched out of it.
+def _read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[tuple[str, str, str]]]:
+    """The document, the glTF JSON the rules check, and (code, message, pointer) of each
+    dangling reference patched out of it.
 
-    The reader rejects a skin with too few inverse bind matrices and a channel whose target node
-    does not exist; both are rules here, so on failure the file is read once more with those
-    references removed. Any other problem keeps the reader's own error.
+    The reader rejects some problems that are rules here: too few inverse bind matrices, a
+    channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
+    On failure the file is read once more with those patched; any other problem keeps the
+    reader's own error.
     """
     try:
-        return read(path, resource_root, strict=False), []
+        doc = read(path, resource_root, strict=False)
+        return doc, doc.json, []
     except InputError as exc:
         first = exc
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, RecursionError) as exc:
+        # A JSON shape the structure check does not expect (e.g. a list where a number belongs):
+        # the file is malformed either way, and one file must not end the report of the others.
+        raise InputError(f"malformed glTF JSON ({type(exc).__name__}: {exc})", path.name,
+                         hint="run the Khronos glTF-Validator for the details") from None
     try:
         patched = _read_patched(path, resource_root)
-    except (SkellodError, OSError, ValueError, KeyError, TypeError):
+    except (SkellodError, OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
         patched = None
     if patched is None:
         raise first
@@ -832,7 +915,13 @@ def _read(path: Path, resource_root: Path | None) -> tuple[Document, list[tuple[
 
 
 def _read_patched(path: Path, resource_root: Path | None):
-    # The reader's steps, with references patched between parsing and checking.
+    """The reader's steps, with the rule-checked problems patched between parsing and checking.
+
+    Two copies, with the same accessors: the Document (for decoding) holds `checked`, where
+    duplicate joints are replaced by placeholder nodes and malformed influence sets are left
+    out; the rules check `gltf`, where only the dangling references are removed, so they still
+    see those problems (and never decode a malformed influence set).
+    """
     from skellod_cli.gltf_io import reader, structure
 
     name = path.name
@@ -841,15 +930,68 @@ def _read_patched(path: Path, resource_root: Path | None):
     json_bytes, bin_chunk = reader._split_glb(raw, name) if is_glb else (raw, None)
     gltf = reader._parse_json(json_bytes, name)
     patches = _patch_references(gltf)
-    if not patches:
+    checked = copy.deepcopy(gltf)
+    if not _patch_for_checks(checked) and not patches:
         return None
-    reader._refuse_unsupported(gltf, name)
-    structure.check_top(gltf, name)
+    reader._refuse_unsupported(checked, name)
+    structure.check_top(checked, name)
     root = Path(resource_root) if resource_root else path.parent
-    buffers = reader._load_buffers(gltf, bin_chunk, path, root, name)
-    graph = structure.check(gltf, buffers, name, strict=False)
-    doc = Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb, problems=graph)
-    return doc, patches
+    buffers = reader._load_buffers(checked, bin_chunk, path, root, name)
+    graph = structure.check(checked, buffers, name, strict=False)
+    doc = Document(path=path, json=checked, buffers=buffers, root=root, is_glb=is_glb,
+                   problems=graph)
+    return doc, gltf, patches
+
+
+def _patch_for_checks(gltf: dict) -> bool:
+    """Make duplicate joints and malformed influence sets pass the structure check; whether
+    anything changed. The rules report both from the unpatched JSON."""
+    changed = False
+    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
+    for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
+        joints = skin.get("joints") if isinstance(skin, dict) else None
+        if nodes is None or not isinstance(joints, list):
+            continue
+        seen = set()
+        for k, j in enumerate(joints):
+            if _is_index(j, len(nodes)) and j in seen:
+                nodes.append({})  # a fresh node keeps every later index of the skin valid
+                joints[k] = len(nodes) - 1
+                changed = True
+            seen.add(j)
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+
+    def usable(a, kind: str, count) -> bool:
+        acc = accessors[a] if _is_index(a, len(accessors)) else None
+        if not isinstance(acc, dict) or acc.get("type") != "VEC4":
+            return False
+        if count is not None and acc.get("count") != count:
+            return False
+        return (acc.get("componentType"), bool(acc.get("normalized", False))) in _INFLUENCE_FORMATS[kind]
+
+    for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
+        prims = mesh.get("primitives") if isinstance(mesh, dict) else None
+        for prim in prims if isinstance(prims, list) else []:
+            attrs = prim.get("attributes") if isinstance(prim, dict) else None
+            if not isinstance(attrs, dict):
+                continue
+            pos = attrs.get("POSITION")
+            count = accessors[pos].get("count") if _is_index(pos, len(accessors)) and \
+                isinstance(accessors[pos], dict) else None
+            i = 0
+            while f"JOINTS_{i}" in attrs or f"WEIGHTS_{i}" in attrs:
+                keys = (f"JOINTS_{i}", f"WEIGHTS_{i}")
+                if not all(k in attrs and usable(attrs[k], k.split("_")[0], count) for k in keys):
+                    for k in keys:
+                        attrs.pop(k, None)
+                    changed = True
+                i += 1
+    return changed
+
+
+# (component type, normalized) that glTF allows for the influence attributes.
+_INFLUENCE_FORMATS = {"JOINTS": {(5121, False), (5123, False)},
+                      "WEIGHTS": {(5126, False), (5121, True), (5123, True)}}
 
 
 def _patch_references(gltf: dict) -> list[tuple[str, str, str]]:
@@ -901,9 +1043,11 @@ def _name(gltf: dict, kind: str, index: int) -> str | None:
     return name if isinstance(name, str) and name else None
 
 
-def _node(gltf: dict, n: int) -> str:
+def _node(gltf: dict, n: int, extra: str = "") -> str:
+    """"'Hips' (node 3)" or "node 3 (unnamed)", with `extra` inside the parentheses."""
     name = _name(gltf, "nodes", n)
-    return f"'{name}' (node {n})" if name else f"node {n} (unnamed)"
+    more = f", {extra}" if extra else ""
+    return f"'{name}' (node {n}{more})" if name else f"node {n} (unnamed{more})"
 
 
 def _skin(gltf: dict, s: int) -> str:
@@ -1101,7 +1245,3 @@ def _gh_data(text: str) -> str:
 def _gh_prop(text: str) -> str:
     return _gh_data(text).replace(":", "%3A").replace(",", "%2C")
 
-
-__all__ = ["FORMATS", "PROFILES", "RULES", "VALIDATE_DEFAULTS", "FileResult", "Finding", "Profile",
-           "Report", "ValidateOptions", "render", "render_github", "render_json", "render_junit",
-           "render_text", "run", "split_codes"]

@@ -125,10 +125,6 @@ def lod_paths(manifest: dict, manifest_path: Path) -> list[Path]:
     return out
 
 
-def _read_input(input_path: Path, resource_root: Path | None) -> Document:
-    return read(input_path, resource_root)
-
-
 # --- clips ----------------------------------------------------------------------------------
 
 
@@ -213,8 +209,7 @@ def vertex_maps(doc: Document, lod: Document, nodes: list[int], lod_name: str
             raise InputError(f"node {n}'s mesh has {len(lod_prims)} primitives, the input's "
                              f"{len(in_prims)}", lod_name)
         for p, (a, b) in enumerate(zip(in_prims, lod_prims)):
-            n_in = doc.json["accessors"][a["attributes"]["POSITION"]]["count"]
-            n_lod = lod.json["accessors"][b["attributes"]["POSITION"]]["count"]
+            n_in, n_lod = _vertex_count(doc, a), _vertex_count(lod, b)
             source = b["attributes"].get(SOURCE_ATTRIBUTE)
             if source is not None:
                 index = lod.accessor(source)[:, 0].astype(np.int64)
@@ -229,6 +224,11 @@ def vertex_maps(doc: Document, lod: Document, nodes: list[int], lod_name: str
                                  f"{n_in}, and no {SOURCE_ATTRIBUTE} attribute mapping them",
                                  lod_name)
     return out
+
+
+def _vertex_count(doc: Document, prim: dict) -> int:
+    position = prim["attributes"].get("POSITION")
+    return 0 if position is None else doc.json["accessors"][position]["count"]
 
 
 def _chunks(n: int, size: int = CHUNK_FRAMES):
@@ -251,7 +251,7 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     _check_options(options)
     # (1) Read and cross-check everything before playing anything.
     manifest = read_manifest(manifest_path)
-    doc = _read_input(input_path, options.resource_root)
+    doc = read(input_path, options.resource_root)
     check_input(manifest, input_path, manifest_path.name)
     paths = lod_paths(manifest, manifest_path)
     lods = [read(p, manifest_path.parent) for p in paths]
@@ -375,13 +375,15 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Largest vertex deviation of the runtime loop at every bone count.
 
-    `manifest` is a manifest path, a manifest dict, or a `pipeline.Character` of the input.
+    `manifest` is a manifest path, a manifest dict, or the input's `pipeline.Character`.
     For k = 1..J the input mesh is skinned with `runtime.update_count(k)` world matrices (skin
     roots pinned, as the LOD skins keep them) and compared with the full pose over the clips.
     Returns ks (J,) int64 and max_error (J,) float64 in the asset's units.
     """
+    from skellod_cli.pipeline import Character  # pipeline calls verify; import it lazily
+
     _check_options(options)
-    if hasattr(manifest, "skeleton") and hasattr(manifest, "order"):
+    if isinstance(manifest, Character):
         doc, skeleton, order = manifest.doc, manifest.skeleton, manifest.order
     else:
         name = "manifest"
@@ -389,7 +391,7 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
             name = Path(manifest).name
             manifest = read_manifest(Path(manifest))
             check_input(manifest, input_path, name)
-        doc = _read_input(Path(input_path), options.resource_root)
+        doc = read(Path(input_path), options.resource_root)
         skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
         order = _order_from_manifest(manifest, skeleton, name)
     r = runtime.rig(doc, skeleton, order)
@@ -448,7 +450,7 @@ def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diago
     path = Path(path)
     ks = np.asarray(ks)
     errors = np.asarray(errors, np.float64)
-    rel = errors / diagonal if diagonal > 0 else np.where(errors == 0, 0.0, np.inf)
+    rel = np.array([_relative(float(e), diagonal) for e in errors])
     suffix = path.suffix.lower()
     if suffix == ".csv":
         rows = ["bones,max_error,max_error_rel"]

@@ -129,7 +129,7 @@ class Rig:
                "type": type_ or _TYPE[values.shape[1]]}
         if normalized:
             acc["normalized"] = True
-        if minmax:
+        if minmax and np.isfinite(stored).all():  # JSON has no NaN; broken data goes without
             acc["min"] = [_num(x) for x in stored.min(axis=0)]
             acc["max"] = [_num(x) for x in stored.max(axis=0)]
         accessors = self.gltf.setdefault("accessors", [])

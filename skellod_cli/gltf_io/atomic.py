@@ -1,48 +1,161 @@
-"""Writing output files all-or-nothing: temporary files in the target folder, then renames."""
+"""Writing output files all-or-nothing: temporary files in the target folder, then renames.
+
+SIGINT and SIGTERM are held back while temporary files are created or renamed into place, so
+an interrupt either comes before any output exists (every temporary file is removed) or the
+renames are undone. Either way an interrupted run leaves nothing behind: no `*.tmp`, no half
+set of outputs, and earlier outputs at the same paths are restored.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import tempfile
+import threading
+from collections.abc import Iterable
 from pathlib import Path
 
-from skellod_cli.errors import WriteError
+from skellod_cli.errors import UsageError, WriteError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+_HELD = {signal.SIGINT, signal.SIGTERM}
 
 
-def write_files(files: list[tuple[Path, bytes]]) -> None:
+@contextlib.contextmanager
+def _signals_held():
+    """Block SIGINT/SIGTERM in this block; yields a function telling whether one arrived.
+
+    A held signal is delivered when the block ends (and raises KeyboardInterrupt there).
+    Only the main thread receives Python signals, so elsewhere this holds nothing.
+    """
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+    try:
+        yield lambda: bool(signal.sigpending() & _HELD)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def write_files(files: list[tuple[Path, bytes]], inputs: Iterable[Path] = ()) -> None:
     """Write every (path, bytes) or none of them.
 
     Each file goes to a temporary file beside its target first; only when all are on disk are
     they renamed into place, so an error or an interrupt leaves no partial output behind.
+    A target that is one of `inputs` (the same file, also through a link) is refused (exit 2).
     """
+    _refuse_inputs([p for p, _ in files], inputs)
+    for path, _ in files:
+        if path.is_dir():
+            raise WriteError("cannot write: a folder of that name exists", str(path))
     temps: list[tuple[str, Path]] = []
     try:
         for path, data in files:
             folder = path.parent
             try:
                 folder.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+                with _signals_held():  # a temporary file is never created without being tracked
+                    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+                    temps.append((tmp, path))
             except OSError as exc:
                 raise WriteError(f"cannot write to {folder}: {exc.strerror}", str(path)) from None
-            temps.append((tmp, path))
-            os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
             try:
+                os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
                 with os.fdopen(fd, "wb") as fh:
                     fh.write(data)
             except OSError as exc:
                 raise WriteError(f"cannot write: {exc.strerror}", str(path)) from None
+        done = None
+        try:
+            with _signals_held() as interrupted:
+                done = _commit(temps, interrupted)
+                temps.clear()
+        except KeyboardInterrupt:
+            # held back during the renames, delivered as the block ends: undo them after all
+            if done is not None:
+                with _signals_held():
+                    _undo(done)
+            raise
+        for _, backup in done:
+            if backup:
+                with contextlib.suppress(OSError):
+                    os.unlink(backup)
+    finally:
+        with _signals_held():
+            for tmp, _ in temps:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
+
+
+def _commit(temps: list[tuple[str, Path]], interrupted) -> list[tuple[Path, str | None]]:
+    """Rename every temporary file into place; on a failure or an interrupt, undo them all.
+
+    An existing target is first linked to a backup name, so undoing restores it. Returns
+    (target, backup) pairs; the caller removes the backups once the renames stand.
+    """
+    done: list[tuple[Path, str | None]] = []
+    path = temps[0][1] if temps else Path()
+    try:
         for tmp, path in temps:
+            backup = None
+            if os.path.lexists(path):
+                backup = _backup(path)
             try:
                 os.replace(tmp, path)
-            except OSError as exc:
-                raise WriteError(f"cannot write: {exc.strerror}", str(path)) from None
-        temps.clear()
-    finally:
-        for tmp, _ in temps:
-            try:
-                os.unlink(tmp)
             except OSError:
-                pass
+                if backup:  # put back what a rename-backup moved away; drop a link-backup
+                    _undo([(path, backup)] if not os.path.lexists(path) else [])
+                    with contextlib.suppress(OSError):
+                        os.unlink(backup)
+                raise
+            done.append((path, backup))
+            if interrupted():
+                raise KeyboardInterrupt
+    except OSError as exc:
+        _undo(done)
+        raise WriteError(f"cannot write: {exc.strerror}", str(path)) from None
+    except KeyboardInterrupt:
+        _undo(done)
+        raise
+    return done
+
+
+def _backup(path: Path) -> str:
+    """Keep what `path` holds under a temporary name: a hard link, or a rename where links fail."""
+    backup = tempfile.mktemp(prefix=f".{path.name}.", suffix=".bak.tmp", dir=path.parent)
+    try:
+        os.link(path, backup, follow_symlinks=False)
+    except OSError:
+        os.rename(path, backup)  # file systems without hard links
+    return backup
+
+
+def _undo(done: list[tuple[Path, str | None]]) -> None:
+    for path, backup in reversed(done):
+        with contextlib.suppress(OSError):
+            if backup:
+                os.replace(backup, path)
+            else:
+                os.unlink(path)
+
+
+def _refuse_inputs(targets: list[Path], inputs: Iterable[Path]) -> None:
+    """An output must never replace a file the command read."""
+    protected = set()
+    for p in inputs:
+        protected.add(_entry(Path(p)))
+        protected.add(Path(os.path.realpath(p)))
+    for target in targets:
+        if _entry(target) in protected or Path(os.path.realpath(target)) in protected:
+            raise UsageError(f"output {target} would overwrite an input file",
+                             hint="choose another output folder with -o")
+
+
+def _entry(path: Path) -> Path:
+    """The directory entry a path names: its folder resolved, its last component kept."""
+    return Path(os.path.realpath(path.parent)) / path.name

@@ -2,12 +2,16 @@
 
 The JSON is decoded with the standard library rather than pygltflib: pygltflib's object model
 costs over a second on a 400 KB JSON chunk, where `json.loads` takes milliseconds. Every index,
-offset and length is checked against the real data before any array is made (see `structure`).
+offset and length is checked against the real data before any array is made (see `structure`),
+and every decoded accessor counts against a budget proportional to the file's real data, so a
+small hostile file cannot make skellod allocate gigabytes.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,12 +20,20 @@ import numpy as np
 
 from skellod_cli.errors import InputError, Unsupported
 from skellod_cli.gltf_io import resources
-from skellod_cli.gltf_io.accessors import decode_accessor, to_float
+from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, decode_accessor, to_float
+from skellod_cli.gltf_io.structure import MESHOPT, Layout, MissingBuffer
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
 MAX_JSON_BYTES = 256 * 1024 * 1024
+MAX_INPUT_BYTES = 2 * 1024 * 1024 * 1024
+# An integer literal longer than this is beyond 64 bits: no glTF field can hold it.
+MAX_INT_DIGITS = 20
+# Decoded arrays may take this much beyond a multiple of the real data (float64 copies of
+# float32 data, LOD chains reading prefixes of one buffer view); past it, a file is an attack.
+DECODE_BUDGET_BASE = 512 * 1024 * 1024
+DECODE_BUDGET_FACTOR = 8
 SUFFIXES = (".gltf", ".glb", ".vrm")
 
 # Compressed geometry would need a decoder; refusing is better than writing broken LODs.
@@ -31,14 +43,18 @@ UNSUPPORTED_EXTENSIONS = {
     "KHR_meshopt_compression": "meshopt compression",
 }
 
+_LONE_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
+
 
 @dataclass
 class Document:
     """A glTF asset in memory.
 
     `json` is the parsed glTF JSON (already checked by `structure.check`); `buffers[i]` holds the
-    bytes of buffer i. `images` maps image index to (bytes, mime type) for images stored outside
-    the JSON (external files and data URIs), resolved lazily by `image_bytes`.
+    bytes of buffer i (a `MissingBuffer` for a buffer declared without data). `image_paths` maps
+    image index to the checked path of an external image file (which may not exist).
+    `problems` holds node-graph problems read with strict=False; `layout` what the checks
+    learned for decoding (computed on first use when a Document is built by hand).
     """
 
     path: Path
@@ -46,21 +62,53 @@ class Document:
     buffers: list[bytes]
     root: Path
     is_glb: bool
-    problems: list[str] = field(default_factory=list)  # node-graph problems read with strict=False
+    problems: list[str] = field(default_factory=list)
+    layout: Layout | None = None
+    image_paths: dict[int, Path] = field(default_factory=dict)
+    buffer_paths: dict[int, Path] = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
+    _decoded: int = field(default=0, repr=False)
 
     @property
     def name(self) -> str:
         return self.path.name
 
+    @property
+    def warnings(self) -> list[str]:
+        """Findings that do not stop reading, such as joints that no scene contains."""
+        return list(self._layout().notes)
+
+    def _layout(self) -> Layout:
+        if self.layout is None:
+            from skellod_cli.gltf_io import structure
+
+            self.layout = structure.check_all(self.json, self.buffers, self.name, strict=False,
+                                              raise_problems=False)[1]
+        return self.layout
+
+    def has_data(self, index: int) -> bool:
+        """Whether accessor `index` can be decoded (False for compressed or fallback data)."""
+        return index not in self._layout().no_data
+
     def accessor(self, index: int) -> np.ndarray:
         """Stored values of accessor `index` as (count, components) in its component dtype.
 
-        Read-only and cached: callers copy before they change it.
+        Read-only and cached: callers copy before they change it. Raises Unsupported for data
+        that is compressed, and InputError for values the accessor's use rules out (indices
+        past the vertices, non-finite geometry or key times).
         """
         key = ("raw", index)
         if key not in self._cache:
+            layout = self._layout()
+            acc = self.json["accessors"][index]
+            if index in layout.no_data:
+                raise Unsupported(f"accessor {index} holds compressed data (Draco or meshopt), "
+                                  "which skellod cannot decode", self.name,
+                                  hint="decompress first, e.g. `gltf-transform copy` or "
+                                       "`gltfpack -noq`")
+            self._spend(acc["count"] * COMPONENTS[acc["type"]] * DTYPES[acc["componentType"]].itemsize)
             array = decode_accessor(self.json, self.buffers, index, self.name)
+            self._check_values(index, array, layout)
             array.flags.writeable = False
             self._cache[key] = array
         return self._cache[key]
@@ -70,7 +118,9 @@ class Document:
         key = ("float", index)
         if key not in self._cache:
             acc = self.json["accessors"][index]
-            array = to_float(self.accessor(index), acc["componentType"], acc.get("normalized", False))
+            raw = self.accessor(index)
+            self._spend(raw.size * 8)
+            array = to_float(raw, acc["componentType"], acc.get("normalized", False))
             array.flags.writeable = False
             self._cache[key] = array
         return self._cache[key]
@@ -82,18 +132,46 @@ class Document:
         if uri is None:
             return None
         where = f"image {index}"
-        if uri.startswith("data:"):
+        if resources.is_data_uri(uri):
             data, mime = resources.decode_data_uri(uri, where, self.name)
             return data, image.get("mimeType") or mime or _guess_mime(data)
-        path = resources.resolve_uri(uri, self.path.parent, self.root, where, self.name)
+        path = self.image_paths.get(index)
+        if path is None:
+            path = resources.resolve_uri(uri, self.path.parent, self.root, where, self.name)
         data = resources.read_resource(path, where, self.name)
         return data, image.get("mimeType") or _guess_mime(data)
 
+    def source_paths(self) -> list[Path]:
+        """Every file this document was read from or refers to: the asset, buffers, images.
 
-def read(path: str | Path, resource_root: str | Path | None = None, strict: bool = True) -> Document:
+        An output must never replace one of them.
+        """
+        return [self.path, *self.buffer_paths.values(), *self.image_paths.values()]
+
+    def _spend(self, nbytes: int) -> None:
+        data = sum(len(b) for b in self.buffers) + len(str(self.path))
+        budget = DECODE_BUDGET_BASE + DECODE_BUDGET_FACTOR * data
+        if self._decoded + nbytes > budget:
+            raise InputError(f"decoding its accessors would take more than {budget >> 20} MiB; "
+                             "accessors claim far more data than the file holds", self.name)
+        self._decoded += nbytes
+
+    def _check_values(self, index: int, array: np.ndarray, layout: Layout) -> None:
+        limit = layout.index_limit.get(index)
+        if limit is not None and array.size and int(array.max()) >= limit:
+            raise InputError(f"accessor {index}: index {int(array.max())} is past the {limit} "
+                             "vertices it indexes", self.name)
+        if index in layout.finite and array.dtype.kind == "f" and not np.isfinite(array).all():
+            raise InputError(f"accessor {index} holds NaN or infinite values", self.name)
+
+
+def read(path: str | Path, resource_root: str | Path | None = None, strict: bool = True,
+         allow_compressed: bool = False) -> Document:
     """Read and check a glTF asset. Raises InputError (exit 2) on anything malformed.
 
     With `strict` False a broken node graph (cycle, two parents) is kept in `problems` instead.
+    With `allow_compressed` a Draco or meshopt file is read (for reports); its compressed
+    accessors then cannot be decoded (`Document.has_data`).
     """
     from skellod_cli.gltf_io import structure
 
@@ -101,14 +179,7 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     name = path.name
     if path.suffix.lower() not in SUFFIXES:
         raise InputError(f"unknown file type '{path.suffix}'; expected .gltf, .glb or .vrm", name)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("file not found", str(path)) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a glTF file", str(path)) from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", str(path)) from None
+    raw = resources.read_file(path, MAX_INPUT_BYTES, str(path))
     root = Path(resource_root) if resource_root else path.parent
     if not raw:
         raise InputError("file is empty", name)
@@ -120,12 +191,16 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     else:
         json_bytes, bin_chunk = raw, None
     gltf = _parse_json(json_bytes, name)
-    _refuse_unsupported(gltf, name)
     structure.check_top(gltf, name)
-    buffers = _load_buffers(gltf, bin_chunk, path, root, name)
-    graph = structure.check(gltf, buffers, name, strict)
+    if not allow_compressed:
+        _refuse_unsupported(gltf, name)
+    buffer_paths: dict[int, Path] = {}
+    buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
+    image_paths = _image_paths(gltf, path, root, name)
+    graph, layout = structure.check_all(gltf, buffers, name, strict)
     return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
-                    problems=graph)
+                    problems=graph, layout=layout, image_paths=image_paths,
+                    buffer_paths=buffer_paths)
 
 
 def _split_glb(raw: bytes, name: str) -> tuple[bytes, bytes | None]:
@@ -138,6 +213,9 @@ def _split_glb(raw: bytes, name: str) -> tuple[bytes, bytes | None]:
         raise InputError(f"GLB version {version} is not supported; only glTF 2.0", name)
     if length > len(raw):
         raise InputError(f"GLB is truncated: header says {length} bytes, file has {len(raw)}", name)
+    if length < 20:
+        raise InputError(f"GLB header says the file has {length} bytes; a header and a chunk "
+                         "need 20", name)
     offset, chunks = 12, []
     while offset < length:
         if offset + 8 > length:
@@ -151,6 +229,8 @@ def _split_glb(raw: bytes, name: str) -> tuple[bytes, bytes | None]:
         offset = start + chunk_length + (-chunk_length % 4 if start + chunk_length < length else 0)
     if not chunks or chunks[0][0] != CHUNK_JSON:
         raise InputError("GLB does not start with a JSON chunk", name)
+    if not chunks[0][1].strip(b" \t\r\n\0"):
+        raise InputError("GLB JSON chunk is empty", name)
     bins = [data for kind, data in chunks[1:] if kind == CHUNK_BIN]
     return chunks[0][1], (bins[0] if bins else None)
 
@@ -167,8 +247,19 @@ def _parse_json(data: bytes, name: str) -> dict:
     def no_constants(token: str):
         raise ValueError(f"'{token}' is not valid JSON")
 
+    def finite(token: str) -> float:
+        value = float(token)
+        if not math.isfinite(value):
+            raise ValueError(f"number {token[:30]} is out of range")
+        return value
+
+    def bounded(token: str) -> int:
+        if len(token.lstrip("-")) > MAX_INT_DIGITS:
+            raise ValueError(f"integer of {len(token)} digits is out of range")
+        return int(token)
+
     try:
-        gltf = json.loads(text, parse_constant=no_constants)
+        gltf = json.loads(text, parse_constant=no_constants, parse_float=finite, parse_int=bounded)
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
                          name) from None
@@ -176,39 +267,90 @@ def _parse_json(data: bytes, name: str) -> dict:
         raise InputError(f"invalid JSON: {exc}", name) from None
     except RecursionError:
         raise InputError("JSON is nested too deeply", name) from None
+    except MemoryError:
+        raise InputError("JSON is too large to parse in memory", name) from None
     if not isinstance(gltf, dict):
         raise InputError("JSON root is not an object", name)
+    if _LONE_SURROGATE_ESCAPE.search(text):
+        _refuse_lone_surrogates(gltf, name)
     return gltf
 
 
+def _refuse_lone_surrogates(gltf: dict, name: str) -> None:
+    """Strings must be valid Unicode: a lone UTF-16 surrogate cannot be printed or written."""
+    from skellod_cli.gltf_io.structure import MAX_DEPTH
+
+    stack = [(gltf, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if depth > MAX_DEPTH + 1:
+            raise InputError(f"JSON is nested more than {MAX_DEPTH} levels deep", name)
+        items = value.items() if isinstance(value, dict) else enumerate(value)
+        for key, item in items:
+            for s in (key, item):
+                if isinstance(s, str):
+                    try:
+                        s.encode("utf-8")
+                    except UnicodeEncodeError:
+                        raise InputError(f"JSON string {s[:20]!r} holds a lone UTF-16 surrogate "
+                                         "escape; it is not valid Unicode", name) from None
+            if isinstance(item, (dict, list)):
+                stack.append((item, depth + 1))
+
+
 def _refuse_unsupported(gltf: dict, name: str) -> None:
-    used = gltf.get("extensionsUsed", []) or []
-    required = gltf.get("extensionsRequired", []) or []
-    for ext in list(required) + list(used):
+    used = gltf.get("extensionsUsed", [])
+    required = gltf.get("extensionsRequired", [])
+    names = [x for value in (required, used) if isinstance(value, list) for x in value]
+    for ext in names:
         if isinstance(ext, str) and ext in UNSUPPORTED_EXTENSIONS:
             raise Unsupported(f"{UNSUPPORTED_EXTENSIONS[ext]} ({ext}) is not supported", name,
                               hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
 
 
+def _is_fallback(buf: dict) -> bool:
+    """A meshopt fallback buffer: declared for loaders without the extension, may hold no data."""
+    ext = buf.get("extensions")
+    if not isinstance(ext, dict):
+        return False
+    return any(isinstance(ext.get(n), dict) and ext[n].get("fallback") is True for n in MESHOPT)
+
+
 def _load_buffers(gltf: dict, bin_chunk: bytes | None, path: Path, root: Path,
-                  name: str) -> list[bytes]:
+                  name: str, paths: dict[int, Path] | None = None) -> list[bytes]:
+    """Bytes of every buffer: GLB chunk, data URI or a file inside `root`; `paths` gets the files."""
     out = []
     for i, buf in enumerate(gltf.get("buffers", [])):
         where = f"buffer {i}"
         uri = buf.get("uri")
+        length = buf.get("byteLength")
         if uri is None:
+            if _is_fallback(buf):
+                out.append(MissingBuffer())
+                continue
             if i != 0 or bin_chunk is None:
                 raise InputError(f"{where} has no uri and there is no GLB binary chunk", name)
             data = bin_chunk
-        elif isinstance(uri, str) and uri.startswith("data:"):
+        elif resources.is_data_uri(uri):
             data, _ = resources.decode_data_uri(uri, where, name)
         else:
             target = resources.resolve_uri(uri, path.parent, root, where, name)
+            if paths is not None:
+                paths[i] = target
             data = resources.read_resource(target, where, name)
-        length = buf.get("byteLength")
-        if len(data) < length:
+        if not isinstance(length, int) or len(data) < length:
             raise InputError(f"{where} has {len(data)} bytes, its byteLength says {length}", name)
         out.append(data)
+    return out
+
+
+def _image_paths(gltf: dict, path: Path, root: Path, name: str) -> dict[int, Path]:
+    """Checked paths of external images, resolved (never read) so a hostile URI fails early."""
+    out = {}
+    for i, image in enumerate(gltf.get("images", [])):
+        uri = image.get("uri")
+        if isinstance(uri, str) and not resources.is_data_uri(uri):
+            out[i] = resources.resolve_uri(uri, path.parent, root, f"image {i}", name)
     return out
 
 

@@ -1,18 +1,75 @@
 """Structural checks of a glTF JSON tree, run before any array is made.
 
-Every index is range-checked, every byte range is checked against the real buffer, and the node
-graph is walked iteratively (no recursion), so a hostile file fails here with a one-line reason
-instead of allocating gigabytes, hanging on a cycle, or crashing deeper in.
+Every index is range-checked, every byte range is checked against the real buffer, the format
+of every accessor that skellod decodes is checked against its use, and the node graph is
+walked iteratively (no recursion), so a hostile file fails here with a one-line reason instead
+of allocating gigabytes, hanging on a cycle, or crashing deeper in. After `check` passes, code
+may index the tree without type checks: arrays are lists of objects, indices are in range.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, element_size
+from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, FLOAT, element_size
 
 ARRAYS = ("accessors", "animations", "bufferViews", "buffers", "cameras", "images", "materials",
           "meshes", "nodes", "samplers", "scenes", "skins", "textures")
 MAX_INDEX = 2**31 - 1
+MAX_BYTES = 2**53  # beyond any file; keeps every offset sum an exact integer
+
+UBYTE, USHORT, UINT = 5121, 5123, 5125
+BYTE, SHORT = 5120, 5122
+# Component types a vertex attribute may have (KHR_mesh_quantization widens POSITION etc.).
+QUANTIZED = (FLOAT, BYTE, UBYTE, SHORT, USHORT)
+# (allowed types, allowed component types, must the integers be normalized)
+ATTRIBUTE_FORMATS = {
+    "POSITION": (("VEC3",), QUANTIZED, False),
+    "NORMAL": (("VEC3",), (FLOAT, BYTE, SHORT), False),
+    "TANGENT": (("VEC4",), (FLOAT, BYTE, SHORT), False),
+    "JOINTS": (("VEC4",), (UBYTE, USHORT), False),
+    "WEIGHTS": (("VEC4",), (FLOAT, UBYTE, USHORT), True),
+}
+TARGET_FORMATS = {
+    "POSITION": (("VEC3",), QUANTIZED, False),
+    "NORMAL": (("VEC3",), (FLOAT, BYTE, SHORT), False),
+    "TANGENT": (("VEC3",), (FLOAT, BYTE, SHORT), False),
+}
+# Animation output types per target path; rotations and weights may be normalized integers.
+PATH_TYPES = {"translation": "VEC3", "rotation": "VEC4", "scale": "VEC3", "weights": "SCALAR"}
+TEXTURE_SLOTS = ("baseColorTexture", "metallicRoughnessTexture")
+MATERIAL_TEXTURES = ("normalTexture", "occlusionTexture", "emissiveTexture")
+INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
+DRACO = "KHR_draco_mesh_compression"
+MESHOPT = ("EXT_meshopt_compression", "KHR_meshopt_compression")
+# Deeper JSON is refused: nothing in glTF nests this deep, and copying or printing a tree
+# that does would overflow Python's stack.
+MAX_DEPTH = 64
+
+
+class MissingBuffer(bytes):
+    """A buffer declared without data, such as a meshopt fallback buffer: zero bytes here.
+
+    Buffer views into it are checked against the declared `byteLength`, and accessors on them
+    cannot be decoded (`Layout.no_data`).
+    """
+
+
+@dataclass
+class Layout:
+    """What the checks learned about the data, for decoding accessors safely.
+
+    no_data       accessors whose bytes are not available (compressed, or a fallback buffer)
+    index_limit   accessor used as indices -> the smallest vertex count it indexes into
+    finite        float accessors whose values must be finite (geometry, matrices, key times)
+    notes         facts worth reporting that do not stop reading (joints outside every scene)
+    """
+
+    no_data: set[int] = field(default_factory=set)
+    index_limit: dict[int, int] = field(default_factory=dict)
+    finite: set[int] = field(default_factory=set)
+    notes: list[str] = field(default_factory=list)
 
 
 class _Problems:
@@ -38,14 +95,57 @@ def _is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _size(v, low: int = 0) -> bool:
+    """A byte count or offset: an integer in [low, 2**53]."""
+    return _is_int(v) and low <= v <= MAX_BYTES
+
+
+def _entries(gltf: dict, key: str) -> list:
+    value = gltf.get(key, [])
+    return value if isinstance(value, list) else []
+
+
+def _ext(obj: dict, name: str):
+    """Extension `name` of a checked object, or None."""
+    ext = obj.get("extensions")
+    return ext.get(name) if isinstance(ext, dict) else None
+
+
+def check_tree(gltf: dict, file: str) -> None:
+    """Nesting depth, and every `extensions` an object (outside `extras`, which is free-form).
+
+    Iterative, so a file nested a million levels deep fails here instead of in the stack.
+    """
+    stack = [(gltf, 1, False)]
+    while stack:
+        value, depth, free = stack.pop()
+        if depth > MAX_DEPTH:
+            raise InputError(f"JSON is nested more than {MAX_DEPTH} levels deep", file)
+        if isinstance(value, dict):
+            for key, item in value.items():
+                if isinstance(item, (dict, list)):
+                    stack.append((item, depth + 1, free or key == "extras"))
+                if key == "extensions" and not free and not isinstance(item, dict):
+                    raise InputError(f"'extensions' must be an object, not {_show(item)}", file)
+        else:
+            for item in value:
+                if isinstance(item, (dict, list)):
+                    stack.append((item, depth + 1, free))
+
+
 def check_top(gltf: dict, file: str) -> None:
     """The top-level shape: an `asset` with version 2.x, and each array really an array of objects."""
+    check_tree(gltf, file)
     p = _Problems(file)
     asset = gltf.get("asset")
     if not isinstance(asset, dict) or not isinstance(asset.get("version"), str):
         p.add("missing asset.version; not a glTF 2.0 file")
     elif not asset["version"].startswith("2."):
-        p.add(f"glTF version {asset['version']} is not supported; only 2.x")
+        p.add(f"glTF version {asset['version'][:20]} is not supported; only 2.x")
     for key in ARRAYS:
         if key in gltf:
             value = gltf[key]
@@ -53,40 +153,60 @@ def check_top(gltf: dict, file: str) -> None:
                 p.add(f"'{key}' must be an array")
             elif not all(isinstance(item, dict) for item in value):
                 p.add(f"every entry of '{key}' must be an object")
-    for i, buf in enumerate(gltf.get("buffers", []) if isinstance(gltf.get("buffers"), list) else []):
+    for key in ("extensionsUsed", "extensionsRequired"):
+        value = gltf.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+            p.add(f"'{key}' must be an array of names")
+    for i, buf in enumerate(_entries(gltf, "buffers")):
         if not isinstance(buf, dict):
             continue
-        if not _is_int(buf.get("byteLength")) or not 0 <= buf["byteLength"] <= 2**53:
-            p.add(f"buffer {i}: byteLength must be a non-negative integer")
+        if not _size(buf.get("byteLength")):
+            p.add(f"buffer {i}: byteLength {_show(buf.get('byteLength'))} must be a non-negative "
+                  "integer")
         uri = buf.get("uri")
         if uri is not None and not isinstance(uri, str):
             p.add(f"buffer {i}: uri must be a string")
+    for i, image in enumerate(_entries(gltf, "images")):
+        if isinstance(image, dict) and "uri" in image and not isinstance(image["uri"], str):
+            p.add(f"image {i}: uri must be a string")
     p.raise_any()
 
 
 def check(gltf: dict, buffers: list[bytes], file: str, strict: bool = True) -> list[str]:
-    """Check indices, byte ranges and the node graph; raise InputError naming the first problem.
+    """Check indices, byte ranges, formats and the node graph; raise InputError naming the first.
 
     With `strict` False, problems of the node graph alone (a cycle, a node with two parents, a
     node that is its own child) are returned instead of raised, for `validate` to report.
     """
+    return check_all(gltf, buffers, file, strict)[0]
+
+
+def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
+              raise_problems: bool = True) -> tuple[list[str], Layout]:
+    """`check`, also returning the Layout the reader keeps for decoding.
+
+    With `raise_problems` False nothing is raised: the Layout of a tree checked by other means
+    (a Document built by hand, a tree patched after its check).
+    """
     p = _Problems(file)
-    count = {key: len(gltf.get(key, [])) for key in ARRAYS}
+    layout = Layout()
+    count = {key: len(_entries(gltf, key)) for key in ARRAYS}
 
     def ref(value, kind: str, where: str) -> bool:
         if not _is_int(value) or not 0 <= value < count[kind]:
-            p.add(f"{where} refers to {kind[:-1]} {value!r}, but there "
-                  f"{'is' if count[kind] == 1 else 'are'} {count[kind]}")
+            n = count[kind]
+            p.add(f"{where} refers to {kind[:-1].replace('meshe', 'mesh')} {_show(value)}, but "
+                  f"there {'is' if n == 1 else 'are'} {n}")
             return False
         return True
 
-    views_ok = _check_views(gltf, buffers, p, ref)
-    _check_accessors(gltf, p, ref, views_ok)
-    _check_meshes(gltf, p, ref)
-    _check_nodes(gltf, p, ref, count)
-    _check_skins(gltf, p, ref)
-    _check_animations(gltf, p, ref)
-    for i, scene in enumerate(gltf.get("scenes", [])):
+    views_ok, view_no_data = _check_views(gltf, buffers, p, ref)
+    accessors_ok = _check_accessors(gltf, p, ref, views_ok, view_no_data, layout)
+    _check_meshes(gltf, p, ref, accessors_ok, layout)
+    parent = _check_nodes(gltf, p, ref, accessors_ok)
+    _check_skins(gltf, p, ref, accessors_ok, layout)
+    _check_animations(gltf, p, ref, accessors_ok, layout)
+    for i, scene in enumerate(_entries(gltf, "scenes")):
         nodes = scene.get("nodes", [])
         if not isinstance(nodes, list):
             p.add(f"scene {i}: nodes must be an array")
@@ -95,152 +215,331 @@ def check(gltf: dict, buffers: list[bytes], file: str, strict: bool = True) -> l
             ref(n, "nodes", f"scene {i}")
     if "scene" in gltf:
         ref(gltf["scene"], "scenes", "'scene'")
-    for i, tex in enumerate(gltf.get("textures", [])):
+    for i, tex in enumerate(_entries(gltf, "textures")):
         if "source" in tex:
             ref(tex["source"], "images", f"texture {i}")
         if "sampler" in tex:
             ref(tex["sampler"], "samplers", f"texture {i}")
-    for i, image in enumerate(gltf.get("images", [])):
+    for i, image in enumerate(_entries(gltf, "images")):
         if "bufferView" in image:
             ref(image["bufferView"], "bufferViews", f"image {i}")
         elif not isinstance(image.get("uri"), str):
             p.add(f"image {i} has neither a uri nor a bufferView")
-    p.raise_any(include_graph=strict)
-    return p.graph
+    _check_materials(gltf, p, ref)
+    if raise_problems:
+        p.raise_any(include_graph=strict)
+    if not p.graph and not p.items:
+        layout.notes += _joints_outside_scenes(gltf, parent)
+    return p.graph, layout
 
 
-def _check_views(gltf, buffers, p, ref) -> list[bool]:
-    ok = []
-    for i, view in enumerate(gltf.get("bufferViews", [])):
+def _show(value) -> str:
+    """A JSON value for a message, cut short: hostile files put megabytes where a number goes."""
+    if isinstance(value, list):
+        return f"an array of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, str) and len(value) > 40:
+        value = value[:37] + "..."
+    if _is_int(value) and value.bit_length() > 64:
+        return "a number beyond 64 bits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_views(gltf, buffers, p, ref) -> tuple[list[bool], list[bool]]:
+    ok, no_data = [], []
+    buffer_list = _entries(gltf, "buffers")
+    for i, view in enumerate(_entries(gltf, "bufferViews")):
         where = f"buffer view {i}"
         good = ref(view.get("buffer"), "buffers", where)
         offset, length, stride = view.get("byteOffset", 0), view.get("byteLength"), view.get("byteStride")
-        if not _is_int(offset) or offset < 0:
-            p.add(f"{where}: byteOffset must be a non-negative integer")
+        if not _size(offset):
+            p.add(f"{where}: byteOffset {_show(offset)} must be a non-negative integer")
             good = False
-        if not _is_int(length) or length < 1:
-            p.add(f"{where}: byteLength must be a positive integer")
+        if not _size(length, 1):
+            p.add(f"{where}: byteLength {_show(length)} must be a positive integer")
             good = False
         if stride is not None and (not _is_int(stride) or not 4 <= stride <= 252 or stride % 4):
-            p.add(f"{where}: byteStride {stride!r} must be a multiple of 4 between 4 and 252")
+            p.add(f"{where}: byteStride {_show(stride)} must be a multiple of 4 between 4 and 252")
             good = False
+        missing = False
         if good:
-            size = len(buffers[view["buffer"]])
+            b = view["buffer"]
+            missing = isinstance(buffers[b], MissingBuffer)
+            size = buffer_list[b]["byteLength"] if missing else len(buffers[b])
             if offset + length > size:
                 p.add(f"{where} reads {offset + length - size} bytes past the end of buffer "
-                      f"{view['buffer']} ({size} bytes)")
+                      f"{b} ({size} bytes)")
                 good = False
+        for name in MESHOPT:
+            if _ext(view, name) is not None:
+                good &= _check_meshopt(_ext(view, name), f"{where} {name}", gltf, buffers, p, ref)
+        ok.append(good)
+        no_data.append(missing)
+    return ok, no_data
+
+
+def _check_meshopt(ext, where, gltf, buffers, p, ref) -> bool:
+    """The compressed range of a meshopt buffer view must lie inside a buffer with data."""
+    if not isinstance(ext, dict):
+        p.add(f"{where} must be an object")
+        return False
+    if not ref(ext.get("buffer"), "buffers", where):
+        return False
+    offset, length = ext.get("byteOffset", 0), ext.get("byteLength")
+    if not _size(offset) or not _size(length, 1):
+        p.add(f"{where}: byteOffset and byteLength must be non-negative integers")
+        return False
+    for key in ("byteStride", "count"):
+        if not _size(ext.get(key), 1):
+            p.add(f"{where}: {key} {_show(ext.get(key))} must be a positive integer")
+            return False
+    data = buffers[ext["buffer"]]
+    if not isinstance(data, MissingBuffer) and offset + length > len(data):
+        p.add(f"{where} reads {offset + length - len(data)} bytes past the end of buffer "
+              f"{ext['buffer']}")
+        return False
+    return True
+
+
+def _check_accessors(gltf, p, ref, views_ok, view_no_data, layout) -> list[bool]:
+    views = _entries(gltf, "bufferViews")
+    ok = []
+    for i, acc in enumerate(_entries(gltf, "accessors")):
+        good = _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout)
         ok.append(good)
     return ok
 
 
-def _check_accessors(gltf, p, ref, views_ok) -> None:
-    views = gltf.get("bufferViews", [])
-    for i, acc in enumerate(gltf.get("accessors", [])):
-        where = f"accessor {i}"
-        ctype, type_, n = acc.get("componentType"), acc.get("type"), acc.get("count")
-        if ctype not in DTYPES:
-            p.add(f"{where}: componentType {ctype!r} is not a glTF component type")
-            continue
-        if type_ not in COMPONENTS:
-            p.add(f"{where}: type {type_!r} is not a glTF accessor type")
-            continue
-        if not _is_int(n) or not 1 <= n <= MAX_INDEX:
-            p.add(f"{where}: count {n!r} must be a positive integer")
-            continue
-        offset = acc.get("byteOffset", 0)
-        if not _is_int(offset) or offset < 0:
-            p.add(f"{where}: byteOffset must be a non-negative integer")
-            continue
-        size = element_size(ctype, type_)
-        if "bufferView" in acc:
-            if not ref(acc["bufferView"], "bufferViews", where) or not views_ok[acc["bufferView"]]:
-                continue
-            view = views[acc["bufferView"]]
-            stride = view.get("byteStride") or size
-            if stride < size:
-                p.add(f"{where}: elements of {size} bytes do not fit buffer view "
-                      f"{acc['bufferView']}'s byteStride {stride}")
-                continue
-            if offset % DTYPES[ctype].itemsize:
-                p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
-            end = offset + stride * (n - 1) + size
-            if end > view["byteLength"]:
-                p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view "
-                      f"{acc['bufferView']}")
-        elif offset:
-            p.add(f"{where}: byteOffset without a bufferView")
-        sparse = acc.get("sparse")
-        if sparse is not None:
-            _check_sparse(sparse, acc, i, views, views_ok, p, ref)
+def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bool:
+    where = f"accessor {i}"
+    ctype, type_, n = acc.get("componentType"), acc.get("type"), acc.get("count")
+    if not _is_int(ctype) or ctype not in DTYPES:
+        p.add(f"{where}: componentType {_show(ctype)} is not a glTF component type")
+        return False
+    if not isinstance(type_, str) or type_ not in COMPONENTS:
+        p.add(f"{where}: type {_show(type_)} is not a glTF accessor type")
+        return False
+    if not _is_int(n) or not 1 <= n <= MAX_INDEX:
+        p.add(f"{where}: count {_show(n)} must be a positive integer below 2^31")
+        return False
+    normalized = acc.get("normalized", False)
+    if not isinstance(normalized, bool):
+        p.add(f"{where}: normalized must be true or false")
+        return False
+    if normalized and ctype in (FLOAT, UINT):
+        p.add(f"{where}: a {'float' if ctype == FLOAT else 'uint32'} accessor cannot be normalized")
+        return False
+    offset = acc.get("byteOffset", 0)
+    if not _size(offset):
+        p.add(f"{where}: byteOffset {_show(offset)} must be a non-negative integer")
+        return False
+    size = element_size(ctype, type_)
+    good = True
+    if "bufferView" in acc:
+        b = acc["bufferView"]
+        if not ref(b, "bufferViews", where) or not views_ok[b]:
+            return False
+        view = views[b]
+        stride = view.get("byteStride") or size
+        if stride < size:
+            p.add(f"{where}: elements of {size} bytes do not fit buffer view {b}'s byteStride "
+                  f"{stride}")
+            return False
+        if offset % DTYPES[ctype].itemsize:
+            p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
+            good = False
+        end = offset + stride * (n - 1) + size
+        if end > view["byteLength"]:
+            p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view {b}")
+            good = False
+        if view_no_data[b]:
+            layout.no_data.add(i)
+    elif offset:
+        p.add(f"{where}: byteOffset without a bufferView")
+        good = False
+    sparse = acc.get("sparse")
+    if sparse is not None:
+        good &= _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout)
+    return good
 
 
-def _check_sparse(sparse, acc, i, views, views_ok, p, ref) -> None:
+def _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout) -> bool:
     where = f"accessor {i} sparse"
     if not isinstance(sparse, dict):
         p.add(f"{where} must be an object")
-        return
+        return False
     n = sparse.get("count")
     if not _is_int(n) or not 1 <= n <= acc["count"]:
-        p.add(f"{where}: count {n!r} must be between 1 and the accessor's count {acc['count']}")
-        return
+        p.add(f"{where}: count {_show(n)} must be between 1 and the accessor's count {acc['count']}")
+        return False
+    good = True
     for part, ctype, type_ in (("indices", None, "SCALAR"), ("values", acc["componentType"], acc["type"])):
         block = sparse.get(part)
         if not isinstance(block, dict):
             p.add(f"{where}: missing {part}")
+            good = False
             continue
         if ctype is None:
             ctype = block.get("componentType")
-            if ctype not in (5121, 5123, 5125):
-                p.add(f"{where} indices: componentType {ctype!r} must be an unsigned integer type")
+            if not _is_int(ctype) or ctype not in (UBYTE, USHORT, UINT):
+                p.add(f"{where} indices: componentType {_show(ctype)} must be an unsigned integer "
+                      "type")
+                good = False
                 continue
         offset = block.get("byteOffset", 0)
-        if not _is_int(offset) or offset < 0:
+        if not _size(offset):
             p.add(f"{where} {part}: byteOffset must be a non-negative integer")
+            good = False
             continue
-        if not ref(block.get("bufferView"), "bufferViews", f"{where} {part}") or not views_ok[block["bufferView"]]:
+        b = block.get("bufferView")
+        if not ref(b, "bufferViews", f"{where} {part}") or not views_ok[b]:
+            good = False
             continue
-        view = views[block["bufferView"]]
+        view = views[b]
         end = offset + n * element_size(ctype, type_)
         if end > view["byteLength"]:
             p.add(f"{where} {part} read {end - view['byteLength']} bytes past the end of buffer "
-                  f"view {block['bufferView']}")
+                  f"view {b}")
+            good = False
+        if view_no_data[b]:
+            layout.no_data.add(i)
+    return good
 
 
-def _check_meshes(gltf, p, ref) -> None:
-    for m, mesh in enumerate(gltf.get("meshes", [])):
+def _format_problem(acc: dict, rule: tuple, what: str) -> str | None:
+    """Why accessor `acc` cannot hold `what` (a vertex attribute, indices...), or None."""
+    types, ctypes, normalized = rule
+    if acc["type"] not in types:
+        return f"{what} must be {' or '.join(types)}, not {acc['type']}"
+    if acc["componentType"] not in ctypes:
+        return f"{what} cannot have componentType {acc['componentType']}"
+    if normalized and acc["componentType"] != FLOAT and not acc.get("normalized", False):
+        return f"{what} integers must be normalized"
+    return None
+
+
+def _semantic(name: str) -> str:
+    base, _, index = name.partition("_")
+    return base if base in ("JOINTS", "WEIGHTS") and index.isdigit() else name
+
+
+def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
+    accessors = _entries(gltf, "accessors")
+
+    def usable(a, where) -> bool:
+        return ref(a, "accessors", where) and accessors_ok[a]
+
+    for m, mesh in enumerate(_entries(gltf, "meshes")):
         prims = mesh.get("primitives")
         if not isinstance(prims, list) or not prims:
             p.add(f"mesh {m}: primitives must be a non-empty array")
             continue
+        if "weights" in mesh and not _numbers(mesh["weights"]):
+            p.add(f"mesh {m}: weights must be an array of numbers")
         for k, prim in enumerate(prims):
             where = f"mesh {m} primitive {k}"
             if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
                 p.add(f"{where}: attributes must be an object")
                 continue
+            mode = prim.get("mode", 4)
+            if not _is_int(mode) or not 0 <= mode <= 6:
+                p.add(f"{where}: mode {_show(mode)} is not a glTF primitive mode")
+            counts = set()
+            draco = _draco(prim, where, p, ref)
             for name, a in prim["attributes"].items():
-                ref(a, "accessors", f"{where} attribute {name}")
-            if "indices" in prim:
-                ref(prim["indices"], "accessors", f"{where} indices")
+                if not usable(a, f"{where} attribute {name}"):
+                    continue
+                acc = accessors[a]
+                rule = ATTRIBUTE_FORMATS.get(_semantic(name))
+                problem = rule and _format_problem(acc, rule, f"{where} attribute {name}")
+                if problem:
+                    p.add(problem)
+                counts.add(acc["count"])
+                if name in ("POSITION", "NORMAL", "TANGENT") and acc["componentType"] == FLOAT:
+                    layout.finite.add(a)
+                if draco and "bufferView" not in acc and "sparse" not in acc:
+                    layout.no_data.add(a)
+            joints = sum(1 for name in prim["attributes"] if _semantic(name) == "JOINTS")
+            weights = sum(1 for name in prim["attributes"] if _semantic(name) == "WEIGHTS")
+            if joints != weights:
+                p.add(f"{where}: {joints} JOINTS attribute(s) but {weights} WEIGHTS")
+            if "indices" in prim and usable(prim["indices"], f"{where} indices"):
+                a = prim["indices"]
+                acc = accessors[a]
+                if (acc["type"] != "SCALAR" or acc["componentType"] not in (UBYTE, USHORT, UINT)
+                        or acc.get("normalized")):
+                    p.add(f"{where} indices must be unsigned integer scalars")
+                elif counts:
+                    layout.index_limit[a] = min(layout.index_limit.get(a, MAX_INDEX), min(counts))
+                if draco and "bufferView" not in acc:
+                    layout.no_data.add(a)
             if "material" in prim:
-                ref(prim["material"], "materials", f"{where}")
+                ref(prim["material"], "materials", where)
             targets = prim.get("targets", [])
             if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets):
                 p.add(f"{where}: targets must be an array of objects")
                 continue
             for t, target in enumerate(targets):
                 for name, a in target.items():
-                    ref(a, "accessors", f"{where} target {t} {name}")
+                    if not usable(a, f"{where} target {t} {name}"):
+                        continue
+                    acc = accessors[a]
+                    rule = TARGET_FORMATS.get(name)
+                    problem = rule and _format_problem(acc, rule, f"{where} target {t} {name}")
+                    if problem:
+                        p.add(problem)
+                    counts.add(acc["count"])
+                    if rule and acc["componentType"] == FLOAT:
+                        layout.finite.add(a)
+            if len(counts) > 1:
+                p.add(f"{where}: its attributes have different counts ({', '.join(map(str, sorted(counts)))})")
 
 
-def _check_nodes(gltf, p, ref, count) -> None:
-    nodes = gltf.get("nodes", [])
+def _draco(prim: dict, where: str, p, ref) -> bool:
+    """Whether the primitive is Draco-compressed; its extension object is checked."""
+    ext = _ext(prim, DRACO)
+    if ext is None:
+        return False
+    if (not isinstance(ext, dict) or not isinstance(ext.get("attributes"), dict)
+            or not all(_is_int(v) for v in ext["attributes"].values())):
+        p.add(f"{where}: {DRACO} needs a bufferView and integer attribute ids")
+        return True
+    ref(ext.get("bufferView"), "bufferViews", f"{where} {DRACO}")
+    return True
+
+
+def _numbers(value, length: int | None = None) -> bool:
+    return (isinstance(value, list) and (length is None or len(value) == length)
+            and all(_is_number(x) for x in value))
+
+
+def _check_nodes(gltf, p, ref, accessors_ok) -> list[int]:
+    """Node checks; returns each node's parent (-1 for roots, the first parent where two)."""
+    nodes = _entries(gltf, "nodes")
     parent = [-1] * len(nodes)
     for i, node in enumerate(nodes):
         where = f"node {i}"
         for key, kind in (("mesh", "meshes"), ("skin", "skins"), ("camera", "cameras")):
             if key in node:
                 ref(node[key], kind, where)
+        matrix = node.get("matrix")
+        if matrix is not None and not _numbers(matrix, 16):
+            p.add(f"{where}: matrix must be 16 numbers")
+        for key, n in (("translation", 3), ("rotation", 4), ("scale", 3)):
+            if key in node and not _numbers(node[key], n):
+                p.add(f"{where}: {key} must be {n} numbers")
+        if "weights" in node and not _numbers(node["weights"]):
+            p.add(f"{where}: weights must be an array of numbers")
+        inst = _ext(node, "EXT_mesh_gpu_instancing")
+        if inst is not None:
+            attrs = inst.get("attributes") if isinstance(inst, dict) else None
+            if not isinstance(attrs, dict):
+                p.add(f"{where}: EXT_mesh_gpu_instancing needs attributes")
+            else:
+                for name, a in attrs.items():
+                    ref(a, "accessors", f"{where} instancing attribute {name}")
         children = node.get("children", [])
         if not isinstance(children, list):
             p.add(f"{where}: children must be an array")
@@ -250,20 +549,13 @@ def _check_nodes(gltf, p, ref, count) -> None:
                 continue
             if c == i:
                 p.add(f"{where} lists itself as a child", graph=True)
+            elif parent[c] == i:
+                p.add(f"{where} lists node {c} twice as a child", graph=True)
             elif parent[c] != -1:
                 p.add(f"node {c} has two parents, nodes {parent[c]} and {i}", graph=True)
             else:
                 parent[c] = i
-        matrix = node.get("matrix")
-        if matrix is not None and (not isinstance(matrix, list) or len(matrix) != 16
-                                   or not all(_is_number(x) for x in matrix)):
-            p.add(f"{where}: matrix must be 16 numbers")
-        for key, n in (("translation", 3), ("rotation", 4), ("scale", 3)):
-            value = node.get(key)
-            if value is not None and (not isinstance(value, list) or len(value) != n
-                                      or not all(_is_number(x) for x in value)):
-                p.add(f"{where}: {key} must be {n} numbers")
-    # A cycle has no root: walk up from every node with a step limit instead of recursing.
+    # A cycle has no root: walk up from every node, marking what is known, instead of recursing.
     state = [0] * len(nodes)  # 0 unseen, 1 on the current path, 2 known to reach a root
     for start in range(len(nodes)):
         path, n = [], start
@@ -278,56 +570,139 @@ def _check_nodes(gltf, p, ref, count) -> None:
             break
         for k in path:
             state[k] = 2
+    return parent
 
 
-def _check_skins(gltf, p, ref) -> None:
-    accessors = gltf.get("accessors", [])
-    for s, skin in enumerate(gltf.get("skins", [])):
+def _check_skins(gltf, p, ref, accessors_ok, layout) -> None:
+    accessors = _entries(gltf, "accessors")
+    for s, skin in enumerate(_entries(gltf, "skins")):
         where = f"skin {s}"
         joints = skin.get("joints")
         if not isinstance(joints, list) or not joints:
             p.add(f"{where}: joints must be a non-empty array")
             continue
+        seen = set()
         for j in joints:
-            ref(j, "nodes", f"{where} joint")
+            if ref(j, "nodes", f"{where} joint"):
+                if j in seen:
+                    p.add(f"{where} lists node {j} twice in its joints")
+                seen.add(j)
         if "skeleton" in skin:
             ref(skin["skeleton"], "nodes", f"{where} skeleton")
-        if "inverseBindMatrices" in skin and ref(skin["inverseBindMatrices"], "accessors", where):
-            acc = accessors[skin["inverseBindMatrices"]]
-            if acc.get("type") != "MAT4" or acc.get("componentType") != 5126:
+        ibm = skin.get("inverseBindMatrices")
+        if ibm is not None and ref(ibm, "accessors", where) and accessors_ok[ibm]:
+            acc = accessors[ibm]
+            if acc["type"] != "MAT4" or acc["componentType"] != FLOAT:
                 p.add(f"{where}: inverseBindMatrices must be float MAT4")
-            elif acc.get("count", 0) < len(joints):
-                p.add(f"{where}: {acc.get('count')} inverse bind matrices for {len(joints)} joints")
+            elif acc["count"] < len(joints):
+                p.add(f"{where}: {acc['count']} inverse bind matrices for {len(joints)} joints")
+            else:
+                layout.finite.add(ibm)
 
 
-def _check_animations(gltf, p, ref) -> None:
-    for a, anim in enumerate(gltf.get("animations", [])):
+def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
+    accessors = _entries(gltf, "accessors")
+    for a, anim in enumerate(_entries(gltf, "animations")):
         samplers = anim.get("samplers", [])
         channels = anim.get("channels", [])
         if not isinstance(samplers, list) or not isinstance(channels, list):
             p.add(f"animation {a}: samplers and channels must be arrays")
             continue
+        good = []
         for s, sampler in enumerate(samplers):
+            where = f"animation {a} sampler {s}"
             if not isinstance(sampler, dict):
-                p.add(f"animation {a} sampler {s} must be an object")
+                p.add(f"{where} must be an object")
+                good.append(False)
                 continue
-            ref(sampler.get("input"), "accessors", f"animation {a} sampler {s} input")
-            ref(sampler.get("output"), "accessors", f"animation {a} sampler {s} output")
-            if sampler.get("interpolation", "LINEAR") not in ("LINEAR", "STEP", "CUBICSPLINE"):
-                p.add(f"animation {a} sampler {s}: unknown interpolation "
-                      f"{sampler.get('interpolation')!r}")
+            ok = True
+            for key in ("input", "output"):
+                a_ = sampler.get(key)
+                ok &= ref(a_, "accessors", f"{where} {key}") and accessors_ok[a_]
+            interpolation = sampler.get("interpolation", "LINEAR")
+            if interpolation not in INTERPOLATIONS:
+                p.add(f"{where}: unknown interpolation {_show(interpolation)}")
+                ok = False
+            if ok:
+                keys = accessors[sampler["input"]]
+                if keys["type"] != "SCALAR" or keys["componentType"] != FLOAT:
+                    p.add(f"{where}: input (key times) must be float scalars")
+                    ok = False
+                else:
+                    layout.finite.add(sampler["input"])
+                out = accessors[sampler["output"]]
+                if out["componentType"] == FLOAT:
+                    layout.finite.add(sampler["output"])
+                elif not out.get("normalized", False):
+                    p.add(f"{where}: output must be float or normalized integers")
+                    ok = False
+            good.append(ok)
         for c, channel in enumerate(channels):
             where = f"animation {a} channel {c}"
             if not isinstance(channel, dict) or not isinstance(channel.get("target"), dict):
                 p.add(f"{where}: target must be an object")
                 continue
-            if not _is_int(channel.get("sampler")) or not 0 <= channel["sampler"] < len(samplers):
-                p.add(f"{where} refers to sampler {channel.get('sampler')!r}, but the animation "
-                      f"has {len(samplers)}")
+            s = channel.get("sampler")
+            if not _is_int(s) or not 0 <= s < len(samplers):
+                p.add(f"{where} refers to sampler {_show(s)}, but the animation has "
+                      f"{len(samplers)}")
+                continue
             target = channel["target"]
-            if "node" in target:
-                ref(target["node"], "nodes", where)
+            path = target.get("path")
+            if not isinstance(path, str):
+                p.add(f"{where}: target path must be a name")
+                continue
+            if "node" in target and not ref(target["node"], "nodes", where):
+                continue
+            if path in PATH_TYPES and good[s]:
+                sampler = samplers[s]
+                out = accessors[sampler["output"]]
+                if out["type"] != PATH_TYPES[path]:
+                    p.add(f"{where}: {path} output must be {PATH_TYPES[path]}, not {out['type']}")
+                elif path != "weights":
+                    per_key = 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
+                    keys = accessors[sampler["input"]]["count"]
+                    if out["count"] < keys * per_key:
+                        p.add(f"{where}: {out['count']} {path} values for {keys} key times"
+                              f"{' (times 3 for CUBICSPLINE)' if per_key == 3 else ''}")
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+def _check_materials(gltf, p, ref) -> None:
+    for i, material in enumerate(_entries(gltf, "materials")):
+        slots = [(key, material.get(key)) for key in MATERIAL_TEXTURES]
+        pbr = material.get("pbrMetallicRoughness")
+        if isinstance(pbr, dict):
+            slots += [(key, pbr.get(key)) for key in TEXTURE_SLOTS]
+        elif pbr is not None:
+            p.add(f"material {i}: pbrMetallicRoughness must be an object")
+        for key, info in slots:
+            if info is None:
+                continue
+            if not isinstance(info, dict):
+                p.add(f"material {i}: {key} must be an object")
+            else:
+                ref(info.get("index"), "textures", f"material {i} {key}")
+
+
+def _joints_outside_scenes(gltf: dict, parent: list[int]) -> list[str]:
+    """Skins with joints that no scene shows: valid data, but an engine never poses them."""
+    scenes = _entries(gltf, "scenes")
+    skins = _entries(gltf, "skins")
+    if not scenes or not skins:
+        return []
+    nodes = _entries(gltf, "nodes")
+    shown = [False] * len(nodes)
+    stack = [n for scene in scenes for n in scene.get("nodes", [])]
+    while stack:  # iterative: the hierarchy is a checked forest, but deep
+        n = stack.pop()
+        if shown[n]:
+            continue
+        shown[n] = True
+        stack.extend(nodes[n].get("children", []))
+    notes = []
+    for s, skin in enumerate(skins):
+        outside = [j for j in skin["joints"] if not shown[j]]
+        if outside:
+            listed = ", ".join(map(str, outside[:5])) + (" ..." if len(outside) > 5 else "")
+            notes.append(f"skin {s}: {len(outside)} joint(s) are in no scene (node {listed})")
+    return notes

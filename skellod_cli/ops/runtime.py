@@ -60,8 +60,8 @@ class Rig:
 
 
 def first_skin_ibms(doc: Document, skeleton: Skeleton) -> np.ndarray:
-    """(J,) affine inverse bind matrices (J, 4, 4) float64 per input joint, from the first skin
-    that lists the joint (identity where that skin has none)."""
+    """(J, 4, 4) float64 affine inverse bind matrix of each input joint, from the first skin
+    that lists the joint (identity where that skin stores none)."""
     out = np.empty((len(skeleton), 4, 4))
     done = np.zeros(len(skeleton), bool)
     for s, joints in enumerate(skeleton.skins):

@@ -1,0 +1,291 @@
+"""`verify` on the real characters, against a second implementation, and its failure modes."""
+
+from __future__ import annotations
+
+import bisect
+import hashlib
+import json
+import sys
+
+import numpy as np
+import pytest
+import reference
+from conftest import distinct_sidecar, sample
+from gltf_builder import Builder
+
+from skellod_cli import pipeline, verify
+from skellod_cli.errors import InputError, UsageError
+from skellod_cli.gltf_io import read
+
+ASSETS = ["CesiumMan.glb", "Fox.glb", "RiggedFigure.gltf", "RobotExpressive.glb",
+          "InfiniteSkinnedTentacle.glb"]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """asset name -> (input path, manifest path), LODs at 75 %, 50 %, 25 % of the bones."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            folder = tmp_path_factory.mktemp(name.split(".")[0])
+            asset = sample(name)
+            side = distinct_sidecar(asset, folder, lods=("75%", "50%", "25%"), influences=(4, 4, 4))
+            result = pipeline.build(asset, pipeline.BuildOptions(out_dir=folder / "out",
+                                                                 importance=side))
+            cache[name] = (asset, result.files[-1])
+        return cache[name]
+
+    return get
+
+
+# -- real assets -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ASSETS)
+def test_real_assets_lod0_exact_and_errors_grow_as_bones_go(built, name):
+    asset, manifest = built(name)
+    report = verify.run(asset, manifest)
+    lods = report["lods"]
+    assert [lod["level"] for lod in lods] == [0, 1, 2, 3]
+    assert report["diagonal"] > 0
+    assert lods[0]["max_error_rel"] <= verify.LOD0_TOLERANCE
+    assert lods[0]["passed"] and lods[0]["allowed"] == verify.LOD0_TOLERANCE
+    errors = [lod["max_error"] for lod in lods]
+    assert errors[1] <= errors[2] <= errors[3], errors
+    assert errors[3] > 0
+    assert len(lods[0]["clips"]) == len(read(asset).json["animations"])
+    for lod in lods:
+        assert lod["max_error"] == max(c["max_error"] for c in lod["clips"])
+        assert all(c["mean_error"] <= c["max_error"] for c in lod["clips"])
+    assert report["passed"]  # no bounds were set beyond LOD0's
+
+
+def _plain_sample(doc_json, floats, clip, t):
+    """TRS overrides of every animated node at time t: linear keys, slerp, a loop per channel."""
+    anim = doc_json["animations"][clip]
+    out: dict[int, dict] = {}
+    for ch in anim["channels"]:
+        s = anim["samplers"][ch["sampler"]]
+        assert s.get("interpolation", "LINEAR") == "LINEAR"
+        keys = floats(s["input"])[:, 0]
+        vals = floats(s["output"])
+        path = ch["target"]["path"]
+        if t <= keys[0]:
+            v = vals[0]
+        elif t >= keys[-1]:
+            v = vals[len(keys) - 1]
+        else:
+            i = bisect.bisect_right(list(keys), t) - 1
+            u = (t - keys[i]) / (keys[i + 1] - keys[i])
+            a, b = vals[i], vals[i + 1]
+            if path == "rotation":
+                a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+                if np.dot(a, b) < 0:
+                    b = -b
+                angle = np.arccos(min(1.0, float(np.dot(a, b))))
+                if angle < 1e-9:
+                    v = a + u * (b - a)
+                else:
+                    v = (np.sin((1 - u) * angle) * a + np.sin(u * angle) * b) / np.sin(angle)
+                v = v / np.linalg.norm(v)
+            else:
+                v = a + u * (b - a)
+        out.setdefault(ch["target"]["node"], {})[path] = [float(x) for x in v]
+    return out
+
+
+def test_lod2_deviation_matches_an_independent_implementation(built):
+    asset, manifest = built("Fox.glb")
+    report = verify.run(asset, manifest, verify.VerifyOptions(clips=("Walk",)))
+    ours = report["lods"][2]["max_error"]
+    lod2 = manifest.parent / report["lods"][2]["file"]
+    original, reduced = reference.Gltf(asset), reference.Gltf(lod2)
+    clip = [a.get("name") for a in original.json["animations"]].index("Walk")
+    keys = sorted({float(x) for s in original.json["animations"][clip]["samplers"]
+                   for x in original.floats(s["input"])[:, 0]})
+    worst = 0.0
+    for t in list(np.arange(0.0, keys[-1], 1 / 30)) + keys:  # one frame at a time
+        pose = _plain_sample(original.json, original.floats, clip, t)
+        a = reference.skinned(original, pose)
+        b = reference.skinned(reduced, pose)
+        for key in a:
+            worst = max(worst, float(np.linalg.norm(a[key] - b[key], axis=1).max()))
+    assert worst > 0
+    assert abs(ours - worst) <= 0.02 * worst
+
+
+# -- the error curve ---------------------------------------------------------------------------
+
+
+def test_error_curve_meets_each_lod_at_its_bone_count(built, tmp_path):
+    asset, manifest = built("Fox.glb")
+    options = verify.VerifyOptions(clips=("Walk", "Run"))
+    report = verify.run(asset, manifest, options)
+    ks, errors = verify.error_curve(asset, manifest, options)
+    assert ks.tolist() == list(range(1, 25)) and errors.shape == (24,)
+    assert errors[-1] == 0.0
+    for lod in report["lods"][1:]:
+        assert np.isclose(errors[lod["bones"] - 1], lod["max_error"], rtol=1e-4,
+                          atol=1e-6 * report["diagonal"])
+    side = distinct_sidecar(asset, tmp_path, lods=("75%", "50%", "25%"), influences=(4, 4, 4))
+    ch = pipeline.load_character(asset, side)
+    assert np.allclose(verify.error_curve(asset, ch, options)[1], errors)
+
+    csv = tmp_path / "curve.csv"
+    verify.write_curve(csv, ks, errors, [lod["bones"] for lod in report["lods"]], report["diagonal"])
+    rows = csv.read_text().splitlines()
+    assert rows[0] == "bones,max_error,max_error_rel" and len(rows) == 25
+    bones, err, rel = rows[6].split(",")
+    assert int(bones) == 6 and np.isclose(float(rel), float(err) / report["diagonal"])
+    png = tmp_path / "curve.png"
+    verify.write_curve(png, ks, errors, [24, 18, 12, 6], report["diagonal"])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(UsageError, match="use .csv or .png"):
+        verify.write_curve(tmp_path / "curve.txt", ks, errors, [], 1.0)
+
+
+def test_png_without_matplotlib_says_how_to_install_it(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.backends.backend_agg", None)
+    with pytest.raises(UsageError, match="matplotlib is not installed") as info:
+        verify.write_curve(tmp_path / "c.png", np.arange(1, 3), np.zeros(2), [2], 1.0)
+    assert info.value.hint == "pip install skellod[plot]"
+    assert not (tmp_path / "c.png").exists()
+
+
+# -- bounds, options, report -------------------------------------------------------------------
+
+
+def test_bounds_from_options_and_from_the_manifest(built, tmp_path):
+    asset, manifest = built("RiggedFigure.gltf")
+    strict = verify.run(asset, manifest, verify.VerifyOptions(max_error=1e-9, clips=("0",)))
+    assert not strict["passed"]
+    assert [lod["passed"] for lod in strict["lods"]][0] is True
+    assert any(not lod["passed"] for lod in strict["lods"][1:])
+    assert "FAILED" in verify.render(strict)
+
+    data = json.loads(manifest.read_text())
+    data["lods"][1]["max_error_allowed"] = 10.0
+    data["lods"][3]["max_error_allowed"] = 1e-9
+    edited = manifest.parent / "edited.skellod.json"
+    edited.write_text(json.dumps(data))
+    report = verify.run(asset, edited, verify.VerifyOptions(clips=("0",)))
+    assert [lod["allowed"] for lod in report["lods"]] == [verify.LOD0_TOLERANCE, 10.0, None, 1e-9]
+    assert [lod["passed"] for lod in report["lods"]] == [True, True, True, False]
+
+
+def test_explicit_times_and_render(built):
+    asset, manifest = built("Fox.glb")
+    report = verify.run(asset, manifest, verify.VerifyOptions(clips=("Run", "0"), times=(0.0, 0.3)))
+    clips = report["lods"][1]["clips"]
+    assert [(c["clip"], c["index"], c["frames"]) for c in clips] == [("Run", 2, 2), ("Survey", 0, 2)]
+    text = verify.render(report)
+    assert "LOD1" in text and "Survey" in text and "mean error" in text
+    assert text.rstrip().endswith("passed")
+
+
+def test_a_file_without_animations_is_checked_in_its_rest_pose(tmp_path):
+    asset = sample("skin-multiple-sets.gltf")
+    side = distinct_sidecar(asset, tmp_path, lods=("50%",), influences=(4,))
+    result = pipeline.build(asset, pipeline.BuildOptions(out_dir=tmp_path / "out", importance=side))
+    report = verify.run(asset, result.files[-1])
+    assert report["lods"][0]["clips"][0]["clip"] == verify.REST_POSE
+    assert report["lods"][0]["clips"][0]["index"] is None
+    assert report["passed"]
+
+
+# -- inconsistent inputs -----------------------------------------------------------------------
+
+
+def test_manifest_that_is_not_json(built, tmp_path):
+    asset, _ = built("Fox.glb")
+    bad = tmp_path / "bad.skellod.json"
+    bad.write_text("{not json")
+    with pytest.raises(InputError, match="not JSON"):
+        verify.run(asset, bad)
+    bad.write_text("[1, 2]")
+    with pytest.raises(InputError, match="not a skellod manifest"):
+        verify.run(asset, bad)
+    with pytest.raises(InputError, match="manifest not found"):
+        verify.run(asset, tmp_path / "missing.skellod.json")
+
+
+def test_missing_lod_file_and_wrong_input(built, tmp_path):
+    asset, manifest = built("Fox.glb")
+    data = json.loads(manifest.read_text())
+    data["lods"][2]["file"] = "gone.glb"
+    edited = manifest.parent / "gone.skellod.json"
+    edited.write_text(json.dumps(data))
+    with pytest.raises(InputError, match="gone.glb"):
+        verify.run(asset, edited)
+    other, _ = built("CesiumMan.glb")
+    with pytest.raises(InputError, match="sha256") as info:
+        verify.run(other, manifest)
+    assert "skellod build" in info.value.hint
+    with pytest.raises(UsageError, match="no animation named"):
+        verify.run(asset, manifest, verify.VerifyOptions(clips=("Dance",)))
+    with pytest.raises(UsageError, match="fps"):
+        verify.run(asset, manifest, verify.VerifyOptions(fps=0))
+
+
+# -- simplified LODs: _SKELLOD_SOURCE ----------------------------------------------------------
+
+
+def _bar(b, order=None, source=None):
+    """A two-joint bar bending at its middle; `order` picks and orders its vertices."""
+    j = b.tree({"Root": {"Mid": {}}}, offset=(0.0, 1.0, 0.0))
+    skin = b.skin([j["Root"], j["Mid"]])
+    y = np.linspace(0.0, 2.0, 9)
+    pos = np.stack([np.full(9, 0.2), y, np.zeros(9)], 1)
+    w_mid = np.clip(y - 0.5, 0, 1)
+    joints = np.tile([0, 1, 0, 0], (9, 1))
+    weights = np.stack([1 - w_mid, w_mid, np.zeros(9), np.zeros(9)], 1)
+    if order is not None:
+        pos, joints, weights = pos[order], joints[order], weights[order]
+    extra = {} if source is None else {"_SKELLOD_SOURCE": source}
+    prim = b.primitive(pos, None, joints, weights)
+    for key, values in extra.items():
+        prim["attributes"][key] = b.accessor(np.asarray(values, np.uint32), 5125, "SCALAR")
+    mesh = b.mesh([prim])
+    b.node("Bar", mesh=mesh, skin=skin)
+    b.channels([(j["Mid"], "rotation", [0, 1], [[0, 0, 0, 1], [0, 0, 0.7071068, 0.7071068]],
+                 "LINEAR")])
+
+
+def _manifest_for(folder, input_path, lod_files):
+    digest = hashlib.sha256(input_path.read_bytes()).hexdigest()
+    data = {"skellod": 1, "input": {"file": input_path.name, "sha256": digest},
+            "joints": [{"name": "Root", "node": 0, "parent": -1, "importance": 1,
+                        "effective_importance": 1},
+                       {"name": "Mid", "node": 1, "parent": 0, "importance": 1,
+                        "effective_importance": 1}],
+            "skins": [{"skin": 0, "joints": [0, 1]}],
+            "lods": [{"level": i, "file": f, "bones": 2} for i, f in enumerate(lod_files)]}
+    path = folder / "bar.skellod.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_simplified_lod_vertices_map_through_the_source_attribute(tmp_path):
+    source = Builder()
+    _bar(source)
+    input_path = source.write(tmp_path / "bar.glb")
+    keep = np.array([8, 0, 4, 2, 6])
+    mapped = Builder()
+    _bar(mapped, order=keep, source=keep)
+    mapped.write(tmp_path / "bar.lod0.glb")
+    shifted = Builder()
+    _bar(shifted, order=keep, source=np.roll(keep, 1))
+    shifted.write(tmp_path / "bar.lod1.glb")
+    manifest = _manifest_for(tmp_path, input_path, ["bar.lod0.glb", "bar.lod1.glb"])
+    report = verify.run(input_path, manifest)
+    assert report["lods"][0]["max_error"] < 1e-6
+    assert report["lods"][1]["max_error"] > 0.1  # wrong map, so vertices land elsewhere
+
+    unmapped = Builder()
+    _bar(unmapped, order=keep)
+    unmapped.write(tmp_path / "bar.lod0.glb")
+    with pytest.raises(InputError, match="_SKELLOD_SOURCE"):
+        verify.run(input_path, manifest)

@@ -99,12 +99,18 @@ def test_bad_files_fail_cleanly(capsys, tmp_path, content, words):
     suffix = ".gltf" if content.startswith(b"{") else ".glb"
     path = tmp_path / f"bad{suffix}"
     path.write_bytes(content)
+    # a valid file without skins, or with compressed geometry, is still something to inspect
+    readable = words in ("has no skins", "Draco")
     for command in ("build", "inspect", "init"):
         out = tmp_path / "out"
         args = [command, path] + (["-o", out] if command == "build" else [])
         run = skellod(capsys, *args)
+        if readable and command == "inspect":
+            assert run.code == 0, run.err
+            continue
         assert_clean_failure(run, 2)
-        assert words.split()[0] in run.err or words in run.err, run.err
+        if command == "build" or not readable:
+            assert words.split()[0] in run.err or words in run.err, run.err
         assert not out.exists()
         assert path.read_bytes() == content
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE_FILES, distinct_sidecar, error_codes, sample, validate_files
 from reference import Gltf
+
 from skellod_cli.pipeline import BuildOptions, build
 
 FRACTIONS = (0.5, 0.25)
@@ -99,7 +99,7 @@ def test_chain_lods_read_shrinking_prefixes_of_one_vertex_buffer(chained, name):
                  if "MSFT_lod" in node.get("extensions", {})]
     assert lod_nodes
     assert "MSFT_lod" in gltf["extensionsUsed"]
-    for n, node in lod_nodes:
+    for _, node in lod_nodes:
         ids = node["extensions"]["MSFT_lod"]["ids"]
         assert len(ids) == len(result.manifest["lods"]) - 1
         assert len(node["extras"]["MSFT_screencoverage"]) == len(ids) + 1

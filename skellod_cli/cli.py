@@ -100,11 +100,14 @@ def cli():
               help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
                    "meshoptimizer when installed. fast-simplification needs no compiler but "
                    "ignores normals and skinning, so limbs deform worse and errors are larger.")
+@click.option("--lock-borders", is_flag=True,
+              help="Keep open mesh borders exactly, so separate pieces that meet at a border "
+                   "cannot crack; coarse LODs may then stay above their triangle target.")
 @resource_root_option
 @json_option
 @common
-def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, resource_root,
-          as_json):
+def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
+          resource_root, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -126,6 +129,7 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, r
         chain=chain,
         verify=run_verify,
         simplifier=simplifier or BUILD_DEFAULTS.simplifier,
+        lock_borders=lock_borders,
     )
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
     result = run_build(input_path, options, log=progress)

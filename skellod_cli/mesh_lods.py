@@ -26,6 +26,8 @@ class MeshOptions:
     normal_weight: float = 0.5    # weight of normals in the simplifier's error (unit vectors)
     pose_weight: float = 1.0      # weight of posed positions (in units of the mesh extent)
     source_attribute: bool = True  # write _SKELLOD_SOURCE so `verify` can match vertices
+    lock_border: bool = False     # keep open borders (not seams) exactly, so separate pieces
+                                  # meeting at a border cannot crack; costs triangle targets
 
 
 MESH_DEFAULTS = MeshOptions()
@@ -70,7 +72,7 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
     if all(f >= 1.0 for f in nested):
         return result
     skinned = {node["mesh"] for node in doc.json.get("nodes", []) if "mesh" in node and "skin" in node}
-    sim = simplify.SimplifyOptions(backend=options.simplifier)
+    sim = simplify.SimplifyOptions(backend=options.simplifier, lock_border=options.lock_border)
     for m, mesh in enumerate(doc.json.get("meshes", [])):
         for p, prim in enumerate(mesh["primitives"]):
             key = (m, p)

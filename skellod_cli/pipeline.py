@@ -40,6 +40,7 @@ class BuildOptions:
     chain: bool = False                # also write <stem>.lods.glb: all LODs on one vertex buffer
     verify: bool = False               # play the written LODs and record their error
     simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
+    lock_borders: bool = False         # keep open mesh borders exactly (no cracks between pieces)
 
 
 BUILD_DEFAULTS = BuildOptions()
@@ -295,7 +296,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     if any(f < 1.0 for f in fractions):
         log("simplifying meshes")
-    mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier)
+    mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
+                                         lock_border=options.lock_borders)
     with _backend_notice(warnings):
         mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation_for(ch))
     if list(mesh_plan.fractions) != fractions:

@@ -161,3 +161,46 @@ def test_no_simplification_keeps_lod_vertex_buffers_whole(tmp_path):
     assert {lod["vertices"] for lod in result.manifest["lods"]} == {1728}
     manifest = json.loads((tmp_path / "Fox.skellod.json").read_text())
     assert all("primitives" not in lod for lod in manifest["lods"])
+
+
+@pytest.mark.parametrize("name", names(SIMPLIFIED))
+def test_seams_stay_closed(chained, name):
+    """Welded by position, every open edge of a LOD runs between the input's border vertices."""
+    check_seams(*chained[name], locked=False)
+
+
+def test_locked_borders_add_no_open_edge(tmp_path):
+    """With --lock-borders, a LOD has no open edge at all that the input did not have."""
+    asset = sample("RobotExpressive.glb")
+    sidecar = sidecar_with_triangles(asset, tmp_path)
+    result = build(asset, BuildOptions(out_dir=tmp_path / "out", importance=sidecar,
+                                       lock_borders=True))
+    check_seams(asset, result, tmp_path / "out", locked=True)
+
+
+def check_seams(asset, result, folder, locked):
+    from skellod_cli.ops.simplify import boundary_edges, weld_positions
+
+    src = Gltf(asset)
+    for lod in result.manifest["lods"][1:]:
+        g = Gltf(folder / lod["file"])
+        for n, node in enumerate(src.json["nodes"]):
+            if "mesh" not in node:
+                continue
+            for p_in, p_out in zip(src.json["meshes"][node["mesh"]]["primitives"],
+                                   g.json["meshes"][g.json["nodes"][n]["mesh"]]["primitives"]):
+                if "_SKELLOD_SOURCE" not in p_out["attributes"]:
+                    continue
+                pos = src.floats(p_in["attributes"]["POSITION"]).astype(np.float32)
+                wid, _ = weld_positions(pos)
+                idx_in = (src.raw(p_in["indices"])[:, 0] if "indices" in p_in
+                          else np.arange(len(pos)))
+                source = g.floats(p_out["attributes"]["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
+                idx_out = source[g.raw(p_out["indices"])[:, 0].astype(np.int64)]
+                before = boundary_edges(idx_in.astype(np.uint32), wid)
+                after = boundary_edges(idx_out.astype(np.uint32), wid)
+                if locked:
+                    assert {tuple(e) for e in after.tolist()} <= {tuple(e) for e in before.tolist()}
+                else:
+                    # a torn seam would open edges inside the surface; borders may only shorten
+                    assert np.isin(after, before).all(), (lod["level"], name)

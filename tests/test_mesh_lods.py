@@ -203,4 +203,4 @@ def check_seams(asset, result, folder, locked):
                     assert {tuple(e) for e in after.tolist()} <= {tuple(e) for e in before.tolist()}
                 else:
                     # a torn seam would open edges inside the surface; borders may only shorten
-                    assert np.isin(after, before).all(), (lod["level"], name)
+                    assert np.isin(after, before).all(), (lod["level"], asset.name)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import SAMPLE_FILES
 from reference import Gltf
+
 from skellod_cli.gltf_io import read
 
 

@@ -362,6 +362,7 @@ def batch(paths, out_dir, jobs, fmt, chain, run_verify, as_json):
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the command, maps failures to exit codes and one-line messages."""
     signal.signal(signal.SIGTERM, _interrupt)
+    _State.debug = False
     try:
         cli.main(args=argv, prog_name="skellod", standalone_mode=False)
     except click.exceptions.Abort:

@@ -23,8 +23,10 @@ SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex
 @dataclass(frozen=True)
 class MeshOptions:
     simplifier: str = "auto"      # "auto", "meshoptimizer" or "fast-simplification"
-    normal_weight: float = 0.5    # weight of normals in the simplifier's error (unit vectors)
-    pose_weight: float = 1.0      # weight of posed positions (in units of the mesh extent)
+    # Weights of the extra attributes in the simplifier's error, measured by `make bench` on
+    # posed characters: the poses keep limbs bendable; normals much above 0.1 cost shape.
+    normal_weight: float = 0.1    # normals (unit vectors)
+    pose_weight: float = 2.0      # positions in sampled poses (in units of the mesh extent)
     source_attribute: bool = True  # write _SKELLOD_SOURCE so `verify` can match vertices
     lock_border: bool = False     # keep open borders (not seams) exactly, so separate pieces
                                   # meeting at a border cannot crack; costs triangle targets

@@ -20,6 +20,7 @@ import numpy as np
 
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document
+from skellod_cli.ops.weights import influence_sets
 
 TRS = {"translation": 3, "rotation": 4, "scale": 3}
 IDENTITY = np.eye(4)
@@ -437,14 +438,6 @@ def skin_matrices(doc: Document, skin: int, world: np.ndarray) -> np.ndarray:
     """
     joints = np.asarray(doc.json["skins"][skin]["joints"], np.int64)
     return world[:, joints, :3, :] @ inverse_bind_matrices(doc, skin)
-
-
-def influence_sets(attrs: dict) -> int:
-    """Number of consecutive JOINTS_n/WEIGHTS_n pairs of a primitive's attributes."""
-    n = 0
-    while f"JOINTS_{n}" in attrs and f"WEIGHTS_{n}" in attrs:
-        n += 1
-    return n
 
 
 def influences(doc: Document, prim: dict, skin_size: int, where: str = "primitive"

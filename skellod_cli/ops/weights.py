@@ -8,6 +8,14 @@ from skellod_cli.gltf_io import Document
 from skellod_cli.skeleton import Skeleton
 
 
+def influence_sets(attrs: dict) -> int:
+    """Number of consecutive JOINTS_n/WEIGHTS_n pairs among a primitive's attributes."""
+    n = 0
+    while f"JOINTS_{n}" in attrs and f"WEIGHTS_{n}" in attrs:
+        n += 1
+    return n
+
+
 def skinned_primitives(gltf: dict):
     """(mesh, primitive index, skin, number of influence sets) of each skinned primitive, once per
     distinct (mesh, skin) pair."""
@@ -17,10 +25,7 @@ def skinned_primitives(gltf: dict):
             continue
         seen.add((node["mesh"], node["skin"]))
         for p, prim in enumerate(gltf["meshes"][node["mesh"]]["primitives"]):
-            attrs = prim.get("attributes", {})
-            sets = 0
-            while f"JOINTS_{sets}" in attrs and f"WEIGHTS_{sets}" in attrs:
-                sets += 1
+            sets = influence_sets(prim.get("attributes", {}))
             if sets:
                 yield node["mesh"], p, node["skin"], sets
 

@@ -1,0 +1,92 @@
+"""The manifest (`<stem>.skellod.json`): the order, the skins and one entry per LOD."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from skellod_cli.gltf_io.writer import Output
+from skellod_cli.ops import order as order_mod
+
+MANIFEST_VERSION = 1
+
+
+def number(x: float) -> float | int:
+    """JSON number: integers stay integers so manifests read as the sidecar was written."""
+    x = float(x)
+    return int(x) if x.is_integer() and abs(x) < 2**53 else x
+
+
+def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
+    """One `lods` entry: bones, threshold, what is drawn, and the mesh stage's statistics."""
+    triangles, vertices = drawn_counts(out)
+    k = plan.bones
+    entry = {
+        "level": plan.level,
+        "file": name,
+        "bones": k,
+        "importance_threshold": number(ch.order.effective[k - 1]),
+        "threshold_exact": order_mod.threshold_exact(ch.order, k),
+        "triangles": triangles,
+        "vertices": vertices,
+        "max_influences": stats["max_influences"],
+    }
+    if stats.get("primitives"):
+        entry["simplifier_error"] = round(stats["simplifier_error"], 8)
+        entry["primitives"] = stats["primitives"]
+    if plan.spec is not None:
+        entry["triangle_fraction"] = plan.spec.triangles
+        if plan.spec.max_error is not None:
+            entry["max_error_allowed"] = plan.spec.max_error
+        if plan.spec.screen_coverage is not None:
+            entry["screen_coverage"] = plan.spec.screen_coverage
+    return entry
+
+
+def drawn_counts(out: Output) -> tuple[int, int]:
+    """Triangles and vertices drawn: every mesh counted once per node that draws it."""
+    per_mesh = []
+    for mesh in out.json.get("meshes", []):
+        triangles = vertices = 0
+        for prim in mesh["primitives"]:
+            pos = prim["attributes"].get("POSITION")
+            if pos is None:
+                continue
+            n = len(out.values(pos))
+            vertices += n
+            if prim.get("mode", 4) == 4:
+                triangles += (len(out.values(prim["indices"])) if "indices" in prim else n) // 3
+        per_mesh.append((triangles, vertices))
+    drawn = [per_mesh[node["mesh"]] for node in out.json.get("nodes", []) if "mesh" in node]
+    return sum(t for t, _ in drawn), sum(v for _, v in drawn)
+
+
+def manifest(ch, input_path: Path, lods: list[dict]) -> dict:
+    """The whole manifest of a build; `ch` is the Character the LODs were made from."""
+    from skellod_cli.ops import runtime
+
+    order, sk = ch.order, ch.skeleton
+    rest = runtime.rest_relative(ch.doc, sk, order)
+    joints = []
+    for pos, j in enumerate(order.new_to_old):
+        joints.append({
+            "name": sk.names[j],
+            "node": int(sk.nodes[j]),
+            "parent": int(order.parents[pos]),
+            "importance": number(ch.importance[j]),
+            "effective_importance": number(ch.effective[j]),
+            # column-major, 9 digits: float32 precision, which is what runtimes hold
+            "rest_relative": [number(float(f"{x:.9g}")) for x in rest[pos]],
+        })
+    skins = [{"skin": s, "joints": [int(x) for x in np.sort(order.old_to_new[sk.skins[s]])]}
+             for s in range(len(sk.skins))]
+    return {
+        "skellod": MANIFEST_VERSION,
+        "input": {"file": input_path.name,
+                  "sha256": hashlib.sha256(input_path.read_bytes()).hexdigest()},
+        "joints": joints,
+        "skins": skins,
+        "lods": lods,
+    }

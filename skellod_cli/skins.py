@@ -1,0 +1,157 @@
+"""The skin stage of `build`: each LOD's skins, and the JOINTS_n/WEIGHTS_n they deform."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from skellod_cli.character import Character, LodPlan
+from skellod_cli.errors import InputError
+from skellod_cli.gltf_io.accessors import DTYPES
+from skellod_cli.gltf_io.writer import Output
+from skellod_cli.manifest import MANIFEST_VERSION, number
+from skellod_cli.ops import reduce as reduce_mod
+from skellod_cli.ops.rebind import SkinLod, skin_lod
+from skellod_cli.ops.weights import influence_sets
+
+
+def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
+    """Rewrite every skin and the JOINTS_n/WEIGHTS_n of every primitive it deforms.
+
+    Returns statistics: the largest influence count written, and `mesh_source`, the input mesh
+    of every output mesh that was rebound.
+    """
+    gltf = out.json
+    skins = [skin_lod(ch.skeleton, ch.order, s, plan.bones) for s in range(len(ch.skeleton.skins))]
+    # (1) Skins: joints and inverse bind matrices in the output order.
+    for s, (skin, lod) in enumerate(zip(gltf["skins"], skins)):
+        in_joints = ch.skeleton.skins[s]
+        skin["joints"] = [int(ch.skeleton.nodes[in_joints[e]]) for e in lod.entries]
+        if "inverseBindMatrices" in ch.doc.json["skins"][s]:
+            ibm, repaired = affine(ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"]))
+            if repaired:
+                warnings.append(f"skin {s}: {repaired} inverse bind matrices were not affine; "
+                                "their last row is set to 0 0 0 1")
+            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
+        extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
+        skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
+    # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
+    copies: dict[tuple[int, bytes], int] = {}
+    used_meshes: set[int] = set()
+    stats = {"max_influences": 0, "mesh_source": {}}
+    for node in gltf.get("nodes", []):
+        if "mesh" not in node or "skin" not in node:
+            continue
+        m, s = node["mesh"], node["skin"]
+        key = (m, skins[s].remap.tobytes())
+        if key not in copies:
+            target = m if m not in used_meshes else _copy_mesh(gltf, ch.doc.json, m)
+            used_meshes.add(m)
+            copies[key] = target
+            stats["mesh_source"][target] = m
+            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
+        node["mesh"] = copies[key]
+    return stats
+
+
+def affine(ibm: np.ndarray) -> tuple[np.ndarray, int]:
+    """Inverse bind matrices (n, 16) column-major with the last row forced to 0 0 0 1.
+
+    glTF requires affine matrices; exporters that write a zero last row mean the identity row.
+    Returns the matrices and how many were changed.
+    """
+    last = ibm[:, [3, 7, 11, 15]]
+    bad = ~np.all(np.abs(last - [0.0, 0.0, 0.0, 1.0]) <= 1e-6, axis=1)
+    if not bad.any():
+        return ibm, 0
+    fixed = np.array(ibm, np.float32)
+    fixed[np.ix_(bad, [3, 7, 11, 15])] = [0.0, 0.0, 0.0, 1.0]
+    return fixed, int(bad.sum())
+
+
+def common_root_warnings(ch: Character) -> list[str]:
+    """Skins whose joints sit in separate node trees: only a new hierarchy could repair that."""
+    out = []
+    parents = ch.skeleton.node_parents
+    for s, skin in enumerate(ch.doc.json["skins"]):
+        tops = set()
+        for n in skin["joints"]:
+            while parents[n] != -1:
+                n = parents[n]
+            tops.add(int(n))
+        if len(tops) > 1:
+            out.append(f"skin {s}: its joints have no common root ({len(tops)} separate node "
+                       "trees); carried into the output unchanged")
+    return out
+
+
+def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
+    """Append a copy of the input's mesh m (before any rebinding) and return its index."""
+    gltf["meshes"].append(copy.deepcopy(source["meshes"][m]))
+    return len(gltf["meshes"]) - 1
+
+
+def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod: SkinLod,
+                 warnings: list[str], stats: dict) -> None:
+    doc = ch.doc
+    skin_size = len(ch.skeleton.skins[s])
+    for p, prim in enumerate(out.json["meshes"][m]["primitives"]):
+        attrs = prim["attributes"]
+        sets = influence_sets(attrs)
+        if not sets:
+            continue
+        where = f"mesh {m} primitive {p}"
+        joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)],
+                                axis=1).astype(np.int64)
+        weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+        w_acc = doc.json["accessors"][attrs["WEIGHTS_0"]]
+        j_acc = doc.json["accessors"][attrs["JOINTS_0"]]
+        bad = (joints >= skin_size) & (weights > 0)
+        if bad.any():
+            raise InputError(f"{where}: JOINTS index {int(joints[bad].max())} is past the "
+                             f"{skin_size} joints of skin {s}", doc.name)
+        capacity = joints.shape[1]
+        limit = capacity if plan.spec is None else min(plan.spec.max_influences, capacity)
+        # (1) A vertex with no weight follows the input skin's joint 0, as players do.
+        empty = ~(np.where(np.isfinite(weights), weights, 0.0) > 0).any(axis=1)
+        if empty.any():  # both arrays are fresh concatenations, safe to change
+            joints[empty, 0], weights[empty, 0] = 0, 1.0
+        # (2) One remap for every influence: input skin entry -> output skin entry.
+        folded = lod.remap[np.minimum(joints, skin_size - 1)]
+        if plan.level == 0:
+            raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+            off = reduce_mod.not_normalized(raw, w_acc["componentType"])
+            if off:
+                warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")
+            if empty.any():
+                warnings.append(f"{where}: {int(empty.sum())} vertices have no weight; bound to "
+                                "the skin's joint 0, as players do")
+        # (3) Merge, keep the strongest, renormalize in the stored type.
+        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else 5126
+        cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
+        stats["max_influences"] = max(stats["max_influences"], limit)
+        # 8-bit joint indices cannot address more than 256 joints
+        j_type = 5123 if len(lod.entries) > 256 else j_acc["componentType"]
+        stored = reduce_mod.stored_weights(cleaned, w_type)
+        for i in range(sets):
+            attrs.pop(f"JOINTS_{i}")
+            attrs.pop(f"WEIGHTS_{i}")
+        for i in range(cleaned.joints.shape[1] // 4):
+            cols = slice(4 * i, 4 * i + 4)
+            attrs[f"JOINTS_{i}"] = out.add_accessor(
+                cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
+            attrs[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
+                                                     normalized=w_type != 5126)
+
+
+def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:
+    old = ch.order.new_to_old[lod.positions]
+    return {
+        "version": MANIFEST_VERSION,
+        "lod": plan.level,
+        "bones": plan.bones,
+        "order": [int(x) for x in lod.positions],
+        "importance": [number(ch.importance[j]) for j in old],
+        "effective_importance": [number(ch.effective[j]) for j in old],
+    }

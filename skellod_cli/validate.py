@@ -546,6 +546,13 @@ class _FileCheck:
         influence: list[tuple[int, int, np.ndarray]] = []
         seen: set[tuple[int, int]] = set()
         complete = True  # every skinned primitive's weights were read
+        for m, mesh in enumerate(gltf.get("meshes", [])):
+            for p, prim in enumerate(mesh["primitives"]):
+                attrs = prim.get("attributes", {})
+                if weights_mod.influence_sets(attrs) == 0 and any(
+                        k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
+                    self.skin_attributes(m, p, attrs, 0, False)  # reports the unpaired set
+                    seen.add((m, p))
         for m, p, s, sets in weights_mod.skinned_primitives(gltf):
             attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
             if not self.skin_attributes(m, p, attrs, sets, (m, p) in seen):
@@ -633,6 +640,13 @@ class _FileCheck:
                     problems.append(f"{kind}_{i} has component type {acc['componentType']}"
                                     f"{' (normalized)' if acc.get('normalized') else ''}, which "
                                     f"glTF does not allow for {kind}")
+        # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
+        for name in attrs:
+            kind, _, n = name.partition("_")
+            if kind in ("JOINTS", "WEIGHTS") and n.isdigit() and int(n) >= sets:
+                other = "WEIGHTS" if kind == "JOINTS" else "JOINTS"
+                if f"{other}_{n}" not in attrs:
+                    problems.append(f"{name} has no {other}_{n}")
         if "POSITION" in attrs:
             counts["POSITION"] = accessors[attrs["POSITION"]]["count"]
         if len(set(counts.values())) > 1:

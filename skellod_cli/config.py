@@ -18,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from skellod_cli.errors import ConfigError
+from skellod_cli.errors import ConfigError, UnreadableConfig
 
 FORMAT_VERSION = 1
 MAX_BYTES = 1024 * 1024
@@ -26,6 +26,7 @@ MAX_NODES = 100_000  # bounds the work of alias expansion ("billion laughs")
 MAX_DEPTH = 20  # a sidecar nests three levels; thousands would overflow the YAML composer
 MAX_NUMBER = 1e300  # larger numbers overflow on the way to float64 arithmetic
 MAX_INFLUENCES = 8
+MAX_LODS = 64  # each LOD is a file; real chains have a handful
 SUFFIX = ".skellod.yaml"
 
 _STR = "tag:yaml.org,2002:str"
@@ -104,7 +105,8 @@ def sidecar_for(asset: Path) -> Path:
 
 
 def load(path: Path, strict: bool = True) -> Config:
-    """Read and check a sidecar file. Raises ConfigError listing every problem with its line.
+    """Read and check a sidecar file. Raises ConfigError listing every problem with its line,
+    or UnreadableConfig when the file is refused as a whole (see errors.UnreadableConfig).
 
     With `strict` False, problems of content (not of YAML syntax) are kept in `problems`, so
     they can be reported together with those found against the skeleton.
@@ -114,7 +116,7 @@ def load(path: Path, strict: bool = True) -> Config:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        raise ConfigError([(None, "sidecar is not UTF-8 text")], path.name) from None
+        raise UnreadableConfig([(None, "sidecar is not UTF-8 text")], path.name) from None
     return parse(text, path, strict)
 
 
@@ -125,23 +127,23 @@ def _read_sidecar(path: Path) -> bytes:
         # Non-blocking, so a named pipe fails at fstat instead of waiting for a writer.
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise ConfigError([(None, "sidecar file not found")], str(path)) from None
+        raise UnreadableConfig([(None, "sidecar file not found")], str(path)) from None
     except OSError as exc:
-        raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
+        raise UnreadableConfig([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise ConfigError([(None, "sidecar is not a regular file")], name)
+            raise UnreadableConfig([(None, "sidecar is not a regular file")], name)
         if st.st_size > MAX_BYTES:
-            raise ConfigError([(None, f"sidecar is {st.st_size} bytes; the limit is {MAX_BYTES}")],
-                              name)
+            raise UnreadableConfig([(None, f"sidecar is {st.st_size} bytes; the limit is "
+                                          f"{MAX_BYTES}")], name)
         data = os.read(fd, MAX_BYTES + 1)
         if len(data) > MAX_BYTES:
-            raise ConfigError([(None, f"sidecar is larger than the limit of {MAX_BYTES} bytes")],
-                              name)
+            raise UnreadableConfig([(None, "sidecar is larger than the limit of "
+                                          f"{MAX_BYTES} bytes")], name)
         return data
     except OSError as exc:
-        raise ConfigError([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
+        raise UnreadableConfig([(None, f"cannot read sidecar: {exc.strerror}")], name) from None
     finally:
         os.close(fd)
 
@@ -150,17 +152,18 @@ def parse(text: str, path: Path | None = None, strict: bool = True) -> Config:
     """Check sidecar YAML text; `path` names it in messages."""
     name = path.name if path else "<sidecar>"
     if len(text) > MAX_BYTES:
-        raise ConfigError([(None, f"sidecar is larger than the limit of {MAX_BYTES} bytes")], name)
+        raise UnreadableConfig([(None, f"sidecar is larger than the limit of {MAX_BYTES} bytes")],
+                               name)
     try:
-        _check_nesting(text, name)
+        _prescan(text, name)
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 if exc.problem_mark else None
-        raise ConfigError([(line, f"invalid YAML: {exc.problem}")], name) from None
+        raise UnreadableConfig([(line, f"invalid YAML: {exc.problem}")], name) from None
     except yaml.YAMLError as exc:
-        raise ConfigError([(None, f"invalid YAML: {exc}")], name) from None
+        raise UnreadableConfig([(None, f"invalid YAML: {exc}")], name) from None
     except RecursionError:
-        raise ConfigError([(None, "YAML is nested too deeply")], name) from None
+        raise UnreadableConfig([(None, "YAML is nested too deeply")], name) from None
     reader = _Reader(name)
     config = reader.config(root, path)
     if reader.problems and strict:
@@ -168,22 +171,31 @@ def parse(text: str, path: Path | None = None, strict: bool = True) -> Config:
     return dataclasses.replace(config, problems=tuple(reader.problems))
 
 
-def _check_nesting(text: str, file: str) -> None:
-    """Refuse YAML nested deeper than MAX_DEPTH before composing it.
+def _prescan(text: str, file: str) -> None:
+    """Refuse, before composing, YAML nested deeper than MAX_DEPTH and any explicit tag that
+    is not a plain string, number, boolean, null, date, mapping or sequence.
 
-    PyYAML's parser is a state machine, but its composer recurses once per level, so depth is
-    measured on the event stream first.
+    PyYAML's parser is a state machine but its composer recurses once per level, so depth is
+    measured on the event stream. Tags are caught here too, wherever they hide (also under a
+    key that is unknown and so never read): a tag naming Python code marks a hostile file.
     """
     depth = 0
     for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        tag = getattr(event, "tag", None)
+        if tag is not None and tag not in _STANDARD_TAGS:
+            raise UnreadableConfig([(_mark_line(event), f"YAML tag '{tag[:80]}' is not allowed; "
+                                     "a sidecar holds only names and numbers")], file)
         if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
             depth += 1
             if depth > MAX_DEPTH:
-                line = event.start_mark.line + 1 if event.start_mark else None
-                raise ConfigError([(line, f"YAML is nested more than {MAX_DEPTH} levels deep")],
-                                  file)
+                raise UnreadableConfig([(_mark_line(event), "YAML is nested more than "
+                                         f"{MAX_DEPTH} levels deep")], file)
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
             depth -= 1
+
+
+def _mark_line(event) -> int | None:
+    return event.start_mark.line + 1 if event.start_mark else None
 
 
 class _Reader:
@@ -198,7 +210,7 @@ class _Reader:
     def visit(self, node) -> bool:
         self.visited += 1
         if self.visited > MAX_NODES:
-            raise ConfigError([(_line(node), f"YAML expands to more than {MAX_NODES} nodes "
+            raise UnreadableConfig([(_line(node), f"YAML expands to more than {MAX_NODES} nodes "
                                 "(alias expansion)")], self.file)
         if node.tag not in _STANDARD_TAGS:
             self.add(node, f"YAML tag '{node.tag}' is not allowed")
@@ -264,7 +276,7 @@ class _Reader:
     def config(self, root, path: Path | None) -> Config:
         if root is None:
             self.add(None, "sidecar is empty; it needs at least `skellod: 1`")
-            return DEFAULT
+            return Config(path=path)
         entries = self.mapping(root, "the sidecar")
         keys = {k for k, _, _ in entries}
         if entries and "skellod" not in keys:
@@ -306,6 +318,9 @@ class _Reader:
             return ()
         if not isinstance(node, yaml.SequenceNode):
             self.add(node, "lods must be a list, one entry per LOD (`- bones: 30`)")
+            return ()
+        if len(node.value) > MAX_LODS:
+            self.add(node, f"{len(node.value)} LODs; at most {MAX_LODS} are written")
             return ()
         out = []
         for item in node.value:
@@ -379,7 +394,11 @@ class _Reader:
 
 
 class _Dummy:
-    """Stands in for a loader: PyYAML's scalar constructors only read `node.value`."""
+    """Stands in for a loader: PyYAML's scalar constructors read `node.value` and the
+    constants of infinity and NaN."""
+
+    inf_value = yaml.SafeLoader.inf_value
+    nan_value = yaml.SafeLoader.nan_value
 
     def construct_scalar(self, node):
         return node.value

@@ -44,6 +44,13 @@ class ConfigError(SkellodError):
         return [f"skellod: error: {where}{_located(p)}" for p in self.problems]
 
 
+class UnreadableConfig(ConfigError):
+    """The sidecar is refused as a whole before its content is read: too large, not a regular
+    file, not UTF-8, not YAML, nested too deep, expanding aliases past a bound, or naming a
+    YAML tag (such as one that would construct Python objects). Nothing in it is used; every
+    command, `validate` too, treats the sidecar as unreadable (exit 2)."""
+
+
 def _located(problem: tuple[int | None, str]) -> str:
     line, text = problem
     return text if line is None else f"line {line}: {text}"

@@ -14,6 +14,8 @@ from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.inspect import influence_summary, tree_order
 from skellod_cli.ops import weights as weights_mod
 
+MAX_DRAWN_DEPTH = 24  # beyond this the comment shows the depth as a number
+
 
 def suggest(subtree_share: np.ndarray) -> np.ndarray:
     """(J,) importances in [1, 100] from each joint's share of the skin weight in its subtree.
@@ -62,7 +64,10 @@ def _sidecar(input_path: Path, resource_root: Path | None):
         used.add(key)
         share = 100.0 * carried[j] / total
         value = f"{values[j]:g}"
-        lines.append(f"  {_quoted(key) + ':':<{width}} {value:<6} # {'. ' * int(depth[j])}"
+        d = int(depth[j])
+        # the tree drawn with dots, up to a depth where lines would grow past reading
+        tree = ". " * d if d <= MAX_DRAWN_DEPTH else f"(depth {d}) "
+        lines.append(f"  {_quoted(key) + ':':<{width}} {value:<6} # {tree}"
                      f"weight {share:.1f}%, subtree {100.0 * subtree[j] / total:.1f}%")
     lines += [
         "lods:                      # LOD0 (every joint, every triangle) is always written",

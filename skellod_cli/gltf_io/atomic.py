@@ -1,6 +1,6 @@
 """Writing output files all-or-nothing: temporary files in the target folder, then renames.
 
-SIGINT and SIGTERM are held back while temporary files are created or renamed into place, so
+SIGINT and SIGTERM are deferred while temporary files are created or renamed into place, so
 an interrupt either comes before any output exists (every temporary file is removed) or the
 renames are undone. Either way an interrupted run leaves nothing behind: no `*.tmp`, no half
 set of outputs, and earlier outputs at the same paths are restored.
@@ -25,19 +25,29 @@ _HELD = {signal.SIGINT, signal.SIGTERM}
 
 @contextlib.contextmanager
 def _signals_held():
-    """Block SIGINT/SIGTERM in this block; yields a function telling whether one arrived.
+    """Defer SIGINT/SIGTERM in this block; yields a function telling whether one arrived.
 
-    A held signal is delivered when the block ends (and raises KeyboardInterrupt there).
-    Only the main thread receives Python signals, so elsewhere this holds nothing.
+    Python runs signal handlers in the main thread whichever thread the kernel picked (numpy's
+    BLAS threads included), so the handlers are swapped for one that only records; when the
+    block ends the old handlers return and a recorded signal is raised again for them. Off
+    the main thread handlers cannot be set, and nothing is held.
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread():
         yield lambda: False
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+    caught: list[int] = []
+
+    def record(signum, frame):
+        caught.append(signum)
+
+    old = {s: signal.signal(s, record) for s in _HELD}
     try:
-        yield lambda: bool(signal.sigpending() & _HELD)
+        yield lambda: bool(caught)
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        if caught:
+            signal.raise_signal(caught[0])
 
 
 def write_files(files: list[tuple[Path, bytes]], inputs: Iterable[Path] = ()) -> None:

@@ -183,7 +183,8 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     root = Path(resource_root) if resource_root else path.parent
     if not raw:
         raise InputError("file is empty", name)
-    is_glb = raw[:4] == b"glTF"
+    # a file cut inside the magic itself is a truncated GLB, not a foreign format
+    is_glb = raw[:4] == b"glTF" or (len(raw) < 4 and b"glTF".startswith(raw))
     if not is_glb and path.suffix.lower() != ".gltf" and raw.lstrip()[:1] != b"{":
         raise InputError("not a GLB file (bad magic) and not glTF JSON", name)
     if is_glb:

@@ -116,9 +116,11 @@ def _ext(obj: dict, name: str):
 
 
 def check_tree(gltf: dict, file: str) -> None:
-    """Nesting depth, and every `extensions` an object (outside `extras`, which is free-form).
+    """Nesting depth, and every `extensions` of a glTF object an object.
 
-    Iterative, so a file nested a million levels deep fails here instead of in the stack.
+    `extras` and the payload of each extension are free-form JSON, so only their depth is
+    checked. Iterative, so a file nested a million levels deep fails here instead of in the
+    stack.
     """
     stack = [(gltf, 1, False)]
     while stack:
@@ -127,10 +129,14 @@ def check_tree(gltf: dict, file: str) -> None:
             raise InputError(f"JSON is nested more than {MAX_DEPTH} levels deep", file)
         if isinstance(value, dict):
             for key, item in value.items():
-                if isinstance(item, (dict, list)):
+                if key == "extensions" and not free:
+                    if not isinstance(item, dict):
+                        raise InputError(f"'extensions' must be an object, not {_show(item)}",
+                                         file)
+                    stack.extend((payload, depth + 2, True) for payload in item.values()
+                                 if isinstance(payload, (dict, list)))
+                elif isinstance(item, (dict, list)):
                     stack.append((item, depth + 1, free or key == "extras"))
-                if key == "extensions" and not free and not isinstance(item, dict):
-                    raise InputError(f"'extensions' must be an object, not {_show(item)}", file)
         else:
             for item in value:
                 if isinstance(item, (dict, list)):
@@ -161,8 +167,8 @@ def check_top(gltf: dict, file: str) -> None:
         if not isinstance(buf, dict):
             continue
         if not _size(buf.get("byteLength")):
-            p.add(f"buffer {i}: byteLength {_show(buf.get('byteLength'))} must be a non-negative "
-                  "integer")
+            p.add(f"buffer {i}: byteLength {_show(buf.get('byteLength'))} must be an integer "
+                  "from 0 to 2^53")
         uri = buf.get("uri")
         if uri is not None and not isinstance(uri, str):
             p.add(f"buffer {i}: uri must be a string")
@@ -255,10 +261,10 @@ def _check_views(gltf, buffers, p, ref) -> tuple[list[bool], list[bool]]:
         good = ref(view.get("buffer"), "buffers", where)
         offset, length, stride = view.get("byteOffset", 0), view.get("byteLength"), view.get("byteStride")
         if not _size(offset):
-            p.add(f"{where}: byteOffset {_show(offset)} must be a non-negative integer")
+            p.add(f"{where}: byteOffset {_show(offset)} must be an integer from 0 to 2^53")
             good = False
         if not _size(length, 1):
-            p.add(f"{where}: byteLength {_show(length)} must be a positive integer")
+            p.add(f"{where}: byteLength {_show(length)} must be an integer from 1 to 2^53")
             good = False
         if stride is not None and (not _is_int(stride) or not 4 <= stride <= 252 or stride % 4):
             p.add(f"{where}: byteStride {_show(stride)} must be a multiple of 4 between 4 and 252")
@@ -333,7 +339,7 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
         return False
     offset = acc.get("byteOffset", 0)
     if not _size(offset):
-        p.add(f"{where}: byteOffset {_show(offset)} must be a non-negative integer")
+        p.add(f"{where}: byteOffset {_show(offset)} must be an integer from 0 to 2^53")
         return False
     size = element_size(ctype, type_)
     good = True
@@ -630,12 +636,8 @@ def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
                     ok = False
                 else:
                     layout.finite.add(sampler["input"])
-                out = accessors[sampler["output"]]
-                if out["componentType"] == FLOAT:
+                if accessors[sampler["output"]]["componentType"] == FLOAT:
                     layout.finite.add(sampler["output"])
-                elif not out.get("normalized", False):
-                    p.add(f"{where}: output must be float or normalized integers")
-                    ok = False
             good.append(ok)
         for c, channel in enumerate(channels):
             where = f"animation {a} channel {c}"
@@ -654,10 +656,13 @@ def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
                 continue
             if "node" in target and not ref(target["node"], "nodes", where):
                 continue
+            # Only node paths are checked: KHR_animation_pointer may animate other types.
             if path in PATH_TYPES and good[s]:
                 sampler = samplers[s]
                 out = accessors[sampler["output"]]
-                if out["type"] != PATH_TYPES[path]:
+                if out["componentType"] != FLOAT and not out.get("normalized", False):
+                    p.add(f"{where}: {path} output must be float or normalized integers")
+                elif out["type"] != PATH_TYPES[path]:
                     p.add(f"{where}: {path} output must be {PATH_TYPES[path]}, not {out['type']}")
                 elif path != "weights":
                     per_key = 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import COMPONENT_TYPES, DTYPES, TYPE_OF_WIDTH, layout
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document
 
@@ -170,6 +171,9 @@ def _pack(out: Output) -> tuple[dict, bytes]:
         if i not in data and "bufferView" not in acc and "sparse" not in acc:
             continue  # all zeros by definition; nothing to store
         values = data[i] if i in data else out.doc.accessor(source[i])
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            # JSON cannot hold the bounds, and no validator accepts the data
+            raise InputError(f"accessor {source[i]} holds NaN or infinite values", out.doc.name)
         acc.pop("sparse", None)
         acc.pop("byteOffset", None)
         acc["count"] = int(len(values))

@@ -78,6 +78,9 @@ def clip_duration(doc: Document, clip: int) -> float:
     return max(ends, default=0.0)
 
 
+MAX_FRAMES = 1_000_000  # a clip of hours at 30 fps; beyond it a key time is an exporter's bug
+
+
 def clip_times(doc: Document, clip: int | str | None, fps: float = 30.0) -> np.ndarray:
     """(T,) float64 sorted unique times: every 1/fps over [0, duration], the end, and every key.
 
@@ -90,6 +93,10 @@ def clip_times(doc: Document, clip: int | str | None, fps: float = 30.0) -> np.n
     a = clip_index(doc, clip)
     anim = doc.json["animations"][a]
     duration = clip_duration(doc, a)
+    if duration * fps > MAX_FRAMES:
+        raise InputError(f"animation {a} lasts {duration:g} s: sampling it at {fps:g} fps would "
+                         f"take more than {MAX_FRAMES} frames", doc.name,
+                         hint="pass --times or a lower --fps")
     parts = [np.arange(int(np.floor(duration * fps + 1e-9)) + 1) / fps, [duration]]
     for c in anim.get("channels", []):
         parts.append(doc.floats(anim["samplers"][c["sampler"]]["input"])[:, 0])

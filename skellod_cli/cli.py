@@ -392,6 +392,9 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("hint: please report this with the input file; rerun with --debug for a "
                    "traceback", err=True)
         sys.exit(EXIT_INTERNAL)
+    # the work is complete: an interrupt during interpreter shutdown must not turn it into a failure
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     sys.exit(0)
 
 

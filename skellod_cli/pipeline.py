@@ -64,7 +64,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
     ch = load_character(input_path, options.importance, options.resource_root)
-    warnings = list(ch.notes) + common_root_warnings(ch)
+    warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
     plans = plan_lods(ch)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     if any(f < 1.0 for f in fractions):
@@ -103,8 +103,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
         manifest["chain_file"] = chain_name
     manifest_path = options.out_dir / f"{stem}.skellod.json"
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
-    _refuse_overwriting_inputs(ch, input_path, [p for p, _ in files])
-    write_files(files)
+    inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
+    write_files(files, inputs=inputs)
     if options.verify:
         log("verifying")
         _record_errors(input_path, manifest_path, manifest, options, warnings)
@@ -203,17 +203,3 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
         return np.concatenate(frames, axis=1).astype(np.float32)
 
     return attributes
-
-
-def _refuse_overwriting_inputs(ch: Character, input_path: Path, outputs: list[Path]) -> None:
-    inputs = {input_path.resolve()}
-    if ch.config.path:
-        inputs.add(ch.config.path.resolve())
-    for buf in ch.doc.json.get("buffers", []):
-        uri = buf.get("uri")
-        if isinstance(uri, str) and not uri.startswith("data:"):
-            inputs.add((input_path.parent / uri).resolve())
-    for path in outputs:
-        if path.resolve() in inputs:
-            raise UsageError(f"output {path} would overwrite an input file",
-                             hint="choose another output folder with -o")

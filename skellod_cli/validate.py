@@ -29,7 +29,14 @@ import numpy as np
 
 from skellod_cli import config as config_mod
 from skellod_cli.config import Config, ValidateTargets
-from skellod_cli.errors import ConfigError, InputError, SkellodError, Unsupported, UsageError
+from skellod_cli.errors import (
+    ConfigError,
+    InputError,
+    SkellodError,
+    UnreadableConfig,
+    Unsupported,
+    UsageError,
+)
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.reader import SUFFIXES
 
@@ -361,6 +368,8 @@ class _FileCheck:
         self.mark("sidecar-invalid")
         try:
             return config_mod.load(path), path
+        except UnreadableConfig:
+            raise  # a sidecar refused as a whole makes the file unreadable (exit 2)
         except ConfigError as exc:
             for line, text in exc.problems:
                 self.add("sidecar-invalid", f"{_at(path, line)}: {text}", line=line,
@@ -936,10 +945,10 @@ def _read_patched(path: Path, resource_root: Path | None):
     out; the rules check `gltf`, where only the dangling references are removed, so they still
     see those problems (and never decode a malformed influence set).
     """
-    from skellod_cli.gltf_io import reader, structure
+    from skellod_cli.gltf_io import reader, resources, structure
 
     name = path.name
-    raw = path.read_bytes()
+    raw = resources.read_file(path, reader.MAX_INPUT_BYTES, name)  # never blocks on a pipe
     is_glb = raw[:4] == b"glTF"
     json_bytes, bin_chunk = reader._split_glb(raw, name) if is_glb else (raw, None)
     gltf = reader._parse_json(json_bytes, name)

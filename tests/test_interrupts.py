@@ -172,6 +172,13 @@ def _check_outcome(out: Path, code: int, signum: int) -> str:
     return "finished"
 
 
+def _timed(command: list[str]) -> float:
+    began = time.monotonic()
+    subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True,
+                   timeout=120)
+    return time.monotonic() - began
+
+
 def _build(asset: Path, out: Path) -> subprocess.Popen:
     return subprocess.Popen([str(SKELLOD), "build", str(asset), "-o", str(out), "--chain"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -179,8 +186,12 @@ def _build(asset: Path, out: Path) -> subprocess.Popen:
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_build_leaves_nothing(large_asset, tmp_path, signum):
+    # aim inside the build on this machine, whatever its load: after start-up, before the end
+    start = _timed([str(SKELLOD), "--version"])
+    whole = _timed([str(SKELLOD), "build", str(large_asset), "-o", str(tmp_path / "whole")])
+    span = max(whole - start, 0.05)
     outcomes = []
-    for k, delay in enumerate((0.4, 0.6, 0.8)):
+    for k, delay in enumerate(start * 1.5 + f * span for f in (0.2, 0.45, 0.7)):
         out = tmp_path / f"out{k}"
         proc = _build(large_asset, out)
         time.sleep(delay)

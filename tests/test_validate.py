@@ -452,9 +452,16 @@ def test_sidecar_invalid(tmp_path):
     assert codes(report) == {"sidecar-invalid"} and report.exit_code == 1
 
 
-def test_sidecar_invalid_yaml_is_a_finding(tmp_path):
+def test_sidecar_that_is_not_yaml_makes_the_file_unreadable(tmp_path):
+    # a sidecar that cannot be parsed at all is refused as a whole, as every command does
     report = check(tmp_path, base()[0], sidecar="skellod: 1\nimportance: [\n")
-    assert only(report, "sidecar-invalid").line is not None
+    assert "line 3" in only(report, "unreadable").message
+    assert report.exit_code == 2
+
+
+def test_sidecar_content_problem_is_a_finding(tmp_path):
+    report = check(tmp_path, base()[0], sidecar="skellod: 1\nimportance:\n  No: 3\n")
+    assert only(report, "sidecar-invalid").line == 3
     assert report.exit_code == 1
 
 

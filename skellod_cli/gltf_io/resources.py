@@ -129,7 +129,8 @@ def read_file(path: Path, limit: int, file: str, what: str | None = None,
                              f"{limit >> 20} MiB limit", file)
         chunks, total = [], 0
         while True:
-            chunk = os.read(fd, min(1 << 24, limit + 1 - total))
+            # ask for what fstat promised (+1 to see the end): os.read allocates what it is asked
+            chunk = os.read(fd, min(limit + 1 - total, max(st.st_size + 1 - total, 1 << 16)))
             if not chunk:
                 break
             chunks.append(chunk)

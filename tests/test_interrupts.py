@@ -188,7 +188,8 @@ def _build(asset: Path, out: Path) -> subprocess.Popen:
 def test_interrupted_build_leaves_nothing(large_asset, tmp_path, signum):
     # aim inside the build on this machine, whatever its load: after start-up, before the end
     start = _timed([str(SKELLOD), "--version"])
-    whole = _timed([str(SKELLOD), "build", str(large_asset), "-o", str(tmp_path / "whole")])
+    whole = _timed([str(SKELLOD), "build", str(large_asset), "-o", str(tmp_path / "whole"),
+                    "--chain"])
     span = max(whole - start, 0.05)
     outcomes = []
     for k, delay in enumerate(start * 1.5 + f * span for f in (0.2, 0.45, 0.7)):

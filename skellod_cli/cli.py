@@ -361,6 +361,9 @@ def batch(paths, out_dir, jobs, fmt, chain, run_verify, as_json):
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the command, maps failures to exit codes and one-line messages."""
+    # also when started from a shell that ignores SIGINT for background jobs: an interrupted
+    # run must still clean up after itself
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     _State.debug = False
     try:

@@ -25,14 +25,7 @@ from skellod_cli.cli import main
 
 CASES = hc.cases()
 # Failures found by this corpus in code outside the reader, left visible until they are fixed.
-KNOWN_BUGS: dict[tuple[str, str], str] = {
-    ("input-fifo", "validate"): "hangs: validate._read_patched retries a refused input with a "
-    "blocking path.read_bytes(), which waits forever on a named pipe",
-    ("data-key-times-1e9", "verify"): "anim.clip_times makes one frame per 1/fps up to the last "
-    "key time: MemoryError (exit 70) for a key at 1e9 s",
-    ("out-build-over-encoded-buffer", "build"): "pipeline._refuse_overwriting_inputs compares "
-    "buffer URIs undecoded: build replaces the input's buffer a.lod0.bin named as a.lod0%2Ebin",
-}
+KNOWN_BUGS: dict[tuple[str, str], str] = {}
 
 
 def _help_commands() -> set[str]:

@@ -7,6 +7,7 @@ the `--chain` file shares one vertex buffer between all LODs.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
-from skellod_cli.ops import simplify
+from skellod_cli.ops import simplify, surface
 
 TRIANGLES = 4
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex (float), for `verify`
@@ -33,6 +34,9 @@ class MeshOptions:
 
 
 MESH_DEFAULTS = MeshOptions()
+
+# Other (normal, pose) weightings tried for each primitive; the least deviating layout wins.
+CANDIDATES = ((0.0, 0.0), (0.5, 1.0))
 
 
 @dataclass
@@ -89,12 +93,58 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
             if indices.size // 3 < simplify.MIN_TRIANGLES or (indices.size and indices.max() >= n):
                 result.primitives[key] = PrimitiveLayout(m, p, "too-small")
                 continue
-            extra, weights = _attributes(doc, prim, positions, options,
-                                         deformation(m, p) if deformation and m in skinned else None)
-            layout = simplify.vipm_lods(positions, indices, nested, extra, weights, sim)
+            posed = deformation(m, p) if deformation and m in skinned else None
+            layout = _best_layout(doc, prim, positions, indices, nested, posed, options, sim)
             status = "simplified" if m in skinned else "unskinned"
             result.primitives[key] = PrimitiveLayout(m, p, status, layout)
     return result
+
+
+def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.ndarray,
+                 fractions: list[float], posed: np.ndarray | None, options: MeshOptions,
+                 sim: simplify.SimplifyOptions) -> simplify.VipmLayout:
+    """Simplify with each weighting of `CANDIDATES` and keep the layout that deviates least.
+
+    The deviation is measured posed, as it will be seen: in the rest pose and in the sampled
+    poses, the largest distance of an input vertex from each LOD's surface, summed over LODs.
+    Weighing normals and poses helps a bending limb and can cost a small feature elsewhere,
+    so measuring beats trusting one weighting everywhere.
+    """
+    frames = [positions.astype(np.float64)]
+    if posed is not None and len(posed) == len(positions):
+        frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
+    used = np.unique(indices)
+    extent = float(np.ptp(positions[used], axis=0).max()) or 1.0
+    best, best_score = None, np.inf
+    tried: set = set()
+    for normal_weight, pose_weight in ((options.normal_weight, options.pose_weight), *CANDIDATES):
+        weighting = dataclasses.replace(options, normal_weight=normal_weight, pose_weight=pose_weight)
+        extra, weights = _attributes(doc, prim, positions, weighting, posed)
+        key = None if extra is None else (normal_weight, pose_weight)
+        if key in tried:
+            continue
+        tried.add(key)
+        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, sim)
+        score = _posed_deviation(layout, frames, used) / extent
+        if score < best_score - 1e-12:
+            best, best_score = layout, score
+    return best
+
+
+def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray) -> float:
+    """Sum over LODs of the largest distance of a used input vertex from that LOD's surface,
+    the worst over the frames (each (n, 3) vertex positions of one pose)."""
+    total = 0.0
+    for k in range(1, len(layout.indices)):
+        tris = layout.order[layout.indices[k].astype(np.int64)].reshape(-1, 3)
+        if not len(tris):
+            continue
+        worst = 0.0
+        for points in frames:
+            d = surface.distance_to_surface(points[used], points[tris])
+            worst = max(worst, float(d.max(initial=0.0)))
+        total += worst
+    return total
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,

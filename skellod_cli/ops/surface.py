@@ -1,0 +1,134 @@
+"""Distance from points to a triangle surface, in plain numpy (a uniform grid, no scipy).
+
+The nearest point on a surface is found with a uniform grid whose cells are as wide as a search
+radius: each triangle is registered in every cell its bounding box, grown by the radius,
+touches, so a point's own cell lists every triangle within the radius. A nearest hit within the
+radius is exact; the few points without one are searched again with a radius four times larger.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skellod_cli.ops.simplify import _point_triangle_distance
+
+PAIR_CHUNK = 2_000_000   # point-triangle pairs evaluated at once (a few hundred MB of temporaries)
+MAX_CELL_ENTRIES = 20_000_000  # (triangle, cell) registrations one grid may hold
+REACH = 1.0              # first search radius (and grid cell), in typical triangle sizes
+GRID_GROWTH = 4.0        # search radius factor between passes
+
+
+def distance_to_surface(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(m,) distance from each point (m, 3) to the nearest of the triangles (T, 3, 3)."""
+    best = np.full(len(points), np.inf)
+    if not len(corners) or not len(points):
+        return best
+    lo = np.minimum(points.min(axis=0), corners.reshape(-1, 3).min(axis=0))
+    hi = np.maximum(points.max(axis=0), corners.reshape(-1, 3).max(axis=0))
+    extent = float(np.linalg.norm(hi - lo)) or 1.0
+    reach = _start_reach(corners, extent)
+    todo = np.arange(len(points))
+    while len(todo):
+        while reach < extent and _registrations(corners, reach) > MAX_CELL_ENTRIES:
+            reach *= GRID_GROWTH  # a few huge triangles would fill too many small cells
+        if reach >= extent:
+            # every triangle is within reach of every point: compare the rest with all of them
+            best[todo] = _brute_force(points[todo], corners)
+            break
+        found = _grid_pass(points[todo], corners, lo, reach)
+        exact = found <= reach
+        best[todo[exact]] = found[exact]
+        todo = todo[~exact]
+        reach *= GRID_GROWTH
+    return best
+
+
+def _start_reach(corners: np.ndarray, extent: float) -> float:
+    """First search radius: the typical triangle size, which most vertex errors are below."""
+    sides = corners.max(axis=1) - corners.min(axis=1)
+    return max(REACH * float(np.median(sides.max(axis=1))), extent * 1e-4)
+
+
+def _registrations(corners: np.ndarray, reach: float) -> int:
+    """How many cells `_grid_pass` registers the triangles in, for cells `reach` wide."""
+    span = np.floor((np.ptp(corners, axis=1) + 2 * reach) / reach) + 2
+    return int(span.prod(axis=1).sum())
+
+
+def _grid_pass(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: float) -> np.ndarray:
+    """(m,) distance to the nearest triangle within `reach` of each point (or a farther
+    triangle's distance, or inf, where none is that close).
+
+    The cells are `reach` wide. Each triangle is registered in every cell its bounding box grown
+    by `reach` touches, so the cell of a point lists every triangle within `reach` of it, once.
+    """
+    cmin = np.floor((corners.min(axis=1) - reach - lo) / reach).astype(np.int64) + 1
+    cmax = np.floor((corners.max(axis=1) + reach - lo) / reach).astype(np.int64) + 1
+    home = np.floor((points - lo) / reach).astype(np.int64) + 1
+    dims = np.maximum(cmax.max(axis=0), home.max(axis=0)) + 2
+    span = cmax - cmin + 1
+    per_tri = span.prod(axis=1)
+    tri = np.repeat(np.arange(len(corners)), per_tri)
+    # position of each entry inside its triangle's box of cells, unravelled to (dx, dy, dz)
+    local = np.arange(len(tri)) - np.repeat(np.cumsum(per_tri) - per_tri, per_tri)
+    sy, sz = span[tri, 1], span[tri, 2]
+    ijk = cmin[tri] + np.stack([local // (sy * sz), (local // sz) % sy, local % sz], axis=1)
+    keys = _key(ijk, dims)
+    order = np.argsort(keys, kind="stable")
+    keys, tri = keys[order], tri[order]
+    wanted = _key(home, dims)
+    start = np.searchsorted(keys, wanted, "left")
+    counts = np.searchsorted(keys, wanted, "right") - start
+    first = np.repeat(start - (np.cumsum(counts) - counts), counts)
+    return _nearest(points, corners, tri[first + np.arange(counts.sum())], counts)
+
+
+def _key(ijk: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+
+
+def _brute_force(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(m,) distance from each point to the nearest of all triangles, a block of points at a time."""
+    block = max(1, PAIR_CHUNK // len(corners))
+    every = np.arange(len(corners))
+    out = [_nearest(points[s:s + block], corners, np.tile(every, len(points[s:s + block])),
+                    np.full(len(points[s:s + block]), len(corners)))
+           for s in range(0, len(points), block)]
+    return np.concatenate(out)
+
+
+def _nearest(points: np.ndarray, corners: np.ndarray, candidates: np.ndarray,
+             counts: np.ndarray) -> np.ndarray:
+    """(m,) smallest distance from point i to its `counts[i]` consecutive `candidates`
+    (inf for a point without candidates).
+
+    Cheap bounds go first: the distance to a triangle's centroid bounds each point's answer
+    from above, the distance to a triangle's bounding box bounds each pair from below, and only
+    pairs that can still win get the exact point-triangle test.
+    """
+    m = len(points)
+    owner = np.repeat(np.arange(m), counts)
+    box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
+    centroid = corners.mean(axis=1)
+    best = np.full(m, np.inf)
+    for s in range(0, len(owner), PAIR_CHUNK):
+        q, t = owner[s:s + PAIR_CHUNK], candidates[s:s + PAIR_CHUNK]
+        p = points[q]
+        upper = np.full(m, np.inf)
+        _group_min(upper, q, np.linalg.norm(p - centroid[t], axis=1))
+        gap = np.maximum(np.maximum(box_lo[t] - p, p - box_hi[t]), 0.0)
+        keep = np.einsum("ij,ij->i", gap, gap) <= np.minimum(upper, best)[q] ** 2
+        q, t = q[keep], t[keep]
+        c = corners[t]
+        d = _point_triangle_distance(points[q], c[:, 0], c[:, 1], c[:, 2])
+        _group_min(best, q, d)
+    return best
+
+
+def _group_min(out: np.ndarray, owner: np.ndarray, values: np.ndarray) -> None:
+    """out[i] = min(out[i], values where owner == i), for `owner` sorted ascending."""
+    if not len(owner):
+        return
+    starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
+    ids = owner[starts]
+    out[ids] = np.minimum(out[ids], np.minimum.reduceat(values, starts))

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
+from skellod_cli.character import load_config, resolve_sidecar
 from skellod_cli.config import Config
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
@@ -36,7 +36,7 @@ def report(input_path: Path, importance: Path | None = None,
     """
     input_path = Path(input_path)
     doc = read(input_path, resource_root, allow_compressed=True)
-    config = _load_config(input_path, importance)
+    config = load_config(input_path, importance, strict=False)
     warnings = list(doc.warnings)
     skinned = bool(doc.json.get("skins"))
     sk = skeleton_mod.from_gltf(doc.json, doc.name) if skinned else None
@@ -72,26 +72,9 @@ def gltf_extensions(gltf: dict) -> set[str]:
     return {e for key in ("extensionsUsed", "extensionsRequired") for e in gltf.get(key, [])}
 
 
-def _load_config(input_path: Path, importance: Path | None) -> Config:
-    if importance is not None:
-        return config_mod.load(Path(importance), strict=False)
-    candidate = config_mod.sidecar_for(input_path)
-    return config_mod.load(candidate, strict=False) if candidate.exists() else config_mod.DEFAULT
-
-
 def _sidecar_ranks(config: Config, sk: Skeleton) -> dict:
-    """Importance, effective importance and new position of each joint; every sidecar
-    problem against this skeleton raised at once."""
-    problems = list(config.problems)
-    problems += [p for spec in config.lods
-                 if (p := order_mod.bones_problem(spec, len(sk))) is not None]
-    try:
-        values = importance_mod.resolve(config, sk)
-    except ConfigError as exc:
-        raise ConfigError(sorted(exc.problems + problems, key=lambda p: p[0] or 0), config.file,
-                          exc.hint) from None
-    if problems:
-        raise ConfigError(problems, config.file)
+    """Importance, effective importance and new position of each joint."""
+    values = resolve_sidecar(config, sk)
     effective = importance_mod.effective(values, sk.parents)
     order = order_mod.sort(effective, sk.parents)
     return {"importance": values, "effective": effective, "position": order.old_to_new}

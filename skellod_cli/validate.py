@@ -267,7 +267,7 @@ def _check_options(options: ValidateOptions) -> None:
     for code in options.ignore:
         if code not in RULES:
             raise UsageError(f"unknown code '{code}' in --ignore{_did_you_mean(code, RULES)}",
-                             hint="docs/validate-codes.md lists every code")
+                             hint="the README lists every code")
         if code == "unreadable":
             raise UsageError("'unreadable' cannot be ignored: nothing else can be checked in such "
                              "a file")

@@ -23,7 +23,7 @@ FOX = ASSETS / "Khronos_Fox_glb/Fox.glb"
 MAGNUM = ASSETS / "Magnum_SkinMultipleSets/skin-multiple-sets.gltf"
 ROBOT = ASSETS / "ThreeJS_RobotExpressive/RobotExpressive.glb"
 GREENMAN = ASSETS / "Greenman_raylib/greenman.glb"
-DOCS = Path(__file__).resolve().parents[1] / "docs/validate-codes.md"
+DOCS = Path(__file__).resolve().parents[1] / "README.md"
 
 # The base rig, clean under every rule:
 #

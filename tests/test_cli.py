@@ -188,3 +188,29 @@ def test_debug_shows_a_traceback(capsys, tmp_path):
     bad.write_text("{")
     run = skellod(capsys, "--debug", "inspect", bad)
     assert run.code == 2 and "Traceback" in run.err
+
+
+def test_vrm_input_keeps_its_extension(capsys, tmp_path):
+    """A .vrm is a GLB with a VRM extension: read as such, extension carried to every LOD."""
+    import struct
+
+    raw = FOX.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    gltf = json.loads(raw[20:20 + n])
+    rest = raw[20 + n:]
+    gltf["extensionsUsed"] = ["VRMC_vrm"]
+    gltf["extensions"] = {"VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": {
+        "hips": {"node": 4}, "head": {"node": 8}}}}}
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text + rest
+    vrm = tmp_path / "fox.vrm"
+    vrm.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
+    run = skellod(capsys, "build", vrm, "-o", tmp_path / "out")
+    assert run.code == 0, run.err
+    out = tmp_path / "out" / "fox.lod0.glb"
+    data = out.read_bytes()
+    m = struct.unpack_from("<I", data, 12)[0]
+    written = json.loads(data[20:20 + m])
+    assert written["extensions"] == gltf["extensions"]
+    assert written["extensionsUsed"] == ["VRMC_vrm"]

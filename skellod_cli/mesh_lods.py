@@ -36,7 +36,7 @@ class MeshOptions:
 MESH_DEFAULTS = MeshOptions()
 
 # Other (normal, pose) weightings tried for each primitive; the least deviating layout wins.
-CANDIDATES = ((0.0, 0.0), (0.5, 1.0))
+CANDIDATES = ((0.0, 0.0), (0.5, 1.0), (0.0, 4.0), (0.02, 1.0))
 
 
 @dataclass

@@ -37,6 +37,9 @@ MESH_DEFAULTS = MeshOptions()
 
 # Other (normal, pose) weightings tried for each primitive; the least deviating layout wins.
 CANDIDATES = ((0.0, 0.0), (0.5, 1.0), (0.0, 4.0), (0.02, 1.0))
+PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
+SCORED_FRAMES = 3    # the rest pose and the first sampled poses
+MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
 
 
 @dataclass
@@ -113,11 +116,14 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
     frames = [positions.astype(np.float64)]
     if posed is not None and len(posed) == len(positions):
         frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
+    frames = frames[:SCORED_FRAMES]
     used = np.unique(indices)
     extent = float(np.ptp(positions[used], axis=0).max()) or 1.0
     best, best_score = None, np.inf
     tried: set = set()
-    for normal_weight, pose_weight in ((options.normal_weight, options.pose_weight), *CANDIDATES):
+    # a big primitive keeps the default weighting: measuring it would cost more than it gains
+    others = CANDIDATES if len(indices) // 3 <= MAX_SCORED_TRIANGLES else ()
+    for normal_weight, pose_weight in ((options.normal_weight, options.pose_weight), *others):
         weighting = dataclasses.replace(options, normal_weight=normal_weight, pose_weight=pose_weight)
         extra, weights = _attributes(doc, prim, positions, weighting, posed)
         key = None if extra is None else (normal_weight, pose_weight)
@@ -125,6 +131,8 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
             continue
         tried.add(key)
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, sim)
+        if not others:
+            return layout
         score = _posed_deviation(layout, frames, used) / extent
         if score < best_score - 1e-12:
             best, best_score = layout, score
@@ -132,16 +140,22 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
 
 
 def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray) -> float:
-    """Sum over LODs of the largest distance of a used input vertex from that LOD's surface,
-    the worst over the frames (each (n, 3) vertex positions of one pose)."""
+    """Sum over LODs of the largest distance of an input vertex from that LOD's surface, the
+    worst over the frames (each (n, 3) vertex positions of one pose).
+
+    Only vertices the LOD dropped can be off its surface; at most PROBES of them, evenly spread,
+    are measured, so choosing a weighting costs about the same on any mesh size.
+    """
     total = 0.0
     for k in range(1, len(layout.indices)):
         tris = layout.order[layout.indices[k].astype(np.int64)].reshape(-1, 3)
-        if not len(tris):
+        dropped = np.setdiff1d(used, tris)
+        if not len(tris) or not len(dropped):
             continue
+        probes = dropped[np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)]
         worst = 0.0
         for points in frames:
-            d = surface.distance_to_surface(points[used], points[tris])
+            d = surface.distance_to_surface(points[probes], points[tris])
             worst = max(worst, float(d.max(initial=0.0)))
         total += worst
     return total

@@ -116,6 +116,7 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
     \b
     Example:
       skellod build CesiumMan.glb -i CesiumMan.skellod.yaml -o out/
+      skellod build Fox.glb -o out/ --chain --verify
       skellod build Fox.glb -o out/ --format gltf --json
     """
     from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions

@@ -37,7 +37,7 @@ from skellod_cli.errors import (
     Unsupported,
     UsageError,
 )
-from skellod_cli.gltf_io import Document, read
+from skellod_cli.gltf_io import Document, read, structure
 from skellod_cli.gltf_io.reader import SUFFIXES
 
 ERROR, WARNING, INFO = "error", "warning", "info"
@@ -422,25 +422,14 @@ class _FileCheck:
                     dropped.add((i, k))
                 else:
                     parent[c] = i
-        # Walk up from every node; a walk that meets its own path has found a cycle.
-        state = [0] * len(nodes)  # 0 unseen, 1 on the current path, 2 reaches a root
-        for start in range(len(nodes)):
-            path, n = [], start
-            while n != -1 and state[n] == 0:
-                state[n] = 1
-                path.append(n)
-                n = parent[n]
-            if n != -1 and state[n] == 1:
-                loop = path[path.index(n):]  # child -> parent order; `n` is the parent of loop[-1]
-                shown = " -> ".join(_node(self.gltf, x) for x in [*reversed(loop), loop[-1]])
-                k = next(k for k, c in enumerate(nodes[n]["children"])
-                         if c == loop[-1] and (n, k) not in dropped)
-                self.add("hierarchy-cycle", f"nodes form a cycle: {shown}",
-                         _ptr("nodes", n, "children", k))
-                dropped.add((n, k))
-                parent[loop[-1]] = -1
-            for x in path:
-                state[x] = 2
+        for loop in structure.cycles(parent):
+            n = loop[0]  # the parent of loop[-1]: its `children` entry closes the loop
+            shown = " -> ".join(_node(self.gltf, x) for x in [*reversed(loop), loop[-1]])
+            k = next(k for k, c in enumerate(nodes[n]["children"])
+                     if c == loop[-1] and (n, k) not in dropped)
+            self.add("hierarchy-cycle", f"nodes form a cycle: {shown}",
+                     _ptr("nodes", n, "children", k))
+            dropped.add((n, k))
         if not dropped:
             return self.gltf
         fixed = dict(self.gltf)

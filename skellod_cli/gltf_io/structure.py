@@ -561,22 +561,32 @@ def _check_nodes(gltf, p, ref, accessors_ok) -> list[int]:
                 p.add(f"node {c} has two parents, nodes {parent[c]} and {i}", graph=True)
             else:
                 parent[c] = i
-    # A cycle has no root: walk up from every node, marking what is known, instead of recursing.
-    state = [0] * len(nodes)  # 0 unseen, 1 on the current path, 2 known to reach a root
-    for start in range(len(nodes)):
+    loops = cycles(parent)
+    if loops:
+        p.add(f"node hierarchy has a cycle through node {loops[0][0]}", graph=True)
+    return parent
+
+
+def cycles(parent: list[int]) -> list[list[int]]:
+    """Every cycle of a parent array, each as its nodes in child -> parent order: the last
+    node's parent is the first. Iterative (walk up from every node, marking what is known), so a
+    cycle of any length is found without recursion; `parent` itself is left as it is."""
+    parent = list(parent)
+    state = [0] * len(parent)  # 0 unseen, 1 on the current path, 2 known to reach a root
+    found = []
+    for start in range(len(parent)):
         path, n = [], start
         while n != -1 and state[n] == 0:
             state[n] = 1
             path.append(n)
             n = parent[n]
         if n != -1 and state[n] == 1:
-            p.add(f"node hierarchy has a cycle through node {n}", graph=True)
-            for k in path:
-                state[k] = 2
-            break
+            loop = path[path.index(n):]
+            found.append(loop)
+            parent[loop[-1]] = -1  # broken here, so the rest of the walk sees a tree
         for k in path:
             state[k] = 2
-    return parent
+    return found
 
 
 def _check_skins(gltf, p, ref, accessors_ok, layout) -> None:

@@ -36,6 +36,17 @@ def chained(tmp_path_factory):
     return out
 
 
+def simplified_pairs(src: Gltf, lod: Gltf):
+    """(input primitive, LOD primitive) of every simplified primitive, matched by node index."""
+    for n, node in enumerate(src.json["nodes"]):
+        if "mesh" not in node:
+            continue
+        prims_out = lod.json["meshes"][lod.json["nodes"][n]["mesh"]]["primitives"]
+        for p_in, p_out in zip(src.json["meshes"][node["mesh"]]["primitives"], prims_out):
+            if "_SKELLOD_SOURCE" in p_out["attributes"]:
+                yield p_in, p_out
+
+
 def names(files):
     return [p.name for p in files]
 
@@ -66,27 +77,20 @@ def test_every_lod_vertex_is_an_input_vertex(chained, name):
     src = Gltf(asset)
     for lod in result.manifest["lods"][1:]:
         g = Gltf(folder / lod["file"])
-        for n, node in enumerate(src.json["nodes"]):
-            if "mesh" not in node:
-                continue
-            prims_in = src.json["meshes"][node["mesh"]]["primitives"]
-            prims_out = g.json["meshes"][g.json["nodes"][n]["mesh"]]["primitives"]
-            for p_in, p_out in zip(prims_in, prims_out):
-                a_out = p_out["attributes"]
-                if "_SKELLOD_SOURCE" not in a_out:
-                    continue
-                source = g.floats(a_out["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
-                for name_, acc in p_in["attributes"].items():
-                    if name_.startswith(("JOINTS_", "WEIGHTS_")):
-                        continue  # skin data is rebound, checked elsewhere
-                    np.testing.assert_array_equal(g.raw(a_out[name_]), src.raw(acc)[source],
-                                                  err_msg=name_)
-                for t_in, t_out in zip(p_in.get("targets", []), p_out.get("targets", [])):
-                    for key in t_in:
-                        np.testing.assert_array_equal(g.raw(t_out[key]), src.raw(t_in[key])[source])
-                # indices use every vertex of the prefix
-                idx = g.raw(p_out["indices"])[:, 0]
-                assert idx.max() == len(source) - 1 and len(np.unique(idx)) == len(source)
+        for p_in, p_out in simplified_pairs(src, g):
+            a_out = p_out["attributes"]
+            source = g.floats(a_out["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
+            for name_, acc in p_in["attributes"].items():
+                if name_.startswith(("JOINTS_", "WEIGHTS_")):
+                    continue  # skin data is rebound, checked elsewhere
+                np.testing.assert_array_equal(g.raw(a_out[name_]), src.raw(acc)[source],
+                                              err_msg=name_)
+            for t_in, t_out in zip(p_in.get("targets", []), p_out.get("targets", [])):
+                for key in t_in:
+                    np.testing.assert_array_equal(g.raw(t_out[key]), src.raw(t_in[key])[source])
+            # indices use every vertex of the prefix
+            idx = g.raw(p_out["indices"])[:, 0]
+            assert idx.max() == len(source) - 1 and len(np.unique(idx)) == len(source)
 
 
 @pytest.mark.parametrize("name", names(SIMPLIFIED))
@@ -184,23 +188,17 @@ def check_seams(asset, result, folder, locked):
     src = Gltf(asset)
     for lod in result.manifest["lods"][1:]:
         g = Gltf(folder / lod["file"])
-        for n, node in enumerate(src.json["nodes"]):
-            if "mesh" not in node:
-                continue
-            for p_in, p_out in zip(src.json["meshes"][node["mesh"]]["primitives"],
-                                   g.json["meshes"][g.json["nodes"][n]["mesh"]]["primitives"]):
-                if "_SKELLOD_SOURCE" not in p_out["attributes"]:
-                    continue
-                pos = src.floats(p_in["attributes"]["POSITION"]).astype(np.float32)
-                wid, _ = weld_positions(pos)
-                idx_in = (src.raw(p_in["indices"])[:, 0] if "indices" in p_in
-                          else np.arange(len(pos)))
-                source = g.floats(p_out["attributes"]["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
-                idx_out = source[g.raw(p_out["indices"])[:, 0].astype(np.int64)]
-                before = boundary_edges(idx_in.astype(np.uint32), wid)
-                after = boundary_edges(idx_out.astype(np.uint32), wid)
-                if locked:
-                    assert {tuple(e) for e in after.tolist()} <= {tuple(e) for e in before.tolist()}
-                else:
-                    # a torn seam would open edges inside the surface; borders may only shorten
-                    assert np.isin(after, before).all(), (lod["level"], asset.name)
+        for p_in, p_out in simplified_pairs(src, g):
+            pos = src.floats(p_in["attributes"]["POSITION"]).astype(np.float32)
+            wid, _ = weld_positions(pos)
+            idx_in = (src.raw(p_in["indices"])[:, 0] if "indices" in p_in
+                      else np.arange(len(pos)))
+            source = g.floats(p_out["attributes"]["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
+            idx_out = source[g.raw(p_out["indices"])[:, 0].astype(np.int64)]
+            before = boundary_edges(idx_in.astype(np.uint32), wid)
+            after = boundary_edges(idx_out.astype(np.uint32), wid)
+            if locked:
+                assert {tuple(e) for e in after.tolist()} <= {tuple(e) for e in before.tolist()}
+            else:
+                # a torn seam would open edges inside the surface; borders may only shorten
+                assert np.isin(after, before).all(), (lod["level"], asset.name)

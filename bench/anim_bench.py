@@ -14,7 +14,7 @@ import numpy as np
 from skellod_cli import anim
 from skellod_cli.gltf_io import read
 
-SAMPLES = Path(__file__).resolve().parent.parent.parent / "shared" / "sample_assets"
+SAMPLES = Path(__file__).resolve().parent.parent / "sample_assets"
 CHARACTERS = [
     "SharpGLTF_InfiniteSkinnedTentacle/InfiniteSkinnedTentacle.glb",  # 924 nodes, 84 skins
     "ThreeJS_RobotExpressive/RobotExpressive.glb",                    # 19 primitives, morphs

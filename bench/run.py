@@ -7,7 +7,7 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times.
-The characters are read in place from ../shared/sample_assets; everything written goes to a
+The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
 
@@ -39,7 +39,7 @@ from skellod_cli.gltf_io import Document, read
 
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
-SAMPLES = REPO.parent / "shared" / "sample_assets"
+SAMPLES = REPO / "sample_assets"
 GLTFPACK = REPO / "node_modules" / ".bin" / "gltfpack"
 
 # Section 2: the LODs every character is built with (bones, triangle fraction, influences).
@@ -54,7 +54,7 @@ SIMPLIFY_CHARACTERS = (
     SAMPLES / "Kenney_MiniCharacter_FemaleA" / "character-female-a.glb",
     SAMPLES / "Greenman_raylib" / "greenman.glb",
     SAMPLES / "SharpGLTF_InfiniteSkinnedTentacle" / "InfiniteSkinnedTentacle.glb",
-    REPO / "sample_assets" / "humanoid" / "humanoid.glb",
+    SAMPLES / "humanoid" / "humanoid.glb",
 )
 RATIOS = (0.5, 0.25)
 BACKENDS = ("meshoptimizer", "fast-simplification")
@@ -236,7 +236,7 @@ def write_sidecar(path: Path, doc: Document, lods, distinct: bool) -> None:
 
 def bench_build(settings: Settings, tmp: Path) -> list[dict]:
     rows = []
-    for path in [*sample_characters(), REPO / "sample_assets" / "humanoid" / "humanoid.glb"]:
+    for path in [*sample_characters(), SAMPLES / "humanoid" / "humanoid.glb"]:
         row: dict = {"character": path.name}
         try:
             row.update(build_in_subprocess(path, tmp / path.stem, settings.build_repeats))

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SAMPLES = ROOT.parent / "shared" / "sample_assets"
+SAMPLES = ROOT / "sample_assets"
 VALIDATOR = ROOT / "tools" / "gltf_validate.js"
 
-# Every skinned character shipped with the shared assets (read-only; never copied here).
-SAMPLE_FILES = sorted(p for p in SAMPLES.glob("*/*") if p.suffix in (".glb", ".gltf", ".vrm"))
+# Every third-party skinned character in sample_assets/ (read-only: tests write to tmp_path).
+# The procedural humanoid has tests of its own.
+SAMPLE_FILES = sorted(p for p in SAMPLES.glob("*/*") if p.suffix in (".glb", ".gltf", ".vrm")
+                      and p.parent.name != "humanoid")
 ANIMATED = [p for p in SAMPLE_FILES if p.stem not in ("skin-multiple-sets", "SimpleSkin")]
 
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from skellod_cli.ops import simplify as S
 
-FOX = Path("/work/shared/sample_assets/Khronos_Fox_glb/Fox.glb")
+FOX = Path(__file__).resolve().parent.parent / "sample_assets" / "Khronos_Fox_glb" / "Fox.glb"
 BACKENDS = ["meshoptimizer", "fast-simplification"]
 FRACTIONS = [1.0, 0.5, 0.25, 0.1]
 

@@ -16,7 +16,7 @@ import rig as R
 from skellod_cli import validate as V
 from skellod_cli.errors import UsageError
 
-ASSETS = Path("/work/shared/sample_assets")
+ASSETS = Path(__file__).resolve().parent.parent / "sample_assets"
 CESIUM = ASSETS / "Khronos_CesiumMan_glb/CesiumMan.glb"
 CESIUM_SEP = ASSETS / "Khronos_CesiumMan_gltf_sep/CesiumMan.gltf"
 FOX = ASSETS / "Khronos_Fox_glb/Fox.glb"
@@ -805,7 +805,7 @@ def _glb(gltf: dict, binary: bytes, path: Path) -> Path:
 
 
 def test_real_assets_as_exported():
-    report = V.run([ASSETS])
+    report = V.run(sorted(d for d in ASSETS.iterdir() if d.is_dir() and d.name != "humanoid"))
     by_file: dict[str, dict[str, int]] = {}
     for f in report.findings:
         counts = by_file.setdefault(Path(f.file).name, {})

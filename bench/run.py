@@ -57,7 +57,9 @@ SIMPLIFY_CHARACTERS = (
     SAMPLES / "humanoid" / "humanoid.glb",
 )
 RATIOS = (0.5, 0.25)
-BACKENDS = ("meshoptimizer", "fast-simplification")
+BACKENDS = ("almeshopt", "meshoptimizer", "fast-simplification")  # the first sets the count
+SHORT = {"almeshopt": "al", "meshoptimizer": "mo", "fast-simplification": "fs", "gltfpack": "gp"}
+GOAL_WORST, GOAL_MEDIAN = 1.1, 0.8  # skellod max error / gltfpack's: on every character, median
 # -noq keeps plain float attributes; -kn keeps named nodes; -ac keeps animations without motion
 # (dropping them would shift the clip indices); -af 0 keeps the original key frames instead of
 # resampling at 30 Hz, which would move the poses rather than the surface.
@@ -141,6 +143,7 @@ def environment() -> dict:
     return {"python": platform.python_version(), "numpy": np.__version__,
             "cpus": os.cpu_count(), "machine": platform.machine(),
             "pygltflib": version("pygltflib"), "meshoptimizer": version("meshoptimizer"),
+            "almeshopt": version("almeshopt"),
             "fast-simplification": version("fast-simplification"), "gltfpack": gltfpack}
 
 
@@ -476,7 +479,7 @@ def compare(ref: Reference, ratio: float, tmp: Path) -> dict:
         except Exception as exc:  # noqa: BLE001 - one failure is a cell, not a crash
             row[backend] = {"failed": failure(exc)}
             row.setdefault("notes", []).append(f"skellod {backend}: {failure(exc)}")
-    target = row["meshoptimizer"].get("triangles") or max(1, round(ratio * ref.triangles))
+    target = row[BACKENDS[0]].get("triangles") or max(1, round(ratio * ref.triangles))
     try:
         trial, matched, trials = gltfpack_lod(ref, target, tmp)
         row["gltfpack"] = {**measure(ref, trial.path), "seconds": trial.seconds,
@@ -550,41 +553,50 @@ def summary(rows: list[dict]) -> list[dict]:
                         matched.append(every[-1])
                 median = statistics.median(every) if every else None
                 out.append({"ratio": ratio, "backend": backend, "error": key, "median": median,
-                            "characters": len(every),
+                            "worst": max(every) if every else None, "characters": len(every),
                             "median_matched": statistics.median(matched) if matched else None,
                             "matched_counts": len(matched),
                             "no_worse": median is not None and median <= 1.0})
     return out
 
 
+def ratio_cell(row: dict, key: str) -> str:
+    mine, theirs = row.get(BACKENDS[0]) or {}, row.get("gltfpack") or {}
+    if key not in mine or not theirs.get(key):
+        return "-"
+    return num(mine[key] / theirs[key], ".2f")
+
+
 def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
                    settings: Settings) -> None:
     heading("4. Simplification vs gltfpack (LOD1 with every bone and R of the triangles; "
             f"gltfpack {' '.join(GLTFPACK_FLAGS)} -si/-se tuned to reach skellod's count)")
+    names = ", ".join(f"{SHORT[b]} = skellod {b}" for b in BACKENDS)
+    first = SHORT[BACKENDS[0]]
     print("  error: vertex-to-surface distance between the posed original and the posed "
           "simplified character (whole scene, world space),\n  both directions, the larger "
           f"one; % of the bind-pose diagonal; max and per-pose mean, each the worst of "
           f"~{settings.poses} times\n  spread over the first clips.\n"
-          "  mo = skellod meshoptimizer, fs = skellod fast-simplification, gp = gltfpack; "
-          "times: skellod pipeline.build (read, simplify,\n  write LOD0 and LOD1), gltfpack "
-          "process wall time (node start-up included). (!) = gltfpack not within 2 % of "
-          "mo's count.")
+          f"  {names}, gp = gltfpack;\n  {first}/gp = ratio of the max errors; times: "
+          "skellod pipeline.build (read, simplify, write LOD0 and LOD1), gltfpack process wall\n"
+          f"  time (node start-up included). (!) = gltfpack not within 2 % of {first}'s count.")
     pct = 100.0
+    tools = (*BACKENDS, "gltfpack")
+
+    def per_tool(header: str, key: str, fmt: str, scale: float = 1.0) -> list[Column]:
+        return [Column(f"{header}{SHORT[t]}" if i == 0 else SHORT[t],
+                       lambda r, t=t: cell(r, t, key, fmt, scale)) for i, t in enumerate(tools)]
+
     print(table([
         Column("character", lambda r: r["character"]),
         Column("R", lambda r: num(r.get("ratio"), "g")),
-        Column("triangles in -> mo/fs/gp", triangles_cell),
+        Column("triangles in -> " + "/".join(SHORT[t] for t in tools), triangles_cell),
         Column("gp -si/-se", lambda r: cell(r, "gltfpack", "si", ".3f") + "/"
                + cell(r, "gltfpack", "se", ".3g")),
-        Column("max% mo", lambda r: cell(r, "meshoptimizer", "max", ".3f", pct)),
-        Column("fs", lambda r: cell(r, "fast-simplification", "max", ".3f", pct)),
-        Column("gp", lambda r: cell(r, "gltfpack", "max", ".3f", pct)),
-        Column("mean% mo", lambda r: cell(r, "meshoptimizer", "mean", ".4f", pct)),
-        Column("fs", lambda r: cell(r, "fast-simplification", "mean", ".4f", pct)),
-        Column("gp", lambda r: cell(r, "gltfpack", "mean", ".4f", pct)),
-        Column("s mo", lambda r: cell(r, "meshoptimizer", "seconds", ".3f")),
-        Column("fs", lambda r: cell(r, "fast-simplification", "seconds", ".3f")),
-        Column("gp", lambda r: cell(r, "gltfpack", "seconds", ".3f")),
+        *per_tool("max% ", "max", ".3f", pct),
+        Column(f"{first}/gp", lambda r: ratio_cell(r, "max")),
+        *per_tool("mean% ", "mean", ".4f", pct),
+        *per_tool("s ", "seconds", ".2f"),
     ], rows))
     print_notes(rows)
     print("\n  gltfpack round trip without simplification (-si 1, same flags): error its "
@@ -596,14 +608,15 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
         Column("mean%", lambda r: num(r["mean"] * pct, ".6f") if "mean" in r else "fail"),
     ], trips))
     print_notes(trips)
-    print("\n  median over characters of (skellod error / gltfpack error); <= 1 means skellod "
-          "is no worse")
+    print("\n  median and worst over characters of (skellod error / gltfpack error); <= 1 means "
+          f"skellod is no worse; goal for {BACKENDS[0]}'s max: worst <= {GOAL_WORST}, "
+          f"median <= {GOAL_MEDIAN}")
     for s in summ:
         verdict = "no worse" if s["no_worse"] else "WORSE" if s["median"] is not None else "n/a"
         print(f"  R={s['ratio']:<5} {s['backend']:<20} {s['error']:<4} "
-              f"{num(s['median'], '.3f'):>6} over {s['characters']} characters: {verdict:<8}  "
-              f"(at matched counts only: {num(s['median_matched'], '.3f')} over "
-              f"{s['matched_counts']})")
+              f"{num(s['median'], '.3f'):>6} (worst {num(s['worst'], '.3f'):>6}) over "
+              f"{s['characters']} characters: {verdict:<8}  (at matched counts only: "
+              f"{num(s['median_matched'], '.3f')} over {s['matched_counts']})")
 
 
 # --- main -----------------------------------------------------------------------------------
@@ -647,7 +660,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     env = environment()
     print(f"python {env['python']}, numpy {env['numpy']}, {env['cpus']} CPUs ({env['machine']}); "
-          f"meshoptimizer {env['meshoptimizer']}, fast-simplification "
+          f"almeshopt {env['almeshopt']}, meshoptimizer {env['meshoptimizer']}, fast-simplification "
           f"{env['fast-simplification']}, pygltflib {env['pygltflib']}, gltfpack {env['gltfpack']}"
           f"{' (quick)' if args.quick else ''}", flush=True)
     results: dict = {"environment": env, "settings": settings.__dict__, "section_seconds": {}}

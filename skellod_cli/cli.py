@@ -95,11 +95,12 @@ def cli():
 @click.option("--verify", "run_verify", is_flag=True,
               help="Play every clip on the written LODs and record each LOD's error in the "
                    "manifest.")
-@click.option("--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
-              default=None,
+@click.option("--simplifier", default=None,
+              type=click.Choice(["auto", "almeshopt", "meshoptimizer", "fast-simplification"]),
               help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
-                   "meshoptimizer when installed. fast-simplification needs no compiler but "
-                   "ignores normals and skinning, so limbs deform worse and errors are larger.")
+                   "almeshopt, else meshoptimizer, when installed. fast-simplification runs "
+                   "anywhere but ignores normals and skinning, so limbs deform worse and "
+                   "errors are larger.")
 @click.option("--lock-borders", is_flag=True,
               help="Keep open mesh borders exactly, so separate pieces that meet at a border "
                    "cannot crack; coarse LODs may then stay above their triangle target.")

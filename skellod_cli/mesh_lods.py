@@ -23,7 +23,7 @@ SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex
 
 @dataclass(frozen=True)
 class MeshOptions:
-    simplifier: str = "auto"      # "auto", "meshoptimizer" or "fast-simplification"
+    simplifier: str = "auto"      # "auto" or one of simplify.BACKENDS
     # Weights of the extra attributes in the simplifier's error, measured by `make bench` on
     # posed characters: the poses keep limbs bendable; normals much above 0.1 cost shape.
     normal_weight: float = 0.1    # normals (unit vectors)
@@ -97,15 +97,30 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
                 result.primitives[key] = PrimitiveLayout(m, p, "too-small")
                 continue
             posed = deformation(m, p) if deformation and m in skinned else None
-            layout = _best_layout(doc, prim, positions, indices, nested, posed, options, sim)
+            identical = identical_vertices(doc, prim, n)
+            layout = _best_layout(doc, prim, positions, indices, nested, posed, options, sim,
+                                  identical)
             status = "simplified" if m in skinned else "unskinned"
             result.primitives[key] = PrimitiveLayout(m, p, status, layout)
     return result
 
 
+def identical_vertices(doc: Document, prim: dict, n: int) -> np.ndarray | None:
+    """(n,) int64 ids of the primitive's vertices: equal ids are bit-identical in every
+    attribute and morph target (JOINTS_n and WEIGHTS_n included), so any one of them can stand
+    for the others. None when an attribute does not have n values (nothing is welded)."""
+    accessors = list(prim["attributes"].values())
+    accessors += [a for target in prim.get("targets", []) for a in target.values()]
+    columns = [doc.accessor(a) for a in accessors]
+    if any(len(c) != n for c in columns):
+        return None
+    return simplify.weld_vertices(columns)[0]
+
+
 def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.ndarray,
                  fractions: list[float], posed: np.ndarray | None, options: MeshOptions,
-                 sim: simplify.SimplifyOptions) -> simplify.VipmLayout:
+                 sim: simplify.SimplifyOptions,
+                 identical: np.ndarray | None = None) -> simplify.VipmLayout:
     """Simplify with each weighting of `CANDIDATES` and keep the layout that deviates least.
 
     The deviation is measured posed, as it will be seen: in the rest pose and in the sampled
@@ -130,7 +145,7 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         if key in tried:
             continue
         tried.add(key)
-        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, sim)
+        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, sim, identical)
         if not others:
             return layout
         score = _posed_deviation(layout, frames, used) / extent

@@ -34,7 +34,7 @@ class BuildOptions:
     resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
     chain: bool = False                # also write <stem>.lods.glb: all LODs on one vertex buffer
     verify: bool = False               # play the written LODs and record their error
-    simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
+    simplifier: str = "auto"           # mesh simplifier: auto or one of ops.simplify.BACKENDS
     lock_borders: bool = False         # keep open mesh borders exactly (no cracks between pieces)
 
 

@@ -93,6 +93,46 @@ def test_every_lod_vertex_is_an_input_vertex(chained, name):
             assert idx.max() == len(source) - 1 and len(np.unique(idx)) == len(source)
 
 
+def vertex_rows(g: Gltf, prim: dict, skip=("_SKELLOD_SOURCE",)) -> np.ndarray:
+    """(n,) one opaque value per vertex: the bytes of every attribute and morph target."""
+    accessors = [a for k, a in sorted(prim["attributes"].items()) if k not in skip]
+    accessors += [a for t in prim.get("targets", []) for _, a in sorted(t.items())]
+    n = g.json["accessors"][accessors[0]]["count"]
+    cols = np.concatenate([np.ascontiguousarray(g.raw(a)).view(np.uint8).reshape(n, -1)
+                           for a in accessors], axis=1)
+    return np.ascontiguousarray(cols).view(np.dtype((np.void, cols.shape[1]))).reshape(n)
+
+
+@pytest.mark.parametrize("name", names(SIMPLIFIED))
+def test_simplified_lods_hold_no_vertex_twice(chained, name):
+    """Copies of a vertex (every attribute alike) weld before simplifying: no LOD keeps two."""
+    asset, result, folder = chained[name]
+    src = Gltf(asset)
+    for lod in result.manifest["lods"][1:]:
+        g = Gltf(folder / lod["file"])
+        for p_in, p_out in simplified_pairs(src, g):
+            rows = vertex_rows(g, p_out)
+            assert len(np.unique(rows)) == len(rows)
+            # and each is an input vertex, matched by content alone (skin data is rebound)
+            plain = ("_SKELLOD_SOURCE",) + tuple(k for k in p_in["attributes"]
+                                                 if k.startswith(("JOINTS_", "WEIGHTS_")))
+            assert np.isin(vertex_rows(g, p_out, plain), vertex_rows(src, p_in, plain)).all()
+
+
+def test_flat_shaded_fox_simplifies_to_its_real_vertex_count(chained):
+    asset, result, folder = chained["Fox.glb"]
+    src = Gltf(asset)
+    prim = src.json["meshes"][0]["primitives"][0]
+    distinct = len(np.unique(vertex_rows(src, prim)))
+    assert (src.json["accessors"][prim["attributes"]["POSITION"]]["count"], distinct) == (1728, 434)
+    lods = result.manifest["lods"]
+    assert lods[0]["vertices"] == 1728  # LOD0 is the input as it is
+    for lod in lods[1:]:
+        # unwelded, each triangle would keep three vertices of its own
+        assert lod["vertices"] < min(distinct, 1.1 * lod["triangles"]), lod
+    assert lods[1]["vertices"] > lods[2]["vertices"]
+
+
 @pytest.mark.parametrize("name", names(SIMPLIFIED))
 def test_chain_lods_read_shrinking_prefixes_of_one_vertex_buffer(chained, name):
     _, result, folder = chained[name]

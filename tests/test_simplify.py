@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import warnings
 from itertools import pairwise
 from pathlib import Path
@@ -15,7 +16,21 @@ from hypothesis import strategies as st
 from skellod_cli.ops import simplify as S
 
 FOX = Path(__file__).resolve().parent.parent / "sample_assets" / "Khronos_Fox_glb" / "Fox.glb"
-BACKENDS = ["meshoptimizer", "fast-simplification"]
+
+
+def installed(backend: str) -> bool:
+    if backend in S.PREFERRED:
+        try:
+            S.load_core(backend)
+        except ImportError:
+            return False
+        return True
+    return importlib.util.find_spec("fast_simplification") is not None
+
+
+INSTALLED = [b for b in S.BACKENDS[1:] if installed(b)]
+BACKENDS = [pytest.param(b, marks=pytest.mark.skipif(b not in INSTALLED, reason="not installed"))
+            for b in S.BACKENDS[1:]]
 FRACTIONS = [1.0, 0.5, 0.25, 0.1]
 
 
@@ -285,8 +300,12 @@ def test_bad_arguments(kwargs, message):
         S.SimplifyOptions(backend="quadrics")
 
 
+def no_core(name):
+    raise ImportError(f"{name} is not installed")
+
+
 def test_auto_falls_back_with_one_notice(monkeypatch):
-    monkeypatch.setattr(S, "_try_load_meshoptimizer", lambda: None)
+    monkeypatch.setattr(S, "load_core", no_core)
     pos, idx = MESHES["sphere"]()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -294,10 +313,51 @@ def test_auto_falls_back_with_one_notice(monkeypatch):
     assert layout.backend == "fast-simplification"
     notices = [w for w in caught if issubclass(w.category, S.BackendFallbackWarning)]
     assert len(notices) == 1 and "\n" not in str(notices[0].message)
-    with pytest.raises(ImportError, match="meshoptimizer"):
-        S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend="meshoptimizer"))
+    assert "skellod[simplify]" in str(notices[0].message)
+    for name in S.PREFERRED:
+        with pytest.raises(ImportError, match=name):
+            S.vipm_lods(pos, idx, FRACTIONS, options=S.SimplifyOptions(backend=name))
 
 
+@pytest.mark.skipif("meshoptimizer" not in INSTALLED, reason="meshoptimizer is not installed")
+def test_auto_takes_the_first_core_that_loads(monkeypatch):
+    real = S.load_core
+
+    def only_meshoptimizer(name):
+        return real(name) if name == "meshoptimizer" else no_core(name)
+
+    pos, idx = MESHES["sphere"]()
+    assert S.vipm_lods(pos, idx, FRACTIONS).backend == next(b for b in INSTALLED)
+    monkeypatch.setattr(S, "load_core", only_meshoptimizer)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", S.BackendFallbackWarning)
+        assert S.vipm_lods(pos, idx, FRACTIONS).backend == "meshoptimizer"
+
+
+def test_almeshopt_refused_without_avx2(monkeypatch):
+    monkeypatch.setattr(S, "_lacks_avx2", lambda: True)
+    with pytest.raises(ImportError, match="AVX2"):
+        S.load_core("almeshopt")
+
+
+@pytest.mark.parametrize("name", [b for b in BACKENDS if b.values[0] in S.PREFERRED])
+def test_cores_keep_input_vertices_and_reach_targets(name):
+    core = S.load_core(name)
+    pos, idx = grid(20)
+    attrs = np.c_[pos[:, :2], np.ones(len(pos))].astype(np.float32)
+    for a, w in ((None, None), (attrs, np.ones(3, np.float32))):
+        out, err = core.simplify(idx, pos, len(idx) // 4, a, w)
+        assert out.dtype == np.uint32 and out.size % 3 == 0 and 0 < out.size <= len(idx) // 4
+        assert np.isin(out, idx).all() and np.isfinite(err) and err >= 0
+    locked, _ = core.simplify(idx, pos, len(idx) // 4, vertex_lock=np.ones(len(pos), bool))
+    assert locked.size == idx.size
+    empty, err = core.simplify(np.zeros(0, np.uint32), pos, 0)
+    assert empty.size == 0 and err == 0.0
+    cached = core.optimize_vertex_cache(out, len(pos))
+    assert np.array_equal(np.sort(cached.reshape(-1, 3), axis=None), np.sort(out, axis=None))
+
+
+@pytest.mark.skipif("meshoptimizer" not in INSTALLED, reason="meshoptimizer is not installed")
 def test_meshopt_signatures_and_calls():
     lib = S.load_meshoptimizer()
     fn = lib.meshopt_simplifyWithAttributes
@@ -358,7 +418,7 @@ def test_weld_positions():
 @settings(max_examples=15, deadline=None)
 @given(
     st.lists(st.floats(0.1, 1.0), min_size=1, max_size=4).map(lambda f: sorted(f, reverse=True)),
-    st.sampled_from(BACKENDS),
+    st.sampled_from(INSTALLED),
 )
 def test_random_chains(fractions, backend):
     pos, idx, _ = uv_sphere(rows=12, cols=20)

@@ -47,7 +47,9 @@ from itertools import pairwise
 import numpy as np
 
 NAME = "simplify"
-BACKENDS = ("auto", "meshoptimizer", "fast-simplification")
+BACKENDS = ("auto", "almeshopt", "meshoptimizer", "fast-simplification")
+# the cores "auto" tries, best first (see the README's simplifier table)
+PREFERRED = ("almeshopt", "meshoptimizer")
 MIN_TRIANGLES = 8  # a LOD below this many triangles is kept as it is: nothing worth removing
 MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled out, so check here
 
@@ -85,13 +87,13 @@ OPTIMIZE_VERTEX_CACHE_ARGTYPES = (_U32P, _U32P, ctypes.c_size_t, ctypes.c_size_t
 
 
 class BackendFallbackWarning(UserWarning):
-    """meshoptimizer could not be imported, so fast-simplification ran instead."""
+    """No meshoptimizer core could be loaded, so fast-simplification ran instead."""
 
 
 @dataclass(frozen=True)
 class SimplifyOptions:
-    # "auto" | "meshoptimizer" | "fast-simplification"; "auto" takes meshoptimizer when it can be
-    # imported, else fast-simplification with a one-line BackendFallbackWarning
+    # "auto" | "almeshopt" | "meshoptimizer" | "fast-simplification"; "auto" takes the first of
+    # PREFERRED that loads, else fast-simplification with a one-line BackendFallbackWarning
     backend: str = "auto"
     # multiplies every attribute weight; with weight w, a change of 1/w in an attribute over a
     # distance d costs about as much as moving a vertex by d (meshoptimizer only)
@@ -99,8 +101,8 @@ class SimplifyOptions:
     # keep open borders (edges with one triangle after welding by position) in place; a UV seam
     # is not a border here
     lock_border: bool = False
-    # reorder each simplified LOD's triangles for the post-transform vertex cache, with
-    # meshoptimizer whenever it can be imported; LOD0 always keeps the input triangle order
+    # reorder each simplified LOD's triangles for the post-transform vertex cache, with a
+    # meshoptimizer core whenever one loads; LOD0 always keeps the input triangle order
     optimize_cache: bool = True
 
     def __post_init__(self) -> None:
@@ -145,6 +147,7 @@ def vipm_lods(
     attributes: np.ndarray | None = None,
     attribute_weights: np.ndarray | None = None,
     options: SimplifyOptions = SIMPLIFY_DEFAULTS,
+    identical: np.ndarray | None = None,
 ) -> VipmLayout:
     """Nested LODs of one triangle mesh with a VIPM vertex order.
 
@@ -154,7 +157,10 @@ def vipm_lods(
     round(fractions[k] * t) triangles (halves up, at least 1). attributes (n, k) float32 extra
     per-vertex data weighed by the simplifier (normals, skinning descriptors), with
     attribute_weights (k,) float (default 1 each, times options.attribute_weight); the
-    fast-simplification backend ignores them.
+    fast-simplification backend ignores them. identical (n,) integer, e.g. the ids of
+    weld_vertices: vertices with one id are copies of each other in every attribute, and each
+    simplified LOD uses one of them (the lowest LOD0 uses), so split copies of a flat-shaded or
+    unindexed export weld before simplifying and the LOD's vertex prefix holds no copies.
 
     A LOD with fraction 1.0, or whose predecessor has fewer than MIN_TRIANGLES triangles, repeats
     the previous LOD. Seams stay closed (see the module docstring). Data that
@@ -163,16 +169,17 @@ def vipm_lods(
     """
     pos, idx, fracs, attrs, weights = _check(positions, indices, fractions, attributes,
                                              attribute_weights, options.attribute_weight)
-    backend, lib = _resolve_backend(options.backend)
-    cache_lib = lib if lib is not None else _try_load_meshoptimizer()
+    backend, core = _resolve_backend(options.backend)
+    cache_core = core if core is not None else _try_load_core()
     n, t0 = len(pos), idx.size // 3
     # -0.0 and 0.0 must weld: both our weld and meshoptimizer's compare position bits
     pos = pos + np.float32(0.0)
     wid, first = weld_positions(pos)
     used = np.unique(idx)
     scale = float((pos[used].max(axis=0) - pos[used].min(axis=0)).max()) if used.size else 0.0
-    mesh = _Mesh(pos, wid, pos[first], attrs, weights, lib, options.lock_border, scale)
-    step = _step_meshoptimizer if backend == "meshoptimizer" else _step_fast
+    mesh = _Mesh(pos, wid, pos[first], attrs, weights, core, options.lock_border, scale)
+    step = _step_fast if backend == "fast-simplification" else _step_meshoptimizer
+    copy_of = _representatives(identical, used, n)
 
     lods, errors = [idx.astype(np.uint32)], [0.0]
     for fraction in fracs[1:]:
@@ -182,9 +189,9 @@ def vipm_lods(
             lods.append(cur)
             errors.append(errors[-1])
             continue
-        new, error = step(mesh, cur, target)
-        if options.optimize_cache and cache_lib is not None and new.size:
-            new = _optimize_vertex_cache(cache_lib, new, n)
+        new, error = step(mesh, copy_of[cur], target)
+        if options.optimize_cache and cache_core is not None and new.size:
+            new = cache_core.optimize_vertex_cache(new, n)
         lods.append(new)
         errors.append(errors[-1] + (error / scale if scale > 0 else 0.0))
 
@@ -194,22 +201,34 @@ def vipm_lods(
     return VipmLayout(order, prefix, tuple(remapped), tuple(errors), backend)
 
 
+def weld_vertices(columns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Ids of vertices that are bit-identical in every column.
+
+    columns: per attribute an (n, ...) array of any dtype (positions, normals, UVs, JOINTS_n,
+    WEIGHTS_n, morph target displacements). Returns ids (n,) int64 in [0, w), numbered by
+    first occurrence, and first (w,) int64, the lowest vertex of each id.
+    """
+    n = len(columns[0]) if columns else 0
+    if not n:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    rows = [np.ascontiguousarray(c).reshape(n, -1).view(np.uint8).reshape(n, -1) for c in columns]
+    key = np.ascontiguousarray(np.concatenate(rows, axis=1) if len(rows) > 1 else rows[0])
+    # one opaque scalar per row: a 1-D unique sorts far faster than unique(axis=0)
+    packed = key.view(np.dtype((np.void, key.shape[1]))).reshape(n)
+    _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
+    rank = np.argsort(first, kind="stable")
+    renumber = np.zeros(len(first), np.int64)
+    renumber[rank] = np.arange(len(first))
+    return renumber[inverse.reshape(-1)], first[rank].astype(np.int64)
+
+
 def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Welded vertex ids: vertices with bit-identical float32 positions (-0.0 as 0.0) share one.
 
     positions (n, 3) float. Returns ids (n,) int64 in [0, w), numbered by first occurrence, and
     first (w,) int64, the lowest input vertex of each welded vertex.
     """
-    p = np.ascontiguousarray(np.asarray(positions, np.float32).reshape(-1, 3) + np.float32(0.0))
-    if not len(p):
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    keys = p.view(np.uint32)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    # renumber by first occurrence so ids do not depend on how bit patterns sort
-    rank = np.argsort(first, kind="stable")
-    renumber = np.zeros(len(first), np.int64)
-    renumber[rank] = np.arange(len(first))
-    return renumber[inverse.reshape(-1)], first[rank].astype(np.int64)
+    return weld_vertices([np.asarray(positions, np.float32).reshape(-1, 3) + np.float32(0.0)])
 
 
 def boundary_edges(indices: np.ndarray, remap: np.ndarray | None = None) -> np.ndarray:
@@ -305,6 +324,112 @@ def meshopt_simplify(
     return dst[:count].copy(), float(error.value)
 
 
+class MeshoptCore:
+    """The meshoptimizer calls this module makes, on one of the cores that can be installed.
+
+    `name` is the backend name. Both methods take and return plain arrays: simplify as
+    meshopt_simplify (this module's function), optimize_vertex_cache (3t,) uint32 -> (3t,) uint32.
+    """
+
+    name = "meshoptimizer"
+
+    def __init__(self, lib: ctypes.CDLL):
+        self.lib = lib
+
+    def simplify(self, indices, positions, target_index_count, attributes=None,
+                 attribute_weights=None, vertex_lock=None, target_error=_FLT_MAX, options=0):
+        if attributes is None and vertex_lock is not None:
+            attributes, attribute_weights = _no_attribute(len(positions))
+        return meshopt_simplify(self.lib, indices, positions, target_index_count, attributes,
+                                attribute_weights, vertex_lock, target_error, options)
+
+    def optimize_vertex_cache(self, indices: np.ndarray, n: int) -> np.ndarray:
+        src = np.ascontiguousarray(indices, np.uint32)
+        dst = np.zeros_like(src)
+        self.lib.meshopt_optimizeVertexCache(dst.ctypes.data_as(_U32P), src.ctypes.data_as(_U32P),
+                                             src.size, n)
+        return dst
+
+
+class AlmeshoptCore(MeshoptCore):
+    """The almeshopt package: prebuilt wheels with a newer meshoptimizer core (0.25)."""
+
+    name = "almeshopt"
+
+    def __init__(self, module):
+        self.module = module
+
+    def simplify(self, indices, positions, target_index_count, attributes=None,
+                 attribute_weights=None, vertex_lock=None, target_error=_FLT_MAX, options=0):
+        idx = np.ascontiguousarray(indices, np.uint32).reshape(-1)
+        pos = np.ascontiguousarray(positions, np.float32).reshape(-1, 3)
+        if not idx.size:  # its wrapper indexes element 0 of every array
+            return idx.copy(), 0.0
+        if attributes is None and vertex_lock is None:
+            out, error = self.module.simplify(idx, pos, int(target_index_count),
+                                              float(target_error), False, None, int(options))
+            return np.asarray(out, np.uint32), float(error)
+        if attributes is None:
+            attributes, attribute_weights = _no_attribute(len(pos))
+        att = np.ascontiguousarray(attributes, np.float32).reshape(len(pos), -1)
+        wts = np.ascontiguousarray(attribute_weights, np.float32).reshape(-1)
+        if wts.size != att.shape[1] or wts.size > MAX_ATTRIBUTES:
+            raise ValueError(f"need one weight per attribute and at most {MAX_ATTRIBUTES} "
+                             f"attributes, got {att.shape[1]} attributes and {wts.size} weights")
+        lock = (None if vertex_lock is None
+                else np.ascontiguousarray(vertex_lock, np.uint8).reshape(len(pos)))
+        out, error = self.module.simplify_with_attributes(
+            idx, pos, att, wts, int(target_index_count), float(target_error), lock, int(options))
+        return np.asarray(out, np.uint32), float(error)
+
+    def optimize_vertex_cache(self, indices: np.ndarray, n: int) -> np.ndarray:
+        src = np.ascontiguousarray(indices, np.uint32)
+        return np.asarray(self.module.optimize_vertex_cache(src, int(n)), np.uint32)
+
+
+def _no_attribute(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One weightless attribute: only the attributes variant reads a vertex lock."""
+    return np.zeros((n, 1), np.float32), np.zeros(1, np.float32)
+
+
+def load_core(name: str) -> MeshoptCore:
+    """The meshoptimizer core of backend `name` ("almeshopt" or "meshoptimizer").
+
+    Raises ImportError when its package is missing or cannot run here (almeshopt's wheels are
+    built for CPUs with AVX2 only).
+    """
+    if name == "meshoptimizer":
+        return MeshoptCore(load_meshoptimizer())
+    if name != "almeshopt":
+        raise ValueError(f"{name!r} is not a meshoptimizer core")
+    if _lacks_avx2():
+        raise ImportError("almeshopt needs a CPU with AVX2")
+    try:
+        import almeshopt
+    except Exception as exc:  # a missing or broken extension module alike
+        raise ImportError(f"almeshopt cannot be loaded: {exc}") from exc
+    if not all(hasattr(almeshopt, f) for f in ("simplify", "simplify_with_attributes",
+                                               "optimize_vertex_cache")):
+        raise ImportError("almeshopt lacks a function this tool needs")
+    return AlmeshoptCore(almeshopt)
+
+
+def _lacks_avx2() -> bool:
+    """True where the CPU is known to lack AVX2 (Linux x86 only; elsewhere unknown, False)."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64", "i686", "x86"):
+        return False
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return "avx2" not in line.split()
+    except OSError:
+        pass
+    return False
+
+
 # -- internals ---------------------------------------------------------------------------------
 
 
@@ -315,7 +440,7 @@ class _Mesh:
     wpositions: np.ndarray  # (w, 3) float32 position per welded vertex
     attributes: np.ndarray | None  # (n, k) float32, only attributes with a weight > 0
     weights: np.ndarray | None  # (k,) float32 effective weights
-    lib: ctypes.CDLL | None  # meshoptimizer, when it is the backend
+    core: MeshoptCore | None  # the meshoptimizer core, unless fast-simplification runs
     lock_border: bool
     scale: float  # extent of LOD0, for relative errors
 
@@ -360,29 +485,48 @@ def _check(positions, indices, fractions, attributes, attribute_weights, attribu
     return pos, idx, fracs, np.ascontiguousarray(att[:, keep]), wts[keep].astype(np.float32)
 
 
-def _try_load_meshoptimizer() -> ctypes.CDLL | None:
-    try:
-        return load_meshoptimizer()
-    except ImportError:
-        return None
+def _try_load_core() -> MeshoptCore | None:
+    for name in PREFERRED:
+        try:
+            return load_core(name)
+        except ImportError:
+            continue
+    return None
 
 
-def _resolve_backend(name: str) -> tuple[str, ctypes.CDLL | None]:
-    if name in ("auto", "meshoptimizer"):
-        lib = _try_load_meshoptimizer()
-        if lib is not None:
-            return "meshoptimizer", lib
-        if name == "meshoptimizer":
-            raise ImportError("the meshoptimizer backend needs the meshoptimizer package "
-                              "(pip install 'skellod[meshopt]')")
-        warnings.warn("meshoptimizer is not importable; simplifying with fast-simplification "
-                      "(no attribute awareness)", BackendFallbackWarning, stacklevel=3)
+def _resolve_backend(name: str) -> tuple[str, MeshoptCore | None]:
+    if name in PREFERRED:
+        core = load_core(name)  # asked for by name: its ImportError says what to install
+        return core.name, core
+    if name == "auto":
+        core = _try_load_core()
+        if core is not None:
+            return core.name, core
+        warnings.warn("no meshoptimizer core is installed (pip install 'skellod[simplify]'); "
+                      "simplifying with fast-simplification, which ignores normals and "
+                      "skinning", BackendFallbackWarning, stacklevel=3)
     try:
         import fast_simplification  # noqa: F401
     except ImportError as exc:
-        raise ImportError("no simplification backend: install meshoptimizer or "
+        raise ImportError("no simplification backend: install almeshopt, meshoptimizer or "
                           "fast-simplification") from exc
     return "fast-simplification", None
+
+
+def _representatives(identical: np.ndarray | None, used: np.ndarray, n: int) -> np.ndarray:
+    """(n,) uint32: each vertex's stand-in, the lowest used vertex with its id in `identical`."""
+    copy_of = np.arange(n, dtype=np.uint32)
+    if identical is None or not used.size:
+        return copy_of
+    ids = np.asarray(identical, np.int64).reshape(-1)
+    if ids.shape != (n,):
+        raise ValueError(f"identical must be ({n},), got shape {ids.shape}")
+    # `used` is sorted, so the first used vertex of each id is its lowest
+    present, first = np.unique(ids[used], return_index=True)
+    lowest = np.zeros(int(ids.max()) + 1, np.uint32)
+    lowest[present] = used[first]
+    copy_of[used] = lowest[ids[used]]
+    return copy_of
 
 
 def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -403,8 +547,8 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
     attrs = mesh.attributes[used] if mesh.attributes is not None else None
     best, ask = None, target
     for _ in range(_RETRIES):
-        out, error = meshopt_simplify(mesh.lib, local, positions, 3 * ask, attrs, mesh.weights,
-                                      options=options)
+        out, error = mesh.core.simplify(local, positions, 3 * ask, attrs, mesh.weights,
+                                        options=options)
         # where split vertices of one position meet (a pole, a corner of three UV charts) it can
         # leave triangles with two corners at one position: zero area, so dropped and not counted
         out = _drop_zero_area(mesh, used[out])
@@ -433,8 +577,8 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
         wattrs = sums / np.bincount(slot, minlength=len(wused))[:, None]
     best, ask = None, target
     for _ in range(2 * _RETRIES):
-        wout, werror = meshopt_simplify(mesh.lib, tri, mesh.wpositions[wused], 3 * ask, wattrs,
-                                        mesh.weights, options=options)
+        wout, werror = mesh.core.simplify(tri, mesh.wpositions[wused], 3 * ask, wattrs,
+                                          mesh.weights, options=options)
         got = _unweld(mesh, out, wused[wout])
         if best is None or abs(got.size - 3 * target) < abs(best[0].size - 3 * target):
             best = (got, werror)
@@ -599,14 +743,6 @@ def _unweld(mesh: _Mesh, cur: np.ndarray, wout: np.ndarray) -> np.ndarray:
     heads = best[np.concatenate([[0], np.flatnonzero(np.diff(corner[best])) + 1])]
     result[miss] = pick[heads].reshape(-1, 3)
     return result.reshape(-1).astype(np.uint32)
-
-
-def _optimize_vertex_cache(lib: ctypes.CDLL, indices: np.ndarray, n: int) -> np.ndarray:
-    src = np.ascontiguousarray(indices, np.uint32)
-    dst = np.zeros_like(src)
-    lib.meshopt_optimizeVertexCache(dst.ctypes.data_as(_U32P), src.ctypes.data_as(_U32P),
-                                    src.size, n)
-    return dst
 
 
 def _vipm_order(

@@ -38,7 +38,7 @@ MESH_DEFAULTS = MeshOptions()
 # Other (normal, pose) weightings tried for each primitive; the least deviating layout wins.
 CANDIDATES = ((0.0, 0.0), (0.5, 1.0), (0.0, 4.0), (0.02, 1.0))
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
-SCORED_FRAMES = 3    # the rest pose and the first sampled poses
+SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
 
 
@@ -82,6 +82,8 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
         return result
     skinned = {node["mesh"] for node in doc.json.get("nodes", []) if "mesh" in node and "skin" in node}
     sim = simplify.SimplifyOptions(backend=options.simplifier, lock_border=options.lock_border)
+    # (1) The primitives that can be simplified.
+    parts = []
     for m, mesh in enumerate(doc.json.get("meshes", [])):
         for p, prim in enumerate(mesh["primitives"]):
             key = (m, p)
@@ -96,13 +98,47 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
             if indices.size // 3 < simplify.MIN_TRIANGLES or (indices.size and indices.max() >= n):
                 result.primitives[key] = PrimitiveLayout(m, p, "too-small")
                 continue
-            posed = deformation(m, p) if deformation and m in skinned else None
-            identical = identical_vertices(doc, prim, n)
-            layout = _best_layout(doc, prim, positions, indices, nested, posed, options, sim,
-                                  identical)
-            status = "simplified" if m in skinned else "unskinned"
-            result.primitives[key] = PrimitiveLayout(m, p, status, layout)
+            parts.append((m, p, prim, positions, indices))
+    # (2) One error for the whole character decides each primitive's share of the triangles.
+    scales = mesh_scales(doc)
+    budgets = simplify.shared_budget(
+        [(positions * np.float32(scales.get(m, 1.0)), indices)
+         for m, _, _, positions, indices in parts], nested, sim)
+    # (3) Each primitive's nested LODs.
+    for (m, p, prim, positions, indices), budget in zip(parts, budgets):
+        posed = deformation(m, p) if deformation and m in skinned else None
+        identical = identical_vertices(doc, prim, len(positions))
+        layout = _best_layout(doc, prim, positions, indices, list(budget), posed, options, sim,
+                              identical)
+        status = "simplified" if m in skinned else "unskinned"
+        result.primitives[(m, p)] = PrimitiveLayout(m, p, status, layout)
+    result.primitives = dict(sorted(result.primitives.items()))
     return result
+
+
+def mesh_scales(doc: Document) -> dict[int, float]:
+    """Mesh index -> how many world units one unit of its positions spans at rest, for the
+    first node drawing it: the node's world scale, or for a skinned node that of its first
+    joint's world @ inverse bind matrix (skinning ignores the node's own transform)."""
+    from skellod_cli import anim
+
+    nodes = doc.json.get("nodes", [])
+    if not nodes:
+        return {}
+    world = anim.world_matrices(doc, anim.rest_matrices(doc)[None])[0]
+    out: dict[int, float] = {}
+    for n, node in enumerate(nodes):
+        m = node.get("mesh")
+        if m is None or m in out:
+            continue
+        linear = world[n, :3, :3]
+        skin = node.get("skin")
+        if skin is not None and doc.json["skins"][skin].get("joints"):
+            joint = doc.json["skins"][skin]["joints"][0]
+            linear = (world[joint] @ anim.inverse_bind_matrices(doc, skin)[0])[:3, :3]
+        scale = abs(float(np.linalg.det(linear))) ** (1.0 / 3.0)
+        out[m] = scale if np.isfinite(scale) and scale > 0 else 1.0
+    return out
 
 
 def identical_vertices(doc: Document, prim: dict, n: int) -> np.ndarray | None:

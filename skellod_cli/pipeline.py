@@ -162,7 +162,7 @@ class _backend_notice:
         return False
 
 
-POSE_SAMPLES = 4  # poses of the animations the simplifier weighs: enough to see every limb bend
+POSE_SAMPLES = 8  # poses of the animations the simplifier weighs: enough to see every limb bend
 
 
 def deformation_for(ch: Character) -> mesh_lods.Deformation | None:

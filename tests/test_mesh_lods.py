@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 from conftest import SAMPLE_FILES, distinct_sidecar, error_codes, sample, validate_files
 from reference import Gltf
 
+from skellod_cli.ops import simplify as S
 from skellod_cli.pipeline import BuildOptions, build
 
 FRACTIONS = (0.5, 0.25)
@@ -51,24 +53,28 @@ def names(files):
     return [p.name for p in files]
 
 
+def input_triangles(src: Gltf, mesh: int, primitive: int) -> int:
+    p = src.json["meshes"][mesh]["primitives"][primitive]
+    return (src.json["accessors"][p["indices"]]["count"] if "indices" in p
+            else src.json["accessors"][p["attributes"]["POSITION"]]["count"]) // 3
+
+
 @pytest.mark.parametrize("name", names(SIMPLIFIED))
 def test_triangle_targets_are_reached(chained, name):
-    _, result, _ = chained[name]
-    lods = result.manifest["lods"]
-    for lod, fraction in zip(lods[1:], FRACTIONS):
+    """The character's simplified primitives reach the LOD's fraction together; each one's
+    share follows one common error, within the floor shared_budget guarantees."""
+    asset, result, _ = chained[name]
+    src = Gltf(asset)
+    for lod, fraction in zip(result.manifest["lods"][1:], FRACTIONS):
+        full = kept = 0
         for prim in lod["primitives"]:
-            base = next(p for p in lods[0].get("primitives", [])
-                        if (p["mesh"], p["primitive"]) == (prim["mesh"], prim["primitive"])) \
-                if lods[0].get("primitives") else None
-            full = base["triangles"] if base else None
-            if full is None:
-                src = Gltf(chained[name][0])
-                p = src.json["meshes"][prim["mesh"]]["primitives"][prim["primitive"]]
-                full = (src.json["accessors"][p["indices"]]["count"] if "indices" in p
-                        else src.json["accessors"][p["attributes"]["POSITION"]]["count"]) // 3
-            if full >= 200:
-                target = round(fraction * full)
-                assert abs(prim["triangles"] - target) <= 0.05 * target, (prim, target)
+            n = input_triangles(src, prim["mesh"], prim["primitive"])
+            full, kept = full + n, kept + prim["triangles"]
+            assert prim["triangles"] <= n
+            assert prim["triangles"] >= math.floor(S.BUDGET_FLOOR * fraction * n * 0.9), prim
+        if full >= 200:
+            target = round(fraction * full)
+            assert abs(kept - target) <= 0.05 * target, (lod["level"], kept, target)
 
 
 @pytest.mark.parametrize("name", names(SIMPLIFIED))

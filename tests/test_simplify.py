@@ -438,3 +438,61 @@ def test_point_triangle_distance_matches_sampling():
     samples = a[:, None] + (b - a)[:, None] * u[None, :, None] + (c - a)[:, None] * v[None, :, None]
     sampled = np.linalg.norm(samples - q[:, None], axis=2).min(axis=1)
     assert (got <= sampled + 1e-9).all() and np.allclose(got, sampled, atol=0.05)
+
+
+# -- welding and the shared budget -------------------------------------------------------------
+
+
+def test_weld_vertices_merges_only_copies_in_every_column():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0]], np.float32)
+    uv = np.array([[0, 0], [1, 0], [0, 0], [0, 1], [1, 0]], np.float32)
+    joints = np.array([[0, 1, 0, 0], [2, 0, 0, 0], [0, 1, 0, 0], [0, 1, 0, 0], [2, 0, 0, 1]],
+                      np.uint8)
+    ids, first = S.weld_vertices([pos, uv, joints])
+    assert ids.tolist() == [0, 1, 0, 2, 3] and first.tolist() == [0, 1, 3, 4]
+    assert S.weld_vertices([pos])[0].tolist() == [0, 1, 0, 0, 1]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_copies_weld_before_simplifying(backend):
+    """An unindexed mesh (every corner its own vertex) simplifies like its indexed form, and
+    the simplified LODs use one vertex per set of copies, an input vertex each."""
+    pos, idx, uv = uv_sphere()
+    flat = idx.astype(np.int64)  # unindexed: corner i is vertex i
+    upos, uuv = pos[flat], uv[flat]
+    ids, _ = S.weld_vertices([upos, uuv])
+    opts = S.SimplifyOptions(backend=backend)
+    welded = S.vipm_lods(upos, np.arange(len(flat)), FRACTIONS, options=opts, identical=ids)
+    check_layout(welded, upos, np.arange(len(flat)), FRACTIONS)
+    assert welded.prefix[0] == len(flat)  # LOD0 keeps the input as it is
+    indexed = S.vipm_lods(pos, idx, FRACTIONS, options=opts)
+    for k in range(1, len(FRACTIONS)):
+        used = welded.order[: welded.prefix[k]]
+        assert len(np.unique(ids[used])) == len(used)  # no two copies of one vertex
+        assert welded.prefix[k] <= indexed.prefix[k] * 1.1 + 3
+        assert welded.triangle_counts[k] == pytest.approx(indexed.triangle_counts[k], rel=0.05)
+    plain = S.vipm_lods(upos, np.arange(len(flat)), FRACTIONS, options=opts)
+    assert plain.prefix[1] > 2 * welded.prefix[1]  # unwelded, the copies stay
+
+
+def test_identical_must_match_the_vertices():
+    pos, idx = grid(8)
+    with pytest.raises(ValueError, match="identical"):
+        S.vipm_lods(pos, idx, FRACTIONS, identical=np.zeros(len(pos) - 1, np.int64))
+
+
+@pytest.mark.skipif(not set(S.PREFERRED) & set(INSTALLED), reason="needs a meshoptimizer core")
+def test_shared_budget_gives_the_detail_to_the_detailed_part():
+    sphere_pos, sphere_idx, _ = uv_sphere(24, 32)
+    flat_pos, flat_idx = grid(16)  # flat: it loses nothing visible down to two triangles
+    parts = [(sphere_pos, sphere_idx), (flat_pos + np.float32(3.0), flat_idx)]
+    budget = S.shared_budget(parts, [1.0, 0.5, 0.25])
+    totals = np.array([len(sphere_idx) // 3, len(flat_idx) // 3])
+    for k, fraction in ((1, 0.5), (2, 0.25)):
+        shares = np.array([b[k] for b in budget])
+        assert shares[0] > fraction > shares[1] >= S.BUDGET_FLOOR * fraction - 1e-9
+        assert (shares * totals).sum() == pytest.approx(fraction * totals.sum(), rel=0.02)
+        assert all(b[k] <= b[k - 1] for b in budget)
+    assert S.shared_budget(parts[:1], [1.0, 0.5]) == [(1.0, 0.5)]
+    fast = S.SimplifyOptions(backend="fast-simplification")
+    assert S.shared_budget(parts, [1.0, 0.5], fast) == [(1.0, 0.5)] * 2

@@ -56,6 +56,8 @@ MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled 
 _FLT_MAX = float(np.finfo(np.float32).max)  # "no error limit" (meshoptimizer's documented way)
 _SLACK = 0.01  # seam-following simplification this close to the target needs no welded pass
 _UNDERSHOOT = 0.04  # seam-following output this far under the target is kept as it is
+BUDGET_FLOOR = 0.25  # shared_budget: a part keeps at least this times the LOD's fraction
+BUDGET_STEPS = 16  # bisection steps for the common error of shared_budget
 _RETRIES = 3  # seam-following attempts at the target (zero-area triangles make it undershoot)
 _LOCK_BORDER = 1 << 0  # meshopt_SimplifyLockBorder
 _ERROR_ABSOLUTE = 1 << 2  # meshopt_SimplifyErrorAbsolute
@@ -199,6 +201,72 @@ def vipm_lods(
     for a in (order, *remapped):
         a.flags.writeable = False
     return VipmLayout(order, prefix, tuple(remapped), tuple(errors), backend)
+
+
+def shared_budget(
+    parts: Sequence[tuple[np.ndarray, np.ndarray]],
+    fractions: Sequence[float],
+    options: SimplifyOptions = SIMPLIFY_DEFAULTS,
+) -> list[tuple[float, ...]]:
+    """Per part, per LOD, the fraction of its triangles to keep so that the parts of one
+    character give up detail at one geometric error, not each the same share.
+
+    parts: per part (positions (n, 3) float32 in units common to all parts, indices (3t,)
+    integer). fractions as in vipm_lods, for the parts' triangles together. A part with little
+    detail (a box, a visor) then keeps its triangles while a dense part gives more: with a share
+    each, the simple part would collapse long before the dense one loses anything visible.
+    Each part keeps at least BUDGET_FLOOR times the LOD's fraction, and never more than all.
+    With one part, or when fast-simplification is the backend (it reports no error), every part
+    gets `fractions`. Returns per part a tuple of fractions for vipm_lods.
+    """
+    fracs = tuple(float(f) for f in fractions)
+    core = None if options.backend == "fast-simplification" or len(parts) < 2 else _try_load_core()
+    if core is None:
+        return [fracs] * len(parts)
+    flags = _ERROR_ABSOLUTE | (_LOCK_BORDER if options.lock_border else 0)
+    welded, totals = [], []
+    for positions, indices in parts:
+        pos = np.ascontiguousarray(positions, np.float32).reshape(-1, 3) + np.float32(0.0)
+        wid, first = weld_positions(pos)
+        tri = wid[np.asarray(indices, np.int64).reshape(-1, 3)]
+        tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
+        welded.append((tri.reshape(-1).astype(np.uint32), pos[first]))
+        totals.append(max(1, np.asarray(indices).size // 3))
+    totals_arr = np.asarray(totals, np.float64)
+    extent = max(float(np.ptp(w, axis=0).max()) for _, w in welded) or 1.0
+
+    def kept(error: float) -> np.ndarray:
+        """Triangles each part keeps when simplified down to `error`, as fractions."""
+        counts = [core.simplify(tri, wpos, 0, target_error=error, options=flags)[0].size // 3
+                  if tri.size else 0 for tri, wpos in welded]
+        return np.asarray(counts, np.float64) / totals_arr
+
+    out = np.ones((len(parts), len(fracs)))
+    for k, fraction in enumerate(fracs[1:], start=1):
+        if fraction >= 1.0:
+            out[:, k] = out[:, k - 1]
+            continue
+        goal = fraction * totals_arr.sum()
+        lo, hi = math.log(extent * 1e-7), math.log(extent)
+        share = kept(math.exp(hi))
+        for _ in range(BUDGET_STEPS):  # bisect the common error on a log scale
+            mid = 0.5 * (lo + hi)
+            trial = kept(math.exp(mid))
+            if (trial * totals_arr).sum() > goal:
+                lo = mid
+            else:
+                hi, share = mid, trial
+        share = np.clip(share, BUDGET_FLOOR * fraction, 1.0)
+        for _ in range(4):  # rescale what is not clipped so the sum meets the goal
+            free = (share > BUDGET_FLOOR * fraction) & (share < 1.0)
+            fixed = (share[~free] * totals_arr[~free]).sum()
+            room = (share[free] * totals_arr[free]).sum()
+            if not free.any() or room <= 0:
+                break
+            share[free] *= max(goal - fixed, 0.0) / room
+            share = np.clip(share, BUDGET_FLOOR * fraction, 1.0)
+        out[:, k] = np.minimum(share, out[:, k - 1])
+    return [tuple(float(f) for f in row) for row in out]
 
 
 def weld_vertices(columns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -538,10 +606,10 @@ def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndar
     return wused, local.reshape(-1, 3)
 
 
-def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
-    """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error."""
-    options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
-    # (1) Seam-following simplification of the split vertices (compacted: cheaper than Sparse).
+def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
+               ) -> tuple[np.ndarray, float]:
+    """Simplify the split vertices of `cur` towards `target` triangles (compacted: cheaper
+    than Sparse); returns the result nearest the target over a few requests and its error."""
     used, local = np.unique(cur, return_inverse=True)
     positions = mesh.positions[used]
     attrs = mesh.attributes[used] if mesh.attributes is not None else None
@@ -557,7 +625,14 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
         if out.size >= 3 * math.floor(target * (1 - _SLACK)):
             break
         ask += target - out.size // 3  # undershot by the dropped triangles: ask for that many more
-    out, error = best
+    return best
+
+
+def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
+    """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error."""
+    options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
+    # (1) Seam-following simplification of the split vertices.
+    out, error = _seam_pass(mesh, cur, target, options)
     if abs(out.size // 3 - target) <= target * _SLACK:
         return out, error
     if out.size < 3 * target:

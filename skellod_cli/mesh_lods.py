@@ -8,6 +8,7 @@ the `--chain` file shares one vertex buffer between all LODs.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -40,6 +41,7 @@ CANDIDATES = ((0.0, 0.0), (0.5, 1.0), (0.0, 4.0), (0.02, 1.0))
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
+BIG_POSES = 2        # and weighs at most this many of the sampled poses
 
 
 @dataclass
@@ -106,10 +108,11 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
          for m, _, _, positions, indices in parts], nested, sim)
     # (3) Each primitive's nested LODs.
     for (m, p, prim, positions, indices), budget in zip(parts, budgets):
-        posed = deformation(m, p) if deformation and m in skinned else None
         identical = identical_vertices(doc, prim, len(positions))
-        layout = _best_layout(doc, prim, positions, indices, list(budget), posed, options, sim,
-                              identical)
+        # the poses are not kept here: _best_layout lets go of a big primitive's early
+        layout = _best_layout(doc, prim, positions, indices, list(budget),
+                              deformation(m, p) if deformation and m in skinned else None,
+                              options, sim, identical)
         status = "simplified" if m in skinned else "unskinned"
         result.primitives[(m, p)] = PrimitiveLayout(m, p, status, layout)
     result.primitives = dict(sorted(result.primitives.items()))
@@ -164,19 +167,21 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
     Weighing normals and poses helps a bending limb and can cost a small feature elsewhere,
     so measuring beats trusting one weighting everywhere.
     """
-    frames = [positions.astype(np.float64)]
-    if posed is not None and len(posed) == len(positions):
-        frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
-    frames = frames[:SCORED_FRAMES]
-    used = np.unique(indices)
-    extent = float(np.ptp(positions[used], axis=0).max()) or 1.0
-    best, best_score = None, np.inf
-    tried: set = set()
     # a big primitive keeps the default weighting: measuring it would cost more than it gains
     others = CANDIDATES if len(indices) // 3 <= MAX_SCORED_TRIANGLES else ()
+    frames = [positions.astype(np.float64)] if others else []
+    if others and posed is not None and len(posed) == len(positions):
+        frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
+    frames = frames[:SCORED_FRAMES]
+    used = np.unique(indices) if others else None
+    extent = (float(np.ptp(positions[used], axis=0).max()) or 1.0) if others else 1.0
+    best, best_score = None, np.inf
+    tried: set = set()
     for normal_weight, pose_weight in ((options.normal_weight, options.pose_weight), *others):
         weighting = dataclasses.replace(options, normal_weight=normal_weight, pose_weight=pose_weight)
-        extra, weights = _attributes(doc, prim, positions, weighting, posed)
+        extra, weights = _attributes(doc, prim, positions, weighting, posed, not others)
+        if not others:
+            posed = None  # the only weighting: its attributes hold what the simplifier needs
         key = None if extra is None else (normal_weight, pose_weight)
         if key in tried:
             continue
@@ -213,23 +218,38 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,
-                posed: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Normals and posed positions, scaled so the simplifier weighs them against the extent."""
-    columns, weights = [], []
+                posed: np.ndarray | None, big: bool = False
+                ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Normals and posed positions, scaled so the simplifier weighs them against the extent.
+
+    A big primitive weighs at most BIG_POSES of the poses: meshoptimizer's memory grows by
+    about 16 bytes per vertex for each attribute column.
+    """
     attrs = prim["attributes"]
-    if "NORMAL" in attrs:
-        normals = doc.floats(attrs["NORMAL"])
-        if len(normals) == len(positions):
-            columns.append(normals.astype(np.float32))
-            weights += [options.normal_weight] * 3
+    normals = doc.floats(attrs["NORMAL"]) if "NORMAL" in attrs else None
+    if normals is not None and len(normals) != len(positions):
+        normals = None
+    poses = []
     if posed is not None and len(posed) == len(positions):
-        extent = float(np.ptp(positions, axis=0).max()) or 1.0
-        # meshoptimizer compares attributes in their own units: bring poses to the extent's scale
-        columns.append((posed / extent).astype(np.float32))
-        weights += [options.pose_weight] * posed.shape[1]
-    if not columns:
+        poses = list(range(posed.shape[1] // 3))
+        if big and len(poses) > BIG_POSES:
+            poses = poses[::math.ceil(len(poses) / BIG_POSES)]
+    width = (3 if normals is not None else 0) + 3 * len(poses)
+    if not width:
         return None, None
-    return np.ascontiguousarray(np.concatenate(columns, axis=1)), np.asarray(weights, np.float32)
+    # filled column by column: no temporary of the whole (n, width) block
+    out = np.empty((len(positions), width), np.float32)
+    weights: list[float] = []
+    if normals is not None:
+        out[:, :3] = normals
+        weights += [options.normal_weight] * 3
+    if poses:
+        # meshoptimizer compares attributes in their own units: bring poses to the extent's scale
+        extent = float(np.ptp(positions, axis=0).max()) or 1.0
+        for c, i in enumerate(poses, start=len(weights) // 3):
+            np.divide(posed[:, 3 * i:3 * i + 3], np.float32(extent), out=out[:, 3 * c:3 * c + 3])
+        weights += [options.pose_weight] * (3 * len(poses))
+    return out, np.asarray(weights, np.float32)
 
 
 def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, int],

@@ -163,12 +163,40 @@ class _backend_notice:
 
 
 POSE_SAMPLES = 8  # poses of the animations the simplifier weighs: enough to see every limb bend
+SKIN_BLOCK = 32768  # vertices skinned at once: the blend matrices of a block stay a few MB
+
+
+def _skinned_float32(doc, node: int, pose, world: np.ndarray) -> list[np.ndarray]:
+    """anim.skinned_positions as float32, skinned a block of vertices at a time, so a big mesh
+    never holds a (V, T * 12) float64 blend at once."""
+    from skellod_cli import anim
+    from skellod_cli.ops.weights import influence_sets
+
+    entry = doc.json["nodes"][node]
+    prims = doc.json["meshes"][entry["mesh"]]["primitives"]
+    if not all("POSITION" in p["attributes"] and influence_sets(p["attributes"]) for p in prims):
+        return [p.astype(np.float32) for p in anim.skinned_positions(doc, node, pose, world)]
+    matrices = anim.skin_matrices(doc, entry["skin"], world)
+    morph = anim.morph_weights(doc, node, pose)
+    out = []
+    for p, prim in enumerate(prims):
+        points = anim.primitive_points(doc, prim, morph)
+        joints, weights = anim.influences(doc, prim, matrices.shape[1],
+                                          f"mesh {entry['mesh']} primitive {p}")
+        frames = np.empty((len(world), points.shape[1], 3), np.float32)
+        for start in range(0, points.shape[1], SKIN_BLOCK):
+            block = slice(start, start + SKIN_BLOCK)
+            frames[:, block] = anim.skin_points(points[:, block], joints[block],
+                                                weights[block], matrices)
+        out.append(frames)
+    return out
 
 
 def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
     """Positions of each skinned primitive's vertices in a few poses sampled from the animations.
 
-    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
+    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations;
+    it gives each primitive's poses once (then None), so they need not be kept for the build.
     """
     from skellod_cli import anim
 
@@ -193,13 +221,13 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
         pose = anim.sample_locals(doc, c, times)
         world = anim.world_matrices(doc, pose)
         for m, n in owner.items():
-            for p, points in enumerate(anim.skinned_positions(doc, n, pose, world)):
+            for p, points in enumerate(_skinned_float32(doc, n, pose, world)):
                 posed.setdefault((m, p), []).extend(points)
 
     def attributes(mesh: int, prim: int) -> np.ndarray | None:
-        frames = posed.get((mesh, prim))
+        frames = posed.pop((mesh, prim), None)  # handed out once: a big mesh's poses are large
         if not frames:
             return None
-        return np.concatenate(frames, axis=1).astype(np.float32)
+        return np.concatenate(frames, axis=1, dtype=np.float32)
 
     return attributes

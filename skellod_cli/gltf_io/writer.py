@@ -113,7 +113,7 @@ def accessor_refs(gltf: dict):
             yield inst, name
 
 
-def to_glb(out: Output) -> bytes:
+def to_glb(out: Output) -> bytearray:
     """The output as GLB bytes."""
     gltf, binary = _pack(out)
     if binary:
@@ -122,14 +122,20 @@ def to_glb(out: Output) -> bytes:
         gltf.pop("buffers", None)
     text = _dump(gltf)
     text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    chunks = struct.pack("<II", len(text), CHUNK_JSON) + text
+    pad = -len(binary) % 4
+    size = 12 + 8 + len(text) + (8 + len(binary) + pad if binary else 0)
+    # one buffer filled in place: a big character's binary chunk is copied once, not per step
+    glb = bytearray(struct.pack("<III", GLB_MAGIC, 2, size))
+    glb += struct.pack("<II", len(text), CHUNK_JSON)
+    glb += text
     if binary:
-        chunks += struct.pack("<II", len(binary), CHUNK_BIN) + binary
-    return struct.pack("<III", GLB_MAGIC, 2, 12 + len(chunks)) + chunks
+        glb += struct.pack("<II", len(binary) + pad, CHUNK_BIN)
+        glb += binary
+        glb += b"\0" * pad
+    return glb
 
 
-def to_gltf(out: Output, bin_name: str) -> tuple[bytes, bytes]:
+def to_gltf(out: Output, bin_name: str) -> tuple[bytes, bytearray]:
     """The output as (.gltf JSON bytes, .bin bytes); the JSON refers to the .bin as `bin_name`."""
     gltf, binary = _pack(out)
     if binary:
@@ -145,7 +151,7 @@ def _dump(gltf: dict, indent: bool = False) -> bytes:
     return text.encode("utf-8")
 
 
-def _pack(out: Output) -> tuple[dict, bytes]:
+def _pack(out: Output) -> tuple[dict, bytearray]:
     gltf = copy.deepcopy(out.json)
     data = dict(out.data)
     prefix_of = dict(out.prefix_of)
@@ -208,11 +214,12 @@ def _pack(out: Output) -> tuple[dict, bytes]:
         gltf["bufferViews"] = views
     else:
         gltf.pop("bufferViews", None)
-    return gltf, bytes(blob)
+    return gltf, blob
 
 
-def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[bytes, int | None]:
-    """Bytes of (count, components) values in the accessor's layout, and a byteStride if needed."""
+def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[np.ndarray, int | None]:
+    """Bytes (b,) uint8 of (count, components) values in the accessor's layout, and a byteStride
+    if needed; a view of `values` where its layout already is the stored one."""
     dtype = DTYPES[acc["componentType"]]
     cols, rows, padded = layout(acc["componentType"], acc["type"])
     values = np.ascontiguousarray(values, dtype=dtype).reshape(len(values), cols, rows)
@@ -224,8 +231,8 @@ def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[bytes, int | N
     if vertex and size % 4:
         stride = size + (-size % 4)
         rowbytes = np.pad(rowbytes, ((0, 0), (0, stride - size)))
-        return rowbytes.tobytes(), stride
-    return rowbytes.tobytes(), None
+        return rowbytes.reshape(-1), stride
+    return rowbytes.reshape(-1), None
 
 
 def _bounds(acc: dict, values: np.ndarray) -> None:

@@ -183,7 +183,7 @@ def vipm_lods(
     step = _step_fast if backend == "fast-simplification" else _step_meshoptimizer
     copy_of = _representatives(identical, used, n)
 
-    lods, errors = [idx.astype(np.uint32)], [0.0]
+    lods, errors = [idx.astype(np.uint32, copy=False)], [0.0]
     for fraction in fracs[1:]:
         cur = lods[-1]
         target = max(1, math.floor(fraction * t0 + 0.5))
@@ -522,7 +522,8 @@ def _check(positions, indices, fractions, attributes, attribute_weights, attribu
     raw = np.asarray(indices)
     if raw.size and not np.issubdtype(raw.dtype, np.integer):
         raise ValueError(f"indices must be integers, got {raw.dtype}")
-    idx = raw.astype(np.int64).reshape(-1)
+    # uint32 is what the cores take: kept as it is, a big index buffer is not copied
+    idx = raw.reshape(-1) if raw.dtype == np.uint32 else raw.astype(np.int64).reshape(-1)
     if idx.size % 3:
         raise ValueError(f"a triangle list needs a multiple of 3 indices, got {idx.size}")
     if idx.size and (idx.min() < 0 or idx.max() >= len(pos)):
@@ -550,7 +551,9 @@ def _check(positions, indices, fractions, attributes, attribute_weights, attribu
         return pos, idx, fracs, None, None
     if keep.sum() > MAX_ATTRIBUTES:
         raise ValueError(f"at most {MAX_ATTRIBUTES} weighted attributes, got {int(keep.sum())}")
-    return pos, idx, fracs, np.ascontiguousarray(att[:, keep]), wts[keep].astype(np.float32)
+    if not keep.all():
+        att = att[:, keep]
+    return pos, idx, fracs, np.ascontiguousarray(att), wts[keep].astype(np.float32)
 
 
 def _try_load_core() -> MeshoptCore | None:
@@ -610,9 +613,13 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
                ) -> tuple[np.ndarray, float]:
     """Simplify the split vertices of `cur` towards `target` triangles (compacted: cheaper
     than Sparse); returns the result nearest the target over a few requests and its error."""
-    used, local = np.unique(cur, return_inverse=True)
-    positions = mesh.positions[used]
-    attrs = mesh.attributes[used] if mesh.attributes is not None else None
+    used = np.unique(cur)
+    if len(used) == len(mesh.positions):  # every vertex is used: no compacted copies
+        local, positions, attrs = cur, mesh.positions, mesh.attributes
+    else:
+        local = np.searchsorted(used, cur).astype(np.uint32)
+        positions = mesh.positions[used]
+        attrs = mesh.attributes[used] if mesh.attributes is not None else None
     best, ask = None, target
     for _ in range(_RETRIES):
         out, error = mesh.core.simplify(local, positions, 3 * ask, attrs, mesh.weights,

@@ -1,13 +1,13 @@
 """Time and measure one `skellod build` in a fresh process, so memory numbers are its own.
 
-    python bench/build_probe.py INPUT SIDECAR OUT_DIR REPEATS      # prints one JSON object
+    python bench/build_probe.py INPUT SIDECAR OUT_DIR REPEATS [notrace]   # prints one JSON object
 
 Memory is reported two ways. Peak RSS growth: the process's peak resident set during the first
 build minus its resident set just before it, which counts everything the build touches,
 native libraries included (Linux: the peak is reset through /proc/self/clear_refs and read as
 VmHWM; elsewhere it falls back to ru_maxrss, whose peak may predate the build). Traced peak:
 tracemalloc's peak during a separate build (Python objects and numpy arrays, not native
-allocations).
+allocations); `notrace` skips it (tracemalloc slows a big build several times over).
 """
 
 from __future__ import annotations
@@ -80,10 +80,11 @@ def main(argv: list[str]) -> None:
     # later runs are warm (caches, page faults): their median is the steady build time
     seconds = [build_once(options, source) for _ in range(repeats)]
     result["seconds"] = statistics.median(seconds) if seconds else result["first_seconds"]
-    tracemalloc.start()
-    build_once(options, source)
-    result["traced_peak_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
-    tracemalloc.stop()
+    if "notrace" not in argv[4:]:
+        tracemalloc.start()
+        build_once(options, source)
+        result["traced_peak_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
     print(json.dumps(result))
 
 

@@ -6,7 +6,8 @@
 
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
-simplified character from the original, both posed by skellod's player at several times.
+simplified character from the original, both posed by skellod's player at several times,
+5 how build's memory and time grow with the size of a synthetic character.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -30,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import anim_bench
+import big_character
 import numpy as np
 import surface
 
@@ -72,6 +74,12 @@ ERROR_CAPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 COUNT_TOLERANCE = 0.02   # gltfpack's triangle count counts as matched within 2 % of skellod's
 BISECTIONS = 4           # runs refining the cap between one that stops short and one past it
 
+# Section 5: synthetic characters of these many triangles (bench/big_character.py), and goals:
+# the largest one's peak resident set under PEAK_GOAL times its file size, its build time at
+# most GROWTH_GOAL times the first one's.
+SCALING_SIZES = (200_000, 1_000_000)
+PEAK_GOAL, GROWTH_GOAL = 10.0, 5.0
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -80,6 +88,7 @@ class Settings:
     frames: int             # section 3: frames played per character
     playback_repeats: int   # section 3: best of this many runs
     poses: int              # section 4: animation times compared per character
+    sizes: tuple[int, ...] = SCALING_SIZES  # section 5: triangles of the synthetic characters
 
 
 FULL = Settings(read_runs=7, build_repeats=3, frames=300, playback_repeats=3, poses=8)
@@ -619,6 +628,64 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
               f"{num(s['median_matched'], '.3f')} over {s['matched_counts']})")
 
 
+# --- 5. scaling -----------------------------------------------------------------------------
+
+
+def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
+    """Per size, one build (and one warm repeat) of a synthetic character in a fresh process."""
+    rows = []
+    for triangles in settings.sizes:
+        path = tmp / f"tube{triangles}.glb"
+        row: dict = {"triangles": triangles}
+        try:
+            sidecar = big_character.write_glb(path, triangles)
+            row["file_mb"] = path.stat().st_size / 2**20
+            out = tmp / f"tube{triangles}-out"
+            out.mkdir(parents=True, exist_ok=True)
+            proc = subprocess.run([sys.executable, str(BENCH / "build_probe.py"), str(path),
+                                   str(sidecar), str(out), "1", "notrace"],
+                                  capture_output=True, text=True, timeout=1200)
+            if proc.returncode != 0:
+                lines = (proc.stderr or proc.stdout).strip().splitlines()
+                raise RuntimeError(lines[-1] if lines else f"exit code {proc.returncode}")
+            row.update(json.loads(proc.stdout.strip().splitlines()[-1]))
+            # the faster of the two builds: the machine is shared, so the slower one says less
+            row["best_seconds"] = min(row["first_seconds"], row["seconds"])
+        except Exception as exc:  # noqa: BLE001
+            row["notes"] = [failure(exc)]
+        rows.append(row)
+    return rows
+
+
+def print_scaling(rows: list[dict]) -> None:
+    heading("5. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
+            "influences, one clip; LODs 50%/0.5 and 25%/0.25, chain=True; a fresh process each)")
+    first = next((r for r in rows if "best_seconds" in r), None)
+
+    def growth(r: dict) -> str:
+        if first is None or "best_seconds" not in r:
+            return "-"
+        return num(r["best_seconds"] / first["best_seconds"], ".2f")
+
+    print(table([
+        Column("triangles", lambda r: f"{r['triangles']:,}"),
+        Column("file MB", lambda r: num(r.get("file_mb"), ".1f")),
+        Column("build s", lambda r: num(r.get("best_seconds"), ".2f")),
+        Column("x first", growth),
+        Column("peak RSS MB", lambda r: num(r.get("peak_rss_mb"), ".1f")),
+        Column("+MB", lambda r: num(r.get("peak_rss_growth_mb"), ".1f")),
+        Column("peak / file", lambda r: num(r["peak_rss_mb"] / r["file_mb"], ".1f")
+               if "peak_rss_mb" in r else "-"),
+        Column("+ / file", lambda r: num(r["peak_rss_growth_mb"] / r["file_mb"], ".1f")
+               if "peak_rss_growth_mb" in r else "-"),
+    ], rows))
+    print(f"  build s: the faster of a first and a warm build; peak RSS: the process's peak "
+          f"resident set during the first build (+MB: above its resident set before it).\n  "
+          f"goals: the largest peaks below {PEAK_GOAL:g} x its file, and builds in at most "
+          f"{GROWTH_GOAL:g} x the first one's time.")
+    print_notes(rows)
+
+
 # --- main -----------------------------------------------------------------------------------
 
 
@@ -637,6 +704,11 @@ def run_playback(settings: Settings, tmp: Path, results: dict) -> None:
     print_playback(results["playback"], settings)
 
 
+def run_scaling(settings: Settings, tmp: Path, results: dict) -> None:
+    results["scaling"] = bench_scaling(settings, tmp / "scaling")
+    print_scaling(results["scaling"])
+
+
 def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     rows, trips = bench_simplify(settings, tmp / "simplify")
     results["simplify"], results["gltfpack_round_trip"] = rows, trips
@@ -644,18 +716,19 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify}
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,
+            "5": run_scaling}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default="1,2,3,4", help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default="1,2,3,4,5", help="which sections, e.g. 1,4")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:
-        parser.error(f"unknown section {', '.join(unknown)}; choose from 1, 2, 3, 4")
+        parser.error(f"unknown section {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")
     settings = QUICK if args.quick else FULL
     started = time.perf_counter()
     env = environment()

@@ -36,8 +36,11 @@ class MeshOptions:
 
 MESH_DEFAULTS = MeshOptions()
 
-# Other (normal, pose) weightings tried for each primitive; the least deviating layout wins.
-CANDIDATES = ((0.0, 0.0), (0.5, 1.0), (0.0, 4.0), (0.02, 1.0))
+# Other (normal, pose, regularize) settings tried for each primitive; the least deviating layout
+# wins. Regularized simplification (almeshopt's core only) keeps triangles even in size: alone it
+# loses on most characters, but it wins where a part would otherwise collapse early.
+CANDIDATES = ((0.0, 0.0, False), (0.5, 1.0, False), (0.0, 4.0, False), (0.02, 1.0, False),
+              (0.1, 2.0, True), (0.0, 4.0, True))
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
@@ -177,16 +180,18 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
     extent = (float(np.ptp(positions[used], axis=0).max()) or 1.0) if others else 1.0
     best, best_score = None, np.inf
     tried: set = set()
-    for normal_weight, pose_weight in ((options.normal_weight, options.pose_weight), *others):
+    default = (options.normal_weight, options.pose_weight, sim.regularize)
+    for normal_weight, pose_weight, regularize in (default, *others):
         weighting = dataclasses.replace(options, normal_weight=normal_weight, pose_weight=pose_weight)
         extra, weights = _attributes(doc, prim, positions, weighting, posed, not others)
         if not others:
             posed = None  # the only weighting: its attributes hold what the simplifier needs
-        key = None if extra is None else (normal_weight, pose_weight)
-        if key in tried:
+        key = (None if extra is None else (normal_weight, pose_weight), regularize)
+        if key in tried or (regularize and not simplify.can_regularize(sim)):
             continue
         tried.add(key)
-        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, sim, identical)
+        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights,
+                                    dataclasses.replace(sim, regularize=regularize), identical)
         if not others:
             return layout
         score = _posed_deviation(layout, frames, used) / extent

@@ -72,7 +72,11 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
                                          lock_border=options.lock_borders)
     with _backend_notice(warnings):
-        mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation_for(ch))
+        try:
+            mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation_for(ch))
+        except ImportError as exc:  # a simplifier asked for by name is not installed
+            raise UsageError(f"--simplifier {options.simplifier}: {exc}",
+                             hint="install it, or use --simplifier auto") from exc
     if list(mesh_plan.fractions) != fractions:
         warnings.append("LOD triangle fractions must not grow with the level (each LOD is "
                         f"simplified from the one before); using {list(mesh_plan.fractions)}")

@@ -10,6 +10,7 @@ import pytest
 from conftest import SAMPLE_FILES, distinct_sidecar, error_codes, sample, validate_files
 from reference import Gltf
 
+from skellod_cli.errors import UsageError
 from skellod_cli.ops import simplify as S
 from skellod_cli.pipeline import BuildOptions, build
 
@@ -202,6 +203,24 @@ def test_fast_simplification_backend_keeps_the_invariants(tmp_path):
     assert [lod["triangles"] for lod in result.manifest["lods"]] == [576, 288, 144]
     for report in validate_files(tmp_path / "out" / lod["file"] for lod in result.manifest["lods"]):
         assert error_codes(report) == {}
+
+
+def test_build_without_a_meshoptimizer_core_falls_back_with_one_notice(tmp_path, monkeypatch):
+    def missing(name):
+        raise ImportError(f"{name} is not installed")
+
+    monkeypatch.setattr(S, "load_core", missing)
+    asset = sample("CesiumMan.glb")
+    result = build(asset, BuildOptions(out_dir=tmp_path / "out",
+                                       importance=sidecar_with_triangles(asset, tmp_path)))
+    notices = [w for w in result.warnings if "fast-simplification" in w]
+    assert len(notices) == 1 and "skellod[simplify]" in notices[0] and "\n" not in notices[0]
+    assert result.manifest["mesh_report"]["backend"] == "fast-simplification"
+    assert [lod["triangles"] for lod in result.manifest["lods"]][1:] == [2336, 1168]
+    with pytest.raises(UsageError, match="almeshopt"):
+        build(asset, BuildOptions(out_dir=tmp_path / "again", simplifier="almeshopt",
+                                  importance=sidecar_with_triangles(asset, tmp_path)))
+    assert not (tmp_path / "again").exists()
 
 
 def test_no_simplification_keeps_lod_vertex_buffers_whole(tmp_path):

@@ -496,3 +496,13 @@ def test_shared_budget_gives_the_detail_to_the_detailed_part():
     assert S.shared_budget(parts[:1], [1.0, 0.5]) == [(1.0, 0.5)]
     fast = S.SimplifyOptions(backend="fast-simplification")
     assert S.shared_budget(parts, [1.0, 0.5], fast) == [(1.0, 0.5)] * 2
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_regularized_simplification_keeps_the_invariants(backend):
+    pos, idx, _ = uv_sphere()
+    opts = S.SimplifyOptions(backend=backend, regularize=True)
+    assert S.can_regularize(opts) == (backend == "almeshopt")
+    layout = S.vipm_lods(pos, idx, FRACTIONS, options=opts)
+    check_layout(layout, pos, idx, FRACTIONS)
+    check_seams_closed(layout, pos, idx)

@@ -5,8 +5,15 @@ a subset of LOD k-1's vertices and every per-vertex attribute (UVs, normals, ski
 targets) carries over exactly. The vertices are then ordered coarsest-first, so LOD k uses the
 prefix ``[0, prefix[k])`` of one shared vertex buffer.
 
+Copies. An exporter may store one vertex several times (unindexed or flat-shaded meshes); given
+which vertices are copies in every attribute (`identical`, from weld_vertices), each simplified
+LOD uses one of them, so its vertex prefix holds no copies while LOD0 keeps the input as it is.
+
 Seams. glTF splits a vertex wherever its UV or normal differs, so one position appears as
 several vertices. Positions are welded (bit-identical after -0.0 -> 0.0) to find them.
+
+Cores. "meshoptimizer" below means either core: the almeshopt package (prebuilt wheels,
+meshoptimizer 0.25) or the meshoptimizer package (an sdist, 0.22), behind MeshoptCore.
 
 - meshoptimizer simplifies the split index buffer first. It welds by position itself, treats the
   split vertices of one position as a seam (not a border) and collapses both sides of a seam
@@ -103,6 +110,9 @@ class SimplifyOptions:
     # keep open borders (edges with one triangle after welding by position) in place; a UV seam
     # is not a border here
     lock_border: bool = False
+    # ask the core for evenly sized triangles (meshopt_SimplifyRegularize); only almeshopt's
+    # core has it, the others ignore it
+    regularize: bool = False
     # reorder each simplified LOD's triangles for the post-transform vertex cache, with a
     # meshoptimizer core whenever one loads; LOD0 always keeps the input triangle order
     optimize_cache: bool = True
@@ -179,7 +189,8 @@ def vipm_lods(
     wid, first = weld_positions(pos)
     used = np.unique(idx)
     scale = float((pos[used].max(axis=0) - pos[used].min(axis=0)).max()) if used.size else 0.0
-    mesh = _Mesh(pos, wid, pos[first], attrs, weights, core, options.lock_border, scale)
+    mesh = _Mesh(pos, wid, pos[first], attrs, weights, core, options.lock_border,
+                 options.regularize, scale)
     step = _step_fast if backend == "fast-simplification" else _step_meshoptimizer
     copy_of = _representatives(identical, used, n)
 
@@ -400,6 +411,7 @@ class MeshoptCore:
     """
 
     name = "meshoptimizer"
+    regularize = 0  # meshopt_SimplifyRegularize where the core has it (0.24 and later)
 
     def __init__(self, lib: ctypes.CDLL):
         self.lib = lib
@@ -423,6 +435,7 @@ class AlmeshoptCore(MeshoptCore):
     """The almeshopt package: prebuilt wheels with a newer meshoptimizer core (0.25)."""
 
     name = "almeshopt"
+    regularize = 1 << 4
 
     def __init__(self, module):
         self.module = module
@@ -453,6 +466,17 @@ class AlmeshoptCore(MeshoptCore):
     def optimize_vertex_cache(self, indices: np.ndarray, n: int) -> np.ndarray:
         src = np.ascontiguousarray(indices, np.uint32)
         return np.asarray(self.module.optimize_vertex_cache(src, int(n)), np.uint32)
+
+
+def can_regularize(options: SimplifyOptions) -> bool:
+    """Whether the backend `options` resolves to has regularized simplification."""
+    if options.backend == "fast-simplification":
+        return False
+    try:
+        core = load_core(options.backend) if options.backend in PREFERRED else _try_load_core()
+    except ImportError:
+        return False
+    return bool(core is not None and core.regularize)
 
 
 def _no_attribute(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -510,6 +534,7 @@ class _Mesh:
     weights: np.ndarray | None  # (k,) float32 effective weights
     core: MeshoptCore | None  # the meshoptimizer core, unless fast-simplification runs
     lock_border: bool
+    regularize: bool
     scale: float  # extent of LOD0, for relative errors
 
 
@@ -638,6 +663,7 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
 def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
     """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error."""
     options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
+    options |= mesh.core.regularize if mesh.regularize else 0
     # (1) Seam-following simplification of the split vertices.
     out, error = _seam_pass(mesh, cur, target, options)
     if abs(out.size // 3 - target) <= target * _SLACK:

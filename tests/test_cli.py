@@ -42,9 +42,15 @@ def test_build_json_goes_to_stdout(capsys, tmp_path):
 
 
 def test_committed_example_is_what_make_run_reproduces(capsys, tmp_path):
+    from skellod_cli.ops import simplify
+
+    example = ROOT / "sample_assets" / "humanoid" / "out"
+    made_with = json.loads((example / "humanoid.skellod.json").read_text())["mesh_report"]["backend"]
+    core = simplify._try_load_core()
+    if (core.name if core else "fast-simplification") != made_with:
+        pytest.skip(f"the example was made with {made_with}, which is not what auto loads here")
     run = skellod(capsys, "build", HUMANOID, "-o", tmp_path)
     assert run.code == 0
-    example = ROOT / "sample_assets" / "humanoid" / "out"
     for path in tmp_path.iterdir():
         assert path.read_bytes() == (example / path.name).read_bytes(), path.name
 

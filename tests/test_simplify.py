@@ -506,3 +506,20 @@ def test_regularized_simplification_keeps_the_invariants(backend):
     layout = S.vipm_lods(pos, idx, FRACTIONS, options=opts)
     check_layout(layout, pos, idx, FRACTIONS)
     check_seams_closed(layout, pos, idx)
+
+
+def test_the_simplify_extra_asks_for_almeshopt_only_where_it_has_wheels():
+    """almeshopt has no source distribution: where no wheel fits, the extra must skip it."""
+    tomllib = pytest.importorskip("tomllib")
+    requirements = pytest.importorskip("packaging.requirements")
+    pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+    extras = tomllib.loads(pyproject.read_text())["project"]["optional-dependencies"]
+    (spec,) = extras["simplify"]
+    req = requirements.Requirement(spec)
+    assert req.name == "almeshopt"
+    wheels = [("3.11", "linux", "x86_64"), ("3.13", "linux", "x86_64"), ("3.12", "win32", "AMD64")]
+    none = [("3.10", "linux", "x86_64"), ("3.12", "linux", "aarch64"), ("3.12", "darwin", "arm64"),
+            ("3.12", "darwin", "x86_64"), ("3.12", "linux", "x86"), ("3.12", "win32", "ARM64")]
+    for version, system, machine in wheels + none:
+        env = {"python_version": version, "sys_platform": system, "platform_machine": machine}
+        assert req.marker.evaluate(env) == ((version, system, machine) in wheels), env

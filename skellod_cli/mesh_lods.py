@@ -44,7 +44,7 @@ CANDIDATES = ((0.0, 0.0, False), (0.5, 1.0, False), (0.0, 4.0, False), (0.02, 1.
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
-BIG_POSES = 2        # and weighs at most this many of the sampled poses
+BIG_POSES = 4        # and weighs at most this many of the sampled poses
 
 
 @dataclass

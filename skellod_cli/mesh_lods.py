@@ -42,6 +42,7 @@ MESH_DEFAULTS = MeshOptions()
 CANDIDATES = ((0.0, 0.0, False), (0.5, 1.0, False), (0.0, 4.0, False), (0.02, 1.0, False),
               (0.1, 2.0, True), (0.0, 4.0, True))
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
+MEAN_WEIGHT = 2.0    # the mean distance's share of that choice: the largest alone is one vertex
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
 BIG_POSES = 4        # and weighs at most this many of the sampled poses
@@ -201,8 +202,9 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
 
 
 def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray) -> float:
-    """Sum over LODs of the largest distance of an input vertex from that LOD's surface, the
-    worst over the frames (each (n, 3) vertex positions of one pose).
+    """Sum over LODs of the largest distance of an input vertex from that LOD's surface, plus
+    MEAN_WEIGHT times the mean (kept vertices count as 0), each the worst over the frames (each
+    (n, 3) vertex positions of one pose).
 
     Only vertices the LOD dropped can be off its surface; at most PROBES of them, evenly spread,
     are measured, so choosing a weighting costs about the same on any mesh size.
@@ -214,11 +216,12 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
         if not len(tris) or not len(dropped):
             continue
         probes = dropped[np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)]
-        worst = 0.0
+        worst = mean = 0.0
         for points in frames:
             d = surface.distance_to_surface(points[probes], points[tris])
             worst = max(worst, float(d.max(initial=0.0)))
-        total += worst
+            mean = max(mean, float(d.sum()) / len(used))
+        total += worst + MEAN_WEIGHT * mean
     return total
 
 

@@ -11,7 +11,7 @@ EXAMPLE := sample_assets/humanoid/out
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --upgrade pip "setuptools>=77"
 	$(BIN)/pip install --quiet -e '.[meshopt,plot,dev]'
 	touch $(STAMP)
 

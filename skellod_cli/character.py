@@ -46,9 +46,11 @@ def load_config(input_path: Path, importance: Path | None, strict: bool = True) 
 
 
 def load_character(input_path: Path, importance: Path | None = None,
-                   resource_root: Path | None = None, config: Config | None = None) -> Character:
-    """Read the asset and the sidecar, resolve importances, sort the joints."""
-    doc = read(input_path, resource_root)
+                   resource_root: Path | None = None, config: Config | None = None,
+                   doc: Document | None = None) -> Character:
+    """Read the asset (unless `doc` is it, already read) and the sidecar, resolve importances,
+    sort the joints."""
+    doc = doc if doc is not None else read(input_path, resource_root)
     config = config or load_config(Path(input_path), importance, strict=False)
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
     values = resolve_sidecar(config, skeleton)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import click
 
-from skellod_cli import __version__
-from skellod_cli.errors import ConfigError, SkellodError
+from skellod_cli import __version__, progress
+from skellod_cli.errors import ConfigError, SkellodError, UsageError
 
 EXIT_INTERNAL = 70
 
@@ -61,6 +61,33 @@ def importance_option(func):
                         help="Sidecar YAML (default: <stem>.skellod.yaml beside the input).")(func)
 
 
+def verbosity(verbose_help: str):
+    """-q/--quiet and -v/--verbose; the command checks them with `_check_verbosity`."""
+    def decorate(func):
+        func = click.option("-v", "--verbose", is_flag=True, help=verbose_help)(func)
+        return click.option("-q", "--quiet", is_flag=True,
+                            help="Print nothing but errors (and --json output): no progress, "
+                                 "warnings or summary.")(func)
+    return decorate
+
+
+def _check_verbosity(quiet: bool, verbose: bool) -> None:
+    if quiet and verbose:
+        raise UsageError("--quiet and --verbose contradict each other; give one")
+
+
+def _progress(quiet: bool, as_json: bool) -> progress.Progress:
+    """A progress line on stderr when it is a terminal, unless output must stay quiet or clean."""
+    return progress.StderrProgress() if sys.stderr.isatty() and not (quiet or as_json) \
+        else progress.SILENT
+
+
+def _timings(timings: dict[str, float]) -> None:
+    width = max(map(len, timings))
+    for stage, seconds in [*timings.items(), ("total", sum(timings.values()))]:
+        _note(f"{stage:<{width}}  {seconds:8.3f} s")
+
+
 INPUT = click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
 
 
@@ -88,7 +115,7 @@ def cli():
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: the current folder).")
 @click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb (default), or gltf for .gltf + .bin.")
+              help="glb (default; a .vrm input keeps .vrm), or gltf for .gltf + .bin.")
 @click.option("--chain", is_flag=True,
               help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex "
                    "buffer, linked with MSFT_lod.")
@@ -104,10 +131,12 @@ def cli():
               help="Keep open mesh borders exactly, so separate pieces that meet at a border "
                    "cannot crack; coarse LODs may then stay above their triangle target.")
 @resource_root_option
+@verbosity("Also print the seconds each stage took (read, order, rebind, reduce, simplify, "
+           "write, verify) on stderr.")
 @json_option
 @common
 def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
-          resource_root, as_json):
+          resource_root, quiet, verbose, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -118,9 +147,12 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
       skellod build CesiumMan.glb -i CesiumMan.skellod.yaml -o out/
       skellod build Fox.glb -o out/ --chain --verify
       skellod build Fox.glb -o out/ --format gltf --json
+      skellod build Fox.glb -o out/ -v    # per-stage timings on stderr
     """
     from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions
     from skellod_cli.pipeline import build as run_build
+
+    _check_verbosity(quiet, verbose)
 
     options = BuildOptions(
         out_dir=out_dir or BUILD_DEFAULTS.out_dir,
@@ -132,14 +164,16 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
         simplifier=simplifier or BUILD_DEFAULTS.simplifier,
         lock_borders=lock_borders,
     )
-    progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
-    result = run_build(input_path, options, log=progress)
-    for w in result.warnings:
-        _warn(w)
+    result = run_build(input_path, options, _progress(quiet, as_json))
+    if not quiet:
+        for w in result.warnings:
+            _warn(w)
+    if verbose:
+        _timings(result.timings)
     if as_json:
-        _emit_json({"manifest": str(Path(options.out_dir) / (input_path.stem + ".skellod.json")),
-                    "files": [str(p) for p in result.files],
-                    "warnings": result.warnings, **result.manifest})
+        _emit_json(result.to_json())
+        return
+    if quiet:
         return
     m = result.manifest
     click.echo(f"{input_path.name}: {len(m['joints'])} joints in {len(m['skins'])} skin(s)")
@@ -152,7 +186,7 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
                    f"{exact}  -> {Path(options.out_dir) / lod['file']}")
     if "chain_file" in m:
         click.echo(f"  chain    -> {Path(options.out_dir) / m['chain_file']}")
-    click.echo(f"  manifest -> {Path(options.out_dir) / (input_path.stem + '.skellod.json')}")
+    click.echo(f"  manifest -> {result.manifest_path}")
 
 
 @cli.command()
@@ -174,11 +208,12 @@ def inspect(input_path, importance, resource_root, as_json):
     """
     from skellod_cli import inspect as inspect_mod
 
-    report = inspect_mod.report(input_path, importance, resource_root)
+    result = inspect_mod.inspect(input_path, inspect_mod.InspectOptions(
+        importance=importance, resource_root=resource_root))
     if as_json:
-        _emit_json(report)
+        _emit_json(result.to_json())
     else:
-        click.echo(inspect_mod.render(report), nl=False)
+        click.echo(result.text(), nl=False)
 
 
 @cli.command()
@@ -202,11 +237,12 @@ def init(input_path, out_path, force, resource_root, as_json):
     """
     from skellod_cli import init as init_mod
 
-    path, text = init_mod.write_sidecar(input_path, out_path, force, resource_root)
+    result = init_mod.init(input_path, init_mod.InitOptions(out=out_path, force=force,
+                                                            resource_root=resource_root))
     if as_json:
-        _emit_json({"file": str(path)})
+        _emit_json(result.to_json())
     else:
-        click.echo(f"wrote {path} ({text.count(chr(10))} lines)")
+        click.echo(f"wrote {result.path} ({result.lines} lines)")
 
 
 @cli.command()
@@ -320,7 +356,8 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
                                   "folder below it.")
 @click.option("-j", "--jobs", type=click.IntRange(min=0), default=0,
               help="Worker processes (default: one per CPU).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None)
+@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
+              help="glb (default), or gltf for .gltf + .bin.")
 @click.option("--chain", is_flag=True, help="Also write each character's LOD chain file.")
 @click.option("--verify", "run_verify", is_flag=True, help="Verify every LOD written.")
 @json_option

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +103,35 @@ def _quoted(name: str) -> str:
 def _comment(text: str) -> str:
     """Text safe inside a YAML comment: a line break in a file name would end the comment."""
     return "".join(c if c.isprintable() else "?" for c in text)
+
+
+@dataclass(frozen=True)
+class InitOptions:
+    out: Path | None = None            # where to write; default `<stem>.skellod.yaml` beside the input
+    force: bool = False                # overwrite an existing file
+    resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
+
+
+INIT_DEFAULTS = InitOptions()
+
+
+@dataclass
+class InitResult:
+    path: Path                         # the sidecar written
+    text: str                          # its YAML
+
+    @property
+    def lines(self) -> int:
+        return self.text.count("\n")
+
+    def to_json(self) -> dict:
+        return {"file": str(self.path)}
+
+
+def init(input_path: str | Path, options: InitOptions = INIT_DEFAULTS) -> InitResult:
+    """Write a starter sidecar listing every joint with a suggested importance."""
+    path, text = write_sidecar(Path(input_path), options.out, options.force, options.resource_root)
+    return InitResult(path=path, text=text)
 
 
 def write_sidecar(input_path: Path, out_path: Path | None, force: bool,

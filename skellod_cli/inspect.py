@@ -7,6 +7,7 @@ its compressed geometry (what cannot be decoded is counted as skipped, never gue
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,54 @@ from skellod_cli.skeleton import Skeleton
 MODES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip", 4: "triangles",
          5: "triangle strip", 6: "triangle fan"}
 COMPRESSION = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
+
+
+@dataclass(frozen=True)
+class InspectOptions:
+    importance: Path | None = None     # sidecar YAML; default `<stem>.skellod.yaml` beside the input
+    resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
+
+
+INSPECT_DEFAULTS = InspectOptions()
+
+
+@dataclass
+class InspectResult:
+    """What the file holds: `report` is the dict `skellod inspect --json` prints."""
+
+    report: dict
+
+    @property
+    def joints(self) -> list[dict]:
+        return self.report["joints"]
+
+    @property
+    def skins(self) -> list[dict]:
+        return self.report["skins"]
+
+    @property
+    def meshes(self) -> list[dict]:
+        return self.report["meshes"]
+
+    @property
+    def animations(self) -> list[dict]:
+        return self.report["animations"]
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.report["warnings"]
+
+    def to_json(self) -> dict:
+        return self.report
+
+    def text(self) -> str:
+        """The report as the command line prints it."""
+        return render(self.report)
+
+
+def inspect(input_path: str | Path, options: InspectOptions = INSPECT_DEFAULTS) -> InspectResult:
+    """Read any glTF 2.0 file and describe its joints, skins, meshes, influences and clips."""
+    return InspectResult(report(Path(input_path), options.importance, options.resource_root))
 
 
 def report(input_path: Path, importance: Path | None = None,
@@ -214,8 +263,7 @@ def render(rep: dict) -> str:
         lines.append("meshes")
         for m in rep["meshes"]:
             name = f" '{m['name']}'" if m["name"] else ""
-            prims = ", ".join(f"{p['vertices']} vertices {p['mode']}"
-                              + (" (compressed)" if p["compressed"] else "") for p in m["primitives"])
+            prims = ", ".join(_primitive_text(p) for p in m["primitives"])
             lines.append(f"  mesh {m['mesh']}{name}: {prims}")
     if rep["skins"]:
         lines.append("")
@@ -233,6 +281,19 @@ def render(rep: dict) -> str:
     for w in rep.get("warnings", []):
         lines.append(f"warning: {w}")
     return "\n".join(lines) + "\n"
+
+
+def _primitive_text(prim: dict) -> str:
+    """'5148 vertices, 1716 triangles'; a strip or fan says so, other modes name themselves."""
+    text = f"{prim['vertices']} vertices, "
+    triangles = f"{prim['triangles']} triangle{'' if prim['triangles'] == 1 else 's'}"
+    if prim["mode"] == "triangles":
+        text += triangles
+    elif prim["mode"] in ("triangle strip", "triangle fan"):
+        text += f"{triangles} ({prim['mode']})"
+    else:
+        text += prim["mode"]
+    return text + (" (compressed)" if prim["compressed"] else "")
 
 
 def tree_order(parents: np.ndarray) -> list[int]:

@@ -16,6 +16,7 @@ import numpy as np
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
+from skellod_cli.progress import SILENT, Progress
 
 TRIANGLES = 4
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex (float), for `verify`
@@ -69,10 +70,11 @@ Deformation = Callable[[int, int], "np.ndarray | None"]
 
 
 def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFAULTS,
-         deformation: Deformation | None = None) -> MeshPlan:
+         deformation: Deformation | None = None, progress: Progress = SILENT) -> MeshPlan:
     """Simplify every triangle primitive of the input for all LOD fractions at once.
 
     fractions[0] must be 1.0; later ones are clamped so each LOD is nested in the one before.
+    `progress` counts the primitives, naming the one being simplified.
     """
     nested = [1.0]
     for f in fractions[1:]:
@@ -82,8 +84,11 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
         return result
     skinned = {node["mesh"] for node in doc.json.get("nodes", []) if "mesh" in node and "skin" in node}
     sim = simplify.SimplifyOptions(backend=options.simplifier, lock_border=options.lock_border)
+    progress.task("simplifying meshes", sum(len(mesh["primitives"])
+                                            for mesh in doc.json.get("meshes", [])))
     for m, mesh in enumerate(doc.json.get("meshes", [])):
         for p, prim in enumerate(mesh["primitives"]):
+            progress.advance(1, f"mesh {m} primitive {p}")
             key = (m, p)
             attrs = prim["attributes"]
             if prim.get("mode", TRIANGLES) != TRIANGLES or "POSITION" not in attrs:
@@ -100,6 +105,7 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
             layout = _best_layout(doc, prim, positions, indices, nested, posed, options, sim)
             status = "simplified" if m in skinned else "unskinned"
             result.primitives[key] = PrimitiveLayout(m, p, status, layout)
+    progress.done()
     return result
 
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from collections.abc import Callable
-from dataclasses import dataclass
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +23,11 @@ from skellod_cli.character import (  # noqa: F401  (re-exported: the shared firs
     plan_lods,
 )
 from skellod_cli.errors import UsageError
+from skellod_cli.gltf_io import read
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
 from skellod_cli.ops import simplify
+from skellod_cli.progress import SILENT, Progress
 from skellod_cli.skins import common_root_warnings, rebind_skins
 
 
@@ -30,7 +35,8 @@ from skellod_cli.skins import common_root_warnings, rebind_skins
 class BuildOptions:
     out_dir: Path = Path(".")          # where the LOD files and the manifest go
     importance: Path | None = None     # sidecar YAML; default `<stem>.skellod.yaml` beside the input
-    format: str = "glb"                # "glb", or "gltf" for .gltf + .bin
+    format: str = "glb"                # "glb", or "gltf" for .gltf + .bin; a .vrm input (a GLB
+                                       # container) keeps .vrm with "glb"
     resource_root: Path | None = None  # folder URIs may resolve into; default the input's folder
     chain: bool = False                # also write <stem>.lods.glb: all LODs on one vertex buffer
     verify: bool = False               # play the written LODs and record their error
@@ -41,74 +47,126 @@ class BuildOptions:
 BUILD_DEFAULTS = BuildOptions()
 
 
+# the stages `BuildResult.timings` reports, in the order they run
+STAGES = ("read", "order", "rebind", "reduce", "simplify", "write", "verify")
+
+
 @dataclass
 class BuildResult:
     manifest: dict
-    files: list[Path]
+    files: list[Path]                  # every file written, the manifest last
     warnings: list[str]
+    # seconds per stage (keys of STAGES): read the input; order (sidecar, skeleton, sort);
+    # rebind (LOD0's skins in the new order); reduce (the reduced-bone skins of the other LODs);
+    # simplify (mesh LODs); write (encode and commit the files); verify (0 without --verify)
+    timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.files[-1]
+
+    def to_json(self) -> dict:
+        """What `skellod build --json` prints."""
+        return {"manifest": str(self.manifest_path), "files": [str(p) for p in self.files],
+                "warnings": self.warnings, "timings": self.timings, **self.manifest}
 
 
-Log = Callable[[str], None]
+@contextmanager
+def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        timings[stage] += time.perf_counter() - start
 
 
-def _quiet(_: str) -> None:
-    pass
+def output_suffix(input_path: Path, fmt: str) -> str:
+    """The LOD files' extension: a GLB-container input (.glb, .vrm) keeps its own with "glb"."""
+    suffix = Path(input_path).suffix.lower()
+    return suffix[1:] if fmt == "glb" and suffix in (".glb", ".vrm") else fmt
 
 
 # --- build ----------------------------------------------------------------------------------
 
 
-def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _quiet) -> BuildResult:
-    """Read, order, and write every LOD plus the manifest. Nothing is written if any step fails."""
+def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
+          progress: Progress = SILENT) -> BuildResult:
+    """Read, order, and write every LOD plus the manifest. Nothing is written if any step fails.
+
+    `progress` is told each stage, and each primitive while meshes are simplified.
+    """
     input_path = Path(input_path)
+    options = _resolved(options)
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
-    ch = load_character(input_path, options.importance, options.resource_root)
+    timings = dict.fromkeys(STAGES, 0.0)
+    progress.task("reading")
+    with _timed(timings, "read"):
+        doc = read(input_path, options.resource_root)
+    progress.task("ordering joints")
+    with _timed(timings, "order"):
+        ch = load_character(input_path, options.importance, options.resource_root, doc=doc)
     warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
     plans = plan_lods(ch)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
-    if any(f < 1.0 for f in fractions):
-        log("simplifying meshes")
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
                                          lock_border=options.lock_borders)
-    with _backend_notice(warnings):
-        mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation_for(ch))
+    with _timed(timings, "simplify"), _backend_notice(warnings):
+        deformation = deformation_for(ch) if any(f < 1.0 for f in fractions) else None
+        mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation, progress)
     if list(mesh_plan.fractions) != fractions:
         warnings.append("LOD triangle fractions must not grow with the level (each LOD is "
                         f"simplified from the one before); using {list(mesh_plan.fractions)}")
-    stem = input_path.stem
+    stem, suffix = input_path.stem, output_suffix(input_path, options.format)
     files: list[tuple[Path, bytes]] = []
     lods, outputs = [], []
+    progress.task("writing LODs", len(plans))
     for plan in plans:
-        log(f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
         out = Output(ch.doc)
-        stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+        with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
+            stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
         if plan.level > 0:
-            stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
-                                         mesh_options))
+            with _timed(timings, "simplify"):
+                stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
+                                             mesh_options))
         outputs.append((out, stats))
-        name = f"{stem}.lod{plan.level}.{options.format}"
-        files += _encode(out, options.out_dir, name, options.format)
+        name = f"{stem}.lod{plan.level}.{suffix}"
+        with _timed(timings, "write"):
+            files += _encode(out, options.out_dir, name, options.format)
         if plan.level == 0:
             warnings.extend(out.warnings)
         lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
     manifest = manifest_mod.manifest(ch, input_path, lods)
     if mesh_plan.primitives:
         manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}
     if options.chain:
-        log("writing the LOD chain")
-        chain_name = f"{stem}.lods.{options.format}"
-        chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
-        files += _encode(chain, options.out_dir, chain_name, options.format)
+        progress.task("writing the LOD chain")
+        chain_name = f"{stem}.lods.{suffix}"
+        with _timed(timings, "write"):
+            chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
+            files += _encode(chain, options.out_dir, chain_name, options.format)
         manifest["chain_file"] = chain_name
     manifest_path = options.out_dir / f"{stem}.skellod.json"
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
-    write_files(files, inputs=inputs)
+    progress.task("writing files")
+    with _timed(timings, "write"):
+        write_files(files, inputs=inputs)
     if options.verify:
-        log("verifying")
-        _record_errors(input_path, manifest_path, manifest, options, warnings)
-    return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+        progress.task("verifying")
+        with _timed(timings, "verify"):
+            _record_errors(input_path, manifest_path, manifest, options, warnings)
+    progress.done()
+    return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings,
+                       timings=timings)
+
+
+def _resolved(options: BuildOptions) -> BuildOptions:
+    """Paths given as strings (as scripts do) become Paths."""
+    fixes = {name: Path(value) for name in ("out_dir", "importance", "resource_root")
+             if isinstance(value := getattr(options, name), str)}
+    return dataclasses.replace(options, **fixes) if fixes else options
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,

@@ -191,7 +191,7 @@ def test_debug_shows_a_traceback(capsys, tmp_path):
 
 
 def test_vrm_input_keeps_its_extension(capsys, tmp_path):
-    """A .vrm is a GLB with a VRM extension: read as such, extension carried to every LOD."""
+    """A .vrm is a GLB with a VRM extension: read as such, written as .vrm, extension kept."""
     import struct
 
     raw = FOX.read_bytes()
@@ -208,7 +208,7 @@ def test_vrm_input_keeps_its_extension(capsys, tmp_path):
     vrm.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
     run = skellod(capsys, "build", vrm, "-o", tmp_path / "out")
     assert run.code == 0, run.err
-    out = tmp_path / "out" / "fox.lod0.glb"
+    out = tmp_path / "out" / "fox.lod0.vrm"
     data = out.read_bytes()
     m = struct.unpack_from("<I", data, 12)[0]
     written = json.loads(data[20:20 + m])

@@ -99,7 +99,7 @@ def test_inspect_reads_files_without_skins(tmp_path, capsys):
     path = _write(tmp_path, gltf, binary)
     code, out, err = run_cli(capsys, "inspect", path)
     assert code == 0, err
-    assert "no skins" in out and "1 mesh(es)" in out and "3 vertices triangles" in out
+    assert "no skins" in out and "1 mesh(es)" in out and "3 vertices, 1 triangle" in out
     code, out, _ = run_cli(capsys, "inspect", path, "--json")
     report = json.loads(out)
     assert report["skins"] == [] and report["joints"] == [] and report["meshes"][0]["nodes"] == [0]

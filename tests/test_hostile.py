@@ -151,7 +151,8 @@ def test_command_on_hostile_input(case: hc.Case, command: str, tmp_path: Path, c
             if out.exists() else []
         if code == 0:
             stem = input_path.stem
-            assert f"{stem}.skellod.json" in written and f"{stem}.lod0.glb" in written, where
+            suffix = ".vrm" if input_path.suffix.lower() == ".vrm" else ".glb"  # keeps a .vrm
+            assert f"{stem}.skellod.json" in written and f"{stem}.lod0{suffix}" in written, where
         else:
             assert written == [], f"{where}\nfailed but wrote {written}"
 

@@ -83,6 +83,7 @@ def _progress(quiet: bool, as_json: bool) -> progress.Progress:
 
 
 def _timings(timings: dict[str, float]) -> None:
+    """One stderr line per stage, then the total."""
     width = max(map(len, timings))
     for stage, seconds in [*timings.items(), ("total", sum(timings.values()))]:
         _note(f"{stage:<{width}}  {seconds:8.3f} s")

@@ -120,7 +120,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
     stem, suffix = input_path.stem, output_suffix(input_path, options.format)
     files: list[tuple[Path, bytes]] = []
     lods, outputs = [], []
-    progress.task("writing LODs", len(plans))
+    progress.task("building LODs", len(plans))
     for plan in plans:
         out = Output(ch.doc)
         with _timed(timings, "rebind" if plan.level == 0 else "reduce"):

@@ -65,7 +65,8 @@ def test_every_public_name_resolves():
 
 
 def test_analyze_joins_when_its_module_exists():
-    present = (ROOT / "skellod_cli" / "analyze.py").exists()
+    folder = ROOT / "skellod_cli"
+    present = (folder / "analyze.py").exists() or (folder / "analyze" / "__init__.py").exists()
     assert ("analyze" in skellod_cli.__all__) == present
     assert hasattr(skellod_cli, "analyze") == present
     assert hasattr(skellod_cli, "AnalyzeOptions") == present
@@ -115,12 +116,12 @@ def test_build_reports_stages_and_primitives(tmp_path):
                                progress=seen)
     tasks = [e[1] for e in seen.events if e[0] == "task"]
     assert tasks[:3] == ["reading", "ordering joints", "simplifying meshes"]
-    assert tasks[-1] == "verifying" and "writing LODs" in tasks
+    assert tasks[-1] == "verifying" and "building LODs" in tasks
     primitives = sum(len(m["primitives"]) for m in skellod_cli.inspect(HUMANOID).meshes)
     simplify_total = next(e[2] for e in seen.events if e[:2] == ("task", "simplifying meshes"))
     details = [e[2] for e in seen.events if e[0] == "advance" and e[2] and "primitive" in e[2]]
     assert simplify_total == len(details) == primitives >= 1
-    lods_total = next(e[2] for e in seen.events if e[:2] == ("task", "writing LODs"))
+    lods_total = next(e[2] for e in seen.events if e[:2] == ("task", "building LODs"))
     assert lods_total == len(result.manifest["lods"])
     assert seen.events[-1] == ("done",)
 

@@ -146,7 +146,7 @@ def test_build_shows_progress_on_a_terminal_only(capsys, tmp_path, monkeypatch):
     monkeypatch.setattr(type(sys.stderr), "isatty", lambda self: True, raising=False)
     shown = skellod(capsys, "build", HUMANOID, "-o", tmp_path / "b")
     assert shown.code == 0, shown.err
-    for label in ("reading", "ordering joints", "simplifying meshes", "writing LODs"):
+    for label in ("reading", "ordering joints", "simplifying meshes", "building LODs"):
         assert f"\r\x1b[K{label}" in shown.err, label
     assert "mesh 0 primitive 0" in shown.err
     assert shown.out == piped.out.replace(str(tmp_path / "a"), str(tmp_path / "b"))

@@ -7,6 +7,7 @@ import email
 import importlib.metadata
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -95,6 +96,36 @@ def test_package_has_no_network_code():
             found += [f"{path.name}: {n}" for n in names
                       if n.split(".")[0] in NETWORK_MODULES and n != "urllib.parse"]
     assert not found
+
+
+def _third_party_imports() -> set[str]:
+    names = set()
+    for path in (ROOT / PACKAGE).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names.add((node.module or "").split(".")[0])
+    return {n for n in names if n and n not in sys.stdlib_module_names and n != PACKAGE}
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def test_every_import_is_a_declared_dependency(wheel):
+    """What the package imports is what the wheel asks pip for (plainly or in an extra), so a
+    clean install has it."""
+    path, _ = wheel
+    with zipfile.ZipFile(path) as z:
+        (info,) = {n.split("/")[0] for n in z.namelist() if n.split("/")[0].endswith(".dist-info")}
+        metadata = email.message_from_bytes(z.read(f"{info}/METADATA"))
+    declared = {_canonical(re.match(r"[A-Za-z0-9_.-]+", r).group())
+                for r in metadata.get_all("Requires-Dist")}
+    providers = importlib.metadata.packages_distributions()
+    undeclared = {n: providers.get(n) for n in _third_party_imports()
+                  if not {_canonical(d) for d in providers.get(n, [])} & declared}
+    assert not undeclared
 
 
 def _venv_with_wheel(tmp: Path, wheel: Path) -> Path:

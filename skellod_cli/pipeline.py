@@ -54,7 +54,7 @@ STAGES = ("read", "order", "rebind", "reduce", "simplify", "write", "verify")
 @dataclass
 class BuildResult:
     manifest: dict
-    files: list[Path]                  # every file written, the manifest last
+    files: list[Path]                  # every file written, the manifest among them
     warnings: list[str]
     # seconds per stage (keys of STAGES): read the input; order (sidecar, skeleton, sort);
     # rebind (LOD0's skins in the new order); reduce (the reduced-bone skins of the other LODs);
@@ -63,7 +63,7 @@ class BuildResult:
 
     @property
     def manifest_path(self) -> Path:
-        return self.files[-1]
+        return next(p for p in self.files if p.name.endswith(".skellod.json"))
 
     def to_json(self) -> dict:
         """What `skellod build --json` prints."""

@@ -21,11 +21,18 @@ import numpy as np
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document
 from skellod_cli.ops.weights import influence_sets
+from skellod_cli.skeleton import Skeleton
+from skellod_cli.transform import (
+    IDENTITY,
+    affine,
+    column_major,
+    decompose,
+    normalize,
+    slerp,
+    trs_matrices,
+)
 
 TRS = {"translation": 3, "rotation": 4, "scale": 3}
-IDENTITY = np.eye(4)
-# Below this sin(angle) slerp falls back to normalized lerp, which is exact in the limit.
-SLERP_EPS = 1e-8
 # Up to this many joints per skin the weight blend is a dense matrix product (BLAS); beyond,
 # a gather per influence slot does less work.
 DENSE_JOINTS = 96
@@ -122,7 +129,7 @@ def sample(keys: np.ndarray, values: np.ndarray, interpolation: str, times: np.n
     cubic = interpolation == "CUBICSPLINE"
     points = values[:, 1] if cubic else values
     if rotation:
-        points = _normalize(points)
+        points = normalize(points)
     if len(keys) == 1:
         return np.broadcast_to(points[0], (len(times), points.shape[1])).copy()
     # Last key at or before t; before the first key that is key 0 (clamped below).
@@ -139,34 +146,11 @@ def sample(keys: np.ndarray, values: np.ndarray, interpolation: str, times: np.n
         d = dt[:, None]
         out = ((2 * u3 - 3 * u2 + 1) * values[i, 1] + (u3 - 2 * u2 + u) * d * values[i, 2]
                + (-2 * u3 + 3 * u2) * values[i + 1, 1] + (u3 - u2) * d * values[i + 1, 0])
-        return _normalize(out) if rotation else out
+        return normalize(out) if rotation else out
     a, b = points[i], points[i + 1]
     if not rotation:
         return a + u * (b - a)
     return slerp(a, b, u[:, 0])
-
-
-def slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Shortest-path spherical interpolation of unit quaternions a, b (T, 4) at u (T,); normalized."""
-    dot = np.sum(a * b, axis=-1)
-    b = np.where(dot[:, None] < 0, -b, b)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    small = sin < SLERP_EPS
-    safe = np.where(small, 1.0, sin)
-    wa = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / safe)
-    wb = np.where(small, u, np.sin(u * theta) / safe)
-    return _normalize(wa[:, None] * a + wb[:, None] * b)
-
-
-def _normalize(q: np.ndarray) -> np.ndarray:
-    """Rows scaled to unit length; zero rows become the identity quaternion (0, 0, 0, 1)."""
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    out = q / np.where(n > 0, n, 1.0)
-    if q.shape[-1] == 4:
-        out[..., 3] = np.where(n[..., 0] > 0, out[..., 3], 1.0)
-    return out
 
 
 def _sampler_values(doc: Document, anim: dict, a: int, c: int, channel: dict,
@@ -253,44 +237,6 @@ def sample_locals(doc: Document, clip: int | str | None, times: np.ndarray | Non
 # --- node transforms ------------------------------------------------------------------------
 
 
-def quaternion_matrices(q: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation matrices of xyzw quaternions q (..., 4), normalized first."""
-    out = np.empty(np.shape(q)[:-1] + (3, 3))
-    _rotation_into(out, np.asarray(q, np.float64), None)
-    return out
-
-
-def _rotation_into(out: np.ndarray, q: np.ndarray, scale: np.ndarray | None) -> None:
-    """Write R(q) (columns times `scale` (..., 3) if given) into out (..., >=3, >=3)."""
-    q = _normalize(q)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = 2 * x * x, 2 * y * y, 2 * z * z
-    xy, xz, yz, xw, yw, zw = 2 * x * y, 2 * x * z, 2 * y * z, 2 * x * w, 2 * y * w, 2 * z * w
-    rows = ((1 - yy - zz, xy - zw, xz + yw),
-            (xy + zw, 1 - xx - zz, yz - xw),
-            (xz - yw, yz + xw, 1 - xx - yy))
-    for i in range(3):
-        for j in range(3):
-            out[..., i, j] = rows[i][j] if scale is None else rows[i][j] * scale[..., j]
-
-
-def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) float64 T * R * S from translations (..., 3), xyzw rotations (..., 4), scales (..., 3)."""
-    t = np.asarray(t, np.float64)
-    out = np.empty(t.shape[:-1] + (4, 4))
-    _rotation_into(out, np.asarray(r, np.float64), np.asarray(s, np.float64))
-    out[..., :3, 3] = t
-    out[..., 3, :3] = 0.0
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def column_major(values) -> np.ndarray:
-    """(..., 4, 4) row-major matrices from glTF column-major 16-element arrays (..., 16)."""
-    m = np.asarray(values, np.float64)
-    return np.swapaxes(m.reshape(m.shape[:-1] + (4, 4)), -1, -2)
-
-
 def rest_trs(doc: Document) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rest translation (N, 3), rotation (N, 4) and scale (N, 3) of every node.
 
@@ -317,48 +263,6 @@ def rest_matrices(doc: Document) -> np.ndarray:
     if with_matrix:
         out[with_matrix] = column_major([nodes[i]["matrix"] for i in with_matrix])
     return out
-
-
-def decompose(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Translation (n, 3), xyzw rotation (n, 4), scale (n, 3) of affine matrices m (n, 4, 4).
-
-    A negative determinant goes into the x scale; shear is dropped (TRS cannot hold it).
-    """
-    t = m[:, :3, 3].copy()
-    basis = m[:, :3, :3]
-    s = np.linalg.norm(basis, axis=1)
-    s[np.linalg.det(basis) < 0, 0] *= -1
-    rot = basis / np.where(s != 0, s, 1.0)[:, None, :]
-    return t, _matrix_quaternions(rot), s
-
-
-def _matrix_quaternions(m: np.ndarray) -> np.ndarray:
-    """xyzw unit quaternions (n, 4) of rotation matrices m (n, 3, 3) (Shepperd's method)."""
-    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    diag = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], tr], axis=1)
-    pick = np.argmax(diag, axis=1)
-    q = np.zeros((len(m), 4))
-    for k in range(4):  # one formula per largest component, each numerically stable
-        sel = pick == k
-        if not sel.any():
-            continue
-        a = m[sel]
-        if k == 3:
-            w = np.sqrt(np.maximum(1 + tr[sel], 0)) / 2
-            f = 4 * np.where(w > 0, w, 1)
-            q[sel] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / f, (a[:, 0, 2] - a[:, 2, 0]) / f,
-                               (a[:, 1, 0] - a[:, 0, 1]) / f, w], axis=1)
-            continue
-        i, j, h = k, (k + 1) % 3, (k + 2) % 3
-        v = np.sqrt(np.maximum(1 + a[:, i, i] - a[:, j, j] - a[:, h, h], 0)) / 2
-        f = 4 * np.where(v > 0, v, 1)
-        out = np.empty((len(a), 4))
-        out[:, i] = v
-        out[:, j] = (a[:, j, i] + a[:, i, j]) / f
-        out[:, h] = (a[:, h, i] + a[:, i, h]) / f
-        out[:, 3] = (a[:, h, j] - a[:, j, h]) / f
-        q[sel] = out
-    return _normalize(q)
 
 
 def hierarchy_levels(doc: Document) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -400,35 +304,6 @@ def world_matrices(doc: Document, local: np.ndarray | Pose) -> np.ndarray:
 # --- vertices -------------------------------------------------------------------------------
 
 
-def affine(m: np.ndarray) -> np.ndarray:
-    """Matrices (..., 4, 4) with the last row forced to 0 0 0 1 (glTF requires affine IBMs)."""
-    out = np.array(m, np.float64, copy=True)
-    out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
-    return out
-
-
-def affine_inverse(m: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) float64 inverses of affine matrices m (..., 4, 4), last row taken as 0 0 0 1.
-
-    A singular linear part (a joint scaled to zero) gets its pseudo-inverse instead of failing.
-    """
-    m = np.asarray(m, np.float64)
-    a, t = m[..., :3, :3], m[..., :3, 3]
-    flat = a.reshape(-1, 3, 3)
-    inv = np.empty_like(flat)
-    ok = np.abs(np.linalg.det(flat)) > 1e-300
-    if ok.any():
-        inv[ok] = np.linalg.inv(flat[ok])
-    if not ok.all():
-        inv[~ok] = np.linalg.pinv(flat[~ok])
-    inv = inv.reshape(a.shape)
-    out = np.zeros(m.shape)
-    out[..., :3, :3] = inv
-    out[..., :3, 3] = -(inv @ t[..., None])[..., 0]
-    out[..., 3, 3] = 1.0
-    return out
-
-
 def inverse_bind_matrices(doc: Document, skin: int) -> np.ndarray:
     """(J_s, 4, 4) float64 affine inverse bind matrices of skin `skin`; identity when absent."""
     entry = doc.json["skins"][skin]
@@ -436,6 +311,19 @@ def inverse_bind_matrices(doc: Document, skin: int) -> np.ndarray:
     if "inverseBindMatrices" not in entry:
         return np.broadcast_to(IDENTITY, (n, 4, 4)).copy()
     return affine(column_major(doc.floats(entry["inverseBindMatrices"])[:n]))
+
+
+def first_skin_ibms(doc: Document, skeleton: Skeleton) -> np.ndarray:
+    """(J, 4, 4) float64 affine inverse bind matrix of each skeleton joint, from the first skin
+    that lists the joint (identity where that skin stores none)."""
+    out = np.empty((len(skeleton), 4, 4))
+    done = np.zeros(len(skeleton), bool)
+    for s, joints in enumerate(skeleton.skins):
+        fresh = ~done[joints]
+        if fresh.any():
+            out[joints[fresh]] = inverse_bind_matrices(doc, s)[fresh]
+            done[joints[fresh]] = True
+    return out
 
 
 def skin_matrices(doc: Document, skin: int, world: np.ndarray) -> np.ndarray:

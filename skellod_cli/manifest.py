@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli import anim
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import order as order_mod
+from skellod_cli.ops import runtime
 
 MANIFEST_VERSION = 1
 
@@ -65,10 +67,8 @@ def drawn_counts(out: Output) -> tuple[int, int]:
 
 def manifest(ch, input_path: Path, lods: list[dict]) -> dict:
     """The whole manifest of a build; `ch` is the Character the LODs were made from."""
-    from skellod_cli.ops import runtime
-
     order, sk = ch.order, ch.skeleton
-    rest = runtime.rest_relative(ch.doc, sk, order)
+    rest = runtime.rest_relative(anim.first_skin_ibms(ch.doc, sk), order)
     joints = []
     for pos, j in enumerate(order.new_to_old):
         joints.append({

@@ -394,7 +394,7 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
         doc = read(Path(input_path), options.resource_root)
         skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
         order = _order_from_manifest(manifest, skeleton, name)
-    r = runtime.rig(doc, skeleton, order)
+    r = runtime.rig(skeleton, order, anim.first_skin_ibms(doc, skeleton))
     n = len(r)
     nodes = anim.skinned_nodes(doc)
     # Each skin's vertices depend only on which of its joints and their ancestors are animated.

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rig import quat_z
 
-from skellod_cli import anim
+from skellod_cli import anim, transform
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
 
@@ -290,7 +290,7 @@ def test_skinning_matches_the_plain_reference_evaluator():
     for i, node in enumerate(doc.json["nodes"]):
         if "matrix" in node:
             continue
-        tr, rot, sc = anim.decompose(pose.local[0, i][None])
+        tr, rot, sc = transform.decompose(pose.local[0, i][None])
         overrides[i] = {"translation": tr[0].tolist(), "rotation": rot[0].tolist(),
                         "scale": sc[0].tolist()}
     want = reference.skinned(reference.Gltf(path), overrides)
@@ -308,13 +308,13 @@ def test_decompose_round_trips_trs(translations, angle, scale):
     axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
     q = np.tile(np.r_[axis * np.sin(angle / 2), np.cos(angle / 2)], (len(t), 1))
     s = np.full((len(t), 3), scale) * [1.0, 0.5, 2.0]
-    m = anim.trs_matrices(t, q, s)
-    assert np.allclose(anim.trs_matrices(*anim.decompose(m)), m, atol=1e-9)
+    m = transform.trs_matrices(t, q, s)
+    assert np.allclose(transform.trs_matrices(*transform.decompose(m)), m, atol=1e-9)
 
 
 def test_affine_inverse_handles_singular_scale():
-    m = anim.trs_matrices(np.array([[1.0, 2, 3], [0, 0, 1]]), quat_z([0.3, 1.0]),
+    m = transform.trs_matrices(np.array([[1.0, 2, 3], [0, 0, 1]]), quat_z([0.3, 1.0]),
                           np.array([[1.0, 2, 3], [0, 1, 1]]))
-    inv = anim.affine_inverse(m)
+    inv = transform.affine_inverse(m)
     assert np.allclose(inv[0] @ m[0], np.eye(4), atol=1e-12)
     assert np.all(np.isfinite(inv[1]))

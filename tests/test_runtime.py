@@ -73,7 +73,7 @@ def sidecar(folder, importance, lods):
 def loop_positions(ch, times, k):
     """Input mesh skinned with the runtime loop at k: {node: [(T, V, 3) per primitive]}."""
     doc = ch.doc
-    r = runtime.rig(doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(doc, ch.skeleton))
     pose = anim.sample_locals(doc, 0, times)
     world = anim.world_matrices(doc, pose)
     local = runtime.joint_locals(world, r.nodes, r.parents)
@@ -147,7 +147,7 @@ def rig_character(tmp_path_factory):
 def test_all_joints_updated_is_the_full_pose(rig_character):
     path, side, _, _ = rig_character
     ch = pipeline.load_character(path, side)
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
     pose = anim.sample_locals(ch.doc, 0, TIMES)
     world = anim.world_matrices(ch.doc, pose)
     local = runtime.joint_locals(world, r.nodes, r.parents)
@@ -159,7 +159,7 @@ def test_all_joints_updated_is_the_full_pose(rig_character):
 
 def test_all_joints_updated_is_the_full_pose_on_fox():
     ch = pipeline.load_character(sample("Fox.glb"))
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
     pose = anim.sample_locals(ch.doc, 2)
     world = anim.world_matrices(ch.doc, pose)
     local = runtime.joint_locals(world, r.nodes, r.parents)
@@ -171,7 +171,7 @@ def test_all_joints_updated_is_the_full_pose_on_fox():
 def test_local_to_parent_joint_includes_the_non_joint_node(rig_character):
     path, side, _, nodes = rig_character
     ch = pipeline.load_character(path, side)
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
     pose = anim.sample_locals(ch.doc, 0, TIMES)
     local = runtime.joint_locals(anim.world_matrices(ch.doc, pose), r.nodes, r.parents)
     tail = int(np.flatnonzero(r.nodes == nodes["Tail"])[0])
@@ -182,10 +182,11 @@ def test_local_to_parent_joint_includes_the_non_joint_node(rig_character):
 def test_rest_relative_folds_every_dropped_joint_onto_the_root(rig_character):
     path, side, _, _ = rig_character
     ch = pipeline.load_character(path, side)
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
-    raw = runtime.rest_relative(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
+    ibms = anim.first_skin_ibms(ch.doc, ch.skeleton)
+    raw = runtime.rest_relative(ibms, ch.order)
     assert raw.shape == (len(r), 16) and raw.dtype == np.float64
-    ibm = runtime.first_skin_ibms(ch.doc, ch.skeleton)[ch.order.new_to_old]
+    ibm = ibms[ch.order.new_to_old]
     assert np.allclose(r.rest_relative[0] @ ibm[0], np.eye(4))  # a root's is its bind world
     pose = anim.sample_locals(ch.doc, 0, TIMES)
     world = anim.world_matrices(ch.doc, pose)
@@ -232,7 +233,7 @@ def test_chained_skins_keep_their_roots_animated(tmp_path):
     side = sidecar(tmp_path, {n: 60 - 10 * i for i, n in enumerate(names)}, [2])
     pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out", importance=side))
     ch = pipeline.load_character(path, side)
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
     assert r.pinned.tolist() == [True, False, False, True, False, False]
     got = loop_positions(ch, TIMES, 2)
     want = lod_positions(tmp_path / "out" / "chain.lod1.glb", TIMES)

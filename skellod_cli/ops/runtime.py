@@ -31,11 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli import anim
 from skellod_cli.errors import UsageError
-from skellod_cli.gltf_io import Document
 from skellod_cli.ops.order import Order
 from skellod_cli.skeleton import NO_PARENT, Skeleton
+from skellod_cli.transform import affine_inverse, column_major
 
 
 @dataclass(frozen=True)
@@ -59,27 +58,15 @@ class Rig:
         return len(self.nodes)
 
 
-def first_skin_ibms(doc: Document, skeleton: Skeleton) -> np.ndarray:
-    """(J, 4, 4) float64 affine inverse bind matrix of each input joint, from the first skin
-    that lists the joint (identity where that skin stores none)."""
-    out = np.empty((len(skeleton), 4, 4))
-    done = np.zeros(len(skeleton), bool)
-    for s, joints in enumerate(skeleton.skins):
-        fresh = ~done[joints]
-        if fresh.any():
-            out[joints[fresh]] = anim.inverse_bind_matrices(doc, s)[fresh]
-            done[joints[fresh]] = True
-    return out
-
-
-def rest_relative(doc: Document, skeleton: Skeleton, order: Order) -> np.ndarray:
+def rest_relative(ibms: np.ndarray, order: Order) -> np.ndarray:
     """(J, 16) float64 column-major rest-relative transform of each joint in the new order.
 
+    ibms (J, 4, 4) float64 affine inverse bind matrix of each input joint (`anim.first_skin_ibms`).
     bind_world(j) = inverse(IBM_j); rest_relative(j) = IBM_parent @ bind_world(j) for a joint
     with a parent, bind_world(j) itself for a root.
     """
-    ibm = first_skin_ibms(doc, skeleton)[order.new_to_old]
-    bind_world = anim.affine_inverse(ibm)
+    ibm = ibms[order.new_to_old]
+    bind_world = affine_inverse(ibm)
     has_parent = order.parents >= 0
     rel = bind_world.copy()
     rel[has_parent] = ibm[order.parents[has_parent]] @ bind_world[has_parent]
@@ -94,11 +81,11 @@ def skin_roots(skeleton: Skeleton, order: Order) -> np.ndarray:
     return out
 
 
-def rig(doc: Document, skeleton: Skeleton, order: Order) -> Rig:
-    """The runtime arrays of a character."""
+def rig(skeleton: Skeleton, order: Order, ibms: np.ndarray) -> Rig:
+    """The runtime arrays of a character; ibms (J, 4, 4) as for `rest_relative`."""
     return Rig(nodes=skeleton.nodes[order.new_to_old], parents=order.parents,
                effective=order.effective,
-               rest_relative=anim.column_major(rest_relative(doc, skeleton, order)),
+               rest_relative=column_major(rest_relative(ibms, order)),
                pinned=skin_roots(skeleton, order))
 
 
@@ -112,7 +99,7 @@ def joint_locals(world: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> n
     joint_world = world[:, nodes]
     out = joint_world.copy()
     has_parent = parents >= 0
-    out[:, has_parent] = anim.affine_inverse(joint_world[:, parents[has_parent]]) @ \
+    out[:, has_parent] = affine_inverse(joint_world[:, parents[has_parent]]) @ \
         joint_world[:, has_parent]
     return out
 

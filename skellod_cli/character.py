@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli import config as config_mod
+from skellod_cli import sidecar
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import Config, LodSpec
-from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
+from skellod_cli.sidecar import load_config, resolve_sidecar
 from skellod_cli.skeleton import Skeleton
 
 
@@ -37,14 +38,6 @@ class LodPlan:
     spec: LodSpec | None             # None for LOD0
 
 
-def load_config(input_path: Path, importance: Path | None, strict: bool = True) -> Config:
-    """The sidecar given, or `<stem>.skellod.yaml` beside the input, or the built-in default."""
-    if importance is not None:
-        return config_mod.load(Path(importance), strict)
-    candidate = config_mod.sidecar_for(Path(input_path))
-    return config_mod.load(candidate, strict) if candidate.exists() else config_mod.DEFAULT
-
-
 def load_character(input_path: Path, importance: Path | None = None,
                    resource_root: Path | None = None, config: Config | None = None) -> Character:
     """Read the asset and the sidecar, resolve importances, sort the joints."""
@@ -63,25 +56,10 @@ def load_character(input_path: Path, importance: Path | None = None,
                      effective=effective, order=order, notes=notes)
 
 
-def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:
-    """Per-joint importance; every problem of the sidecar against this skeleton at once."""
-    problems = list(config.problems)
-    problems += [p for spec in config.lods
-                 if (p := order_mod.bones_problem(spec, len(skeleton))) is not None]
-    try:
-        values = importance_mod.resolve(config, skeleton)
-    except ConfigError as exc:
-        problems = exc.problems + problems
-        raise ConfigError(sorted(problems, key=lambda p: p[0] or 0), config.file, exc.hint) from None
-    if problems:
-        raise ConfigError(problems, config.file)
-    return values
-
-
 def plan_lods(ch: Character) -> list[LodPlan]:
     """LOD0 (every joint) and one plan per sidecar LOD, with its bone count resolved."""
     plans = [LodPlan(level=0, bones=len(ch.skeleton), spec=None)]
     for level, spec in enumerate(ch.config.lods, start=1):
-        plans.append(LodPlan(level=level, bones=order_mod.bone_count(spec, ch.order, ch.config.file),
+        plans.append(LodPlan(level=level, bones=sidecar.bone_count(spec, ch.order, ch.config.file),
                              spec=spec))
     return plans

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from skellod_cli.errors import ConfigError, UnreadableConfig
+from skellod_cli.errors import ConfigError, UnreadableConfig, did_you_mean
 
 FORMAT_VERSION = 1
 MAX_BYTES = 1024 * 1024
@@ -299,7 +299,7 @@ class _Reader:
             elif key == "validate":
                 targets = self.validate(vnode)
             else:
-                self.add(knode, f"unknown key '{key}'{_did_you_mean(key, TOP_KEYS)}")
+                self.add(knode, f"unknown key '{key}'{did_you_mean(key, TOP_KEYS)}")
         return Config(path=path, default_importance=default, rules=rules, lods=lods,
                       validate=targets)
 
@@ -361,7 +361,7 @@ class _Reader:
                     elif value is not None:
                         fields["screen_coverage"] = float(value)
                 else:
-                    self.add(knode, f"unknown LOD key '{key}'{_did_you_mean(key, LOD_KEYS)}")
+                    self.add(knode, f"unknown LOD key '{key}'{did_you_mean(key, LOD_KEYS)}")
             out.append(LodSpec(**{k: v for k, v in fields.items() if v is not None}))
         return tuple(out)
 
@@ -389,7 +389,7 @@ class _Reader:
                 if value is not None:
                     fields[key] = value
             else:
-                self.add(knode, f"unknown validate key '{key}'{_did_you_mean(key, VALIDATE_KEYS)}")
+                self.add(knode, f"unknown validate key '{key}'{did_you_mean(key, VALIDATE_KEYS)}")
         return ValidateTargets(**fields)
 
 
@@ -409,10 +409,3 @@ _dummy = _Dummy()
 
 def _line(node) -> int | None:
     return node.start_mark.line + 1 if node is not None and node.start_mark else None
-
-
-def _did_you_mean(word: str, choices) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(word, sorted(choices), n=1)
-    return f"; did you mean '{close[0]}'?" if close else ""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+
 
 class SkellodError(Exception):
     """A failure the user can act on. `file` names the input it concerns, `hint` the next step."""
@@ -70,3 +72,9 @@ class WriteError(SkellodError):
 
 class Unsupported(InputError):
     """A valid glTF feature skellod does not handle, such as Draco compression (exit 2)."""
+
+
+def did_you_mean(word: str, choices, n: int = 1, cutoff: float = 0.6) -> str:
+    """"; did you mean 'x'?" with the closest of `choices` (up to n), or "" when none is close."""
+    close = difflib.get_close_matches(word, list(dict.fromkeys(choices)), n=n, cutoff=cutoff)
+    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli import skeleton as skeleton_mod
-from skellod_cli.character import load_config, resolve_sidecar
 from skellod_cli.config import Config
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import weights as weights_mod
+from skellod_cli.sidecar import load_config, resolve_sidecar
 from skellod_cli.skeleton import Skeleton
 
 MODES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip", 4: "triangles",

@@ -16,7 +16,6 @@ from skellod_cli.character import (  # noqa: F401  (re-exported: the shared firs
     Character,
     LodPlan,
     load_character,
-    load_config,
     plan_lods,
 )
 from skellod_cli.errors import UsageError

@@ -726,11 +726,12 @@ class _FileCheck:
     def importance(self, config: Config, sidecar: Path, sk) -> None:
         from skellod_cli.ops import importance as importance_mod
         from skellod_cli.ops import order as order_mod
+        from skellod_cli.sidecar import resolve_importance
 
         self.mark("sidecar-unmatched-name", "sidecar-uncovered-joint", "importance-inversion")
         gltf, side = self.gltf, str(sidecar)
         try:
-            values = importance_mod.resolve(config, sk)
+            values = resolve_importance(config, sk)
         except ConfigError as exc:
             for line, text in exc.problems:
                 if line is not None:  # lineless problems are the uncovered joints, listed below
@@ -740,8 +741,8 @@ class _FileCheck:
             rules = tuple(r for r in config.rules if (
                 any(fnmatch.fnmatchcase(n, r.key) for n in sk.names) if r.is_pattern else r.key in tokens))
             default = config.default_importance if config.default_importance is not None else math.nan
-            values = importance_mod.resolve(dataclasses.replace(config, rules=rules,
-                                                                default_importance=default), sk)
+            values = resolve_importance(dataclasses.replace(config, rules=rules,
+                                                            default_importance=default), sk)
         missing = np.isnan(values)
         for j in np.flatnonzero(missing):
             self.add("sidecar-uncovered-joint", f"joint {_node(gltf, int(sk.nodes[j]))} gets no "
@@ -1102,7 +1103,7 @@ def _did_you_mean(word: str, choices) -> str:
 def _rule_lines(config: Config, sk) -> list[int | None]:
     """Sidecar line of the rule that gives each joint its importance (None for the default).
 
-    Mirrors ops.importance.resolve: exact names and `#<node>` first, then the first pattern.
+    Mirrors sidecar.resolve_importance: exact names and `#<node>` first, then the first pattern.
     """
     exact = {r.key: r.line for r in config.rules if not r.is_pattern}
     patterns = [r for r in config.rules if r.is_pattern]

@@ -7,8 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli.config import LodSpec
-from skellod_cli.errors import ConfigError
 from skellod_cli.skeleton import NO_PARENT
 
 
@@ -59,26 +57,6 @@ def sort(effective: np.ndarray, parents: np.ndarray) -> Order:
     eff = effective[new_to_old]
     assert np.all(np.diff(eff) <= 0), "order is not sorted by effective importance"
     return Order(new_to_old=new_to_old, old_to_new=old_to_new, parents=new_parents, effective=eff)
-
-
-def bone_count(spec: LodSpec, order: Order, file: str | None) -> int:
-    """How many leading joints of the order LOD `spec` keeps (1..J)."""
-    n = len(order.new_to_old)
-    if spec.threshold is not None:
-        return max(1, int(np.count_nonzero(order.effective >= spec.threshold)))
-    if spec.percent is not None:
-        return max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
-    problem = bones_problem(spec, n)
-    if problem:
-        raise ConfigError([problem], file)
-    return spec.bones
-
-
-def bones_problem(spec: LodSpec, n: int) -> tuple[int, str] | None:
-    """(line, text) when a LOD's bone count cannot be cut from a skeleton of n joints."""
-    if spec.bones is not None and not 1 <= spec.bones <= n:
-        return spec.line, f"bones: {spec.bones} is out of range; the skeleton has {n} joints"
-    return None
 
 
 def threshold_exact(order: Order, k: int) -> bool:

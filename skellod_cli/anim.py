@@ -20,7 +20,7 @@ import numpy as np
 
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document
-from skellod_cli.ops.weights import influence_sets
+from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
 from skellod_cli.skeleton import Skeleton
 from skellod_cli.transform import (
     IDENTITY,
@@ -344,9 +344,8 @@ def influences(doc: Document, prim: dict, skin_size: int, where: str = "primitiv
     """
     attrs = prim["attributes"]
     sets = influence_sets(attrs)
-    joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)], axis=1)
-    weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
-    joints = joints.astype(np.int64)
+    joints = read_joints(doc, attrs, sets)
+    weights = read_weights(doc, attrs, sets)
     w = np.where(np.isfinite(weights) & (weights > 0), weights, 0.0)
     bad = (joints >= skin_size) & (w > 0)
     if bad.any():

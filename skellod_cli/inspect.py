@@ -15,9 +15,9 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import Config
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
+from skellod_cli.gltf_io.influences import read_joints, read_weights, skinned_primitives
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
-from skellod_cli.ops import weights as weights_mod
 from skellod_cli.sidecar import load_config, resolve_sidecar
 from skellod_cli.skeleton import Skeleton
 
@@ -91,13 +91,13 @@ def influence_summary(doc: Document, sk: Skeleton | None) -> dict:
     skipped = 0
     if sk is None:
         return {"totals": totals, "histogram": histogram, "skipped": 0}
-    for mesh, prim, skin, sets in weights_mod.skinned_primitives(doc.json):
+    for mesh, prim, skin, sets in skinned_primitives(doc.json):
         attrs = doc.json["meshes"][mesh]["primitives"][prim]["attributes"]
         names = [f"{kind}_{i}" for i in range(sets) for kind in ("JOINTS", "WEIGHTS")]
         if not all(doc.has_data(attrs[n]) for n in names):
             skipped += 1
             continue
-        joints, weights = weights_mod.influences(doc, mesh, prim, sets)
+        joints, weights = read_joints(doc, attrs, sets), read_weights(doc, attrs, sets)
         live = np.isfinite(weights) & (weights > 0)
         skin_joints = sk.skins[skin]
         ok = live & (joints < len(skin_joints))

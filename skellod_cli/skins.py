@@ -9,11 +9,11 @@ import numpy as np
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import DTYPES
+from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.manifest import MANIFEST_VERSION, number
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.ops.rebind import SkinLod, skin_lod
-from skellod_cli.ops.weights import influence_sets
 
 
 def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
@@ -102,9 +102,8 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         if not sets:
             continue
         where = f"mesh {m} primitive {p}"
-        joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)],
-                                axis=1).astype(np.int64)
-        weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+        joints = read_joints(doc, attrs, sets)
+        weights = read_weights(doc, attrs, sets)
         w_acc = doc.json["accessors"][attrs["WEIGHTS_0"]]
         j_acc = doc.json["accessors"][attrs["JOINTS_0"]]
         bad = (joints >= skin_size) & (weights > 0)
@@ -120,7 +119,7 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         # (2) One remap for every influence: input skin entry -> output skin entry.
         folded = lod.remap[np.minimum(joints, skin_size - 1)]
         if plan.level == 0:
-            raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+            raw = read_weights(doc, attrs, sets, stored=True)
             off = reduce_mod.not_normalized(raw, w_acc["componentType"])
             if off:
                 warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")

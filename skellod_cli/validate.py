@@ -38,6 +38,12 @@ from skellod_cli.errors import (
     UsageError,
 )
 from skellod_cli.gltf_io import Document, read, structure
+from skellod_cli.gltf_io.influences import (
+    influence_sets,
+    read_joints,
+    read_weights,
+    skinned_primitives,
+)
 from skellod_cli.gltf_io.reader import SUFFIXES
 
 ERROR, WARNING, INFO = "error", "warning", "info"
@@ -534,7 +540,6 @@ class _FileCheck:
     def vertices(self, sk) -> dict:
         """Weight checks; returns per-joint weight totals (J,) and influence counts per primitive."""
         from skellod_cli.ops import reduce as reduce_mod
-        from skellod_cli.ops import weights as weights_mod
 
         gltf, doc = self.gltf, self.doc
         position = {int(n): i for i, n in enumerate(sk.nodes)}
@@ -547,17 +552,17 @@ class _FileCheck:
         for m, mesh in enumerate(gltf.get("meshes", [])):
             for p, prim in enumerate(mesh["primitives"]):
                 attrs = prim.get("attributes", {})
-                if weights_mod.influence_sets(attrs) == 0 and any(
+                if influence_sets(attrs) == 0 and any(
                         k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
                     self.skin_attributes(m, p, attrs, 0, False)  # reports the unpaired set
                     seen.add((m, p))
-        for m, p, s, sets in weights_mod.skinned_primitives(gltf):
+        for m, p, s, sets in skinned_primitives(gltf):
             attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
             if not self.skin_attributes(m, p, attrs, sets, (m, p) in seen):
                 seen.add((m, p))
                 complete = False
                 continue
-            joints, w = weights_mod.influences(doc, m, p, sets)
+            joints, w = read_joints(doc, attrs, sets), read_weights(doc, attrs, sets)
             where = _prim(gltf, m, p)
             count = len(entry_joint[s])
             # (a) Indices past the skin's joints: a GPU reads garbage (NaN * 0 is still NaN).
@@ -589,7 +594,7 @@ class _FileCheck:
             # (c) Sums, with the stored type's own tolerance (exact for normalized integers).
             ctypes = {gltf["accessors"][attrs[f"WEIGHTS_{i}"]]["componentType"] for i in range(sets)}
             if len(ctypes) == 1 and next(iter(ctypes)) in reduce_mod.UNITS:
-                raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+                raw = read_weights(doc, attrs, sets, stored=True)
                 off_count = reduce_mod.not_normalized(raw, next(iter(ctypes)))
             else:
                 off_count = reduce_mod.not_normalized(w, 5126)

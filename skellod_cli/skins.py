@@ -7,8 +7,8 @@ import copy
 import numpy as np
 
 from skellod_cli.character import Character, LodPlan
+from skellod_cli.components import DTYPES, FLOAT, UNSIGNED_SHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import DTYPES
 from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.manifest import MANIFEST_VERSION, number
@@ -33,7 +33,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             if repaired:
                 warnings.append(f"skin {s}: {repaired} inverse bind matrices were not affine; "
                                 "their last row is set to 0 0 0 1")
-            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
+            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], FLOAT, "MAT4")
         extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
         skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
     # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
@@ -127,11 +127,11 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
                 warnings.append(f"{where}: {int(empty.sum())} vertices have no weight; bound to "
                                 "the skin's joint 0, as players do")
         # (3) Merge, keep the strongest, renormalize in the stored type.
-        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else 5126
+        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else FLOAT
         cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
         stats["max_influences"] = max(stats["max_influences"], limit)
         # 8-bit joint indices cannot address more than 256 joints
-        j_type = 5123 if len(lod.entries) > 256 else j_acc["componentType"]
+        j_type = UNSIGNED_SHORT if len(lod.entries) > 256 else j_acc["componentType"]
         stored = reduce_mod.stored_weights(cleaned, w_type)
         for i in range(sets):
             attrs.pop(f"JOINTS_{i}")
@@ -141,7 +141,7 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
             attrs[f"JOINTS_{i}"] = out.add_accessor(
                 cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
             attrs[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
-                                                     normalized=w_type != 5126)
+                                                     normalized=w_type != FLOAT)
 
 
 def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:

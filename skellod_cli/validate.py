@@ -876,7 +876,7 @@ class _FileCheck:
                     self.rotation_keys(a, s, sampler, f"{name} sampler {s} (drives {driven})")
 
     def rotation_keys(self, a: int, s: int, sampler: dict, where: str) -> None:
-        from skellod_cli.gltf_io.accessors import NORM_MAX
+        from skellod_cli.components import NORM_MAX
 
         acc = self.gltf["accessors"][sampler["output"]]
         q = self.decoded(sampler["output"], "anim-rotation-not-unit", where,

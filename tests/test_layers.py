@@ -49,22 +49,25 @@ def test_the_graph_sees_top_level_and_function_imports():
 
 @pytest.mark.parametrize("name", [n for n in MODULES if _in(n, "skellod_cli.ops")])
 def test_ops_take_arrays_and_know_nothing_of_files_sidecars_or_playback(name):
-    # ops modules may use each other, the flat skeleton, the matrix math and the error classes
+    # ops modules may use each other, the flat skeleton, the matrix math, component types and
+    # the error classes
     allowed = ("skellod_cli.ops", "skellod_cli.skeleton", "skellod_cli.transform",
-               "skellod_cli.errors")
+               "skellod_cli.components", "skellod_cli.errors")
     inside = {m for m in GRAPH[name] if m.startswith("skellod_cli")}
     assert {m for m in inside if not _in(m, *allowed)} == set()
     assert "yaml" not in GRAPH[name]
 
 
 @pytest.mark.parametrize("name", [n for n in MODULES if _in(n, "skellod_cli.gltf_io")])
-def test_gltf_io_depends_only_on_itself_and_the_errors(name):
+def test_gltf_io_depends_only_on_itself_component_types_and_the_errors(name):
+    allowed = ("skellod_cli.gltf_io", "skellod_cli.components", "skellod_cli.errors")
     inside = {m for m in GRAPH[name] if m.startswith("skellod_cli")}
-    assert {m for m in inside if not _in(m, "skellod_cli.gltf_io", "skellod_cli.errors")} == set()
+    assert {m for m in inside if not _in(m, *allowed)} == set()
 
 
-def test_transform_is_pure_math():
-    assert GRAPH["skellod_cli.transform"] == {"__future__", "numpy"}
+@pytest.mark.parametrize("name", ["skellod_cli.transform", "skellod_cli.components"])
+def test_math_and_constants_import_only_numpy(name):
+    assert GRAPH[name] == {"__future__", "numpy"}
 
 
 def test_only_the_command_line_imports_click():

@@ -7,23 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from skellod_cli.components import BYTE, DTYPES, NORM_MAX, SHORT
 from skellod_cli.errors import InputError
 
-BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
-
-DTYPES = {
-    BYTE: np.dtype("<i1"),
-    UNSIGNED_BYTE: np.dtype("<u1"),
-    SHORT: np.dtype("<i2"),
-    UNSIGNED_SHORT: np.dtype("<u2"),
-    UNSIGNED_INT: np.dtype("<u4"),
-    FLOAT: np.dtype("<f4"),
-}
-COMPONENT_TYPES = {dtype: ctype for ctype, dtype in DTYPES.items()}
 COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 TYPE_OF_WIDTH = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
-# Largest stored value of each normalized integer type, the divisor that maps it to 1.0.
-NORM_MAX = {BYTE: 127, UNSIGNED_BYTE: 255, SHORT: 32767, UNSIGNED_SHORT: 65535}
 # Accessors without a buffer view are zeros; beyond this they are an allocation attack.
 MAX_ZERO_ACCESSOR_BYTES = 256 * 1024 * 1024
 

@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli.components import DTYPES
 from skellod_cli.errors import InputError, Unsupported
 from skellod_cli.gltf_io import resources
-from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, decode_accessor, to_float
+from skellod_cli.gltf_io.accessors import COMPONENTS, decode_accessor, to_float
 from skellod_cli.gltf_io.structure import MESHOPT, Layout, MissingBuffer
 
 GLB_MAGIC = 0x46546C67

@@ -11,16 +11,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from skellod_cli.components import BYTE, DTYPES, FLOAT, SHORT
+from skellod_cli.components import UNSIGNED_BYTE as UBYTE
+from skellod_cli.components import UNSIGNED_INT as UINT
+from skellod_cli.components import UNSIGNED_SHORT as USHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, FLOAT, element_size
+from skellod_cli.gltf_io.accessors import COMPONENTS, element_size
 
 ARRAYS = ("accessors", "animations", "bufferViews", "buffers", "cameras", "images", "materials",
           "meshes", "nodes", "samplers", "scenes", "skins", "textures")
 MAX_INDEX = 2**31 - 1
 MAX_BYTES = 2**53  # beyond any file; keeps every offset sum an exact integer
 
-UBYTE, USHORT, UINT = 5121, 5123, 5125
-BYTE, SHORT = 5120, 5122
 # Component types a vertex attribute may have (KHR_mesh_quantization widens POSITION etc.).
 QUANTIZED = (FLOAT, BYTE, UBYTE, SHORT, USHORT)
 # (allowed types, allowed component types, must the integers be normalized)

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from skellod_cli.components import COMPONENT_TYPES, DTYPES, FLOAT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENT_TYPES, DTYPES, TYPE_OF_WIDTH, layout
+from skellod_cli.gltf_io.accessors import TYPE_OF_WIDTH, layout
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document
 
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -232,7 +233,7 @@ def _bounds(acc: dict, values: np.ndarray) -> None:
     if not len(values):
         return
     lo, hi = values.min(axis=0), values.max(axis=0)
-    if acc["componentType"] == 5126:
+    if acc["componentType"] == FLOAT:
         acc["min"] = [float(np.float32(x)) for x in lo]
         acc["max"] = [float(np.float32(x)) for x in hi]
     else:

@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
+
 FLOAT_UNITS = 1 << 24
-UNITS = {5121: 255, 5123: 65535, 5126: FLOAT_UNITS}
+UNITS = {UNSIGNED_BYTE: 255, UNSIGNED_SHORT: 65535, FLOAT: FLOAT_UNITS}
 
 
 @dataclass(frozen=True)
@@ -103,14 +105,14 @@ def clean(joints: np.ndarray, weights: np.ndarray, max_influences: int, units: i
 
 def stored_weights(influences: Influences, ctype: int) -> np.ndarray:
     """Weights in the stored component type: u1/u2 units, or float32 exact multiples of 2**-24."""
-    if ctype == 5126:
+    if ctype == FLOAT:
         return (influences.weights / FLOAT_UNITS).astype(np.float32)
-    return influences.weights.astype(np.uint8 if ctype == 5121 else np.uint16)
+    return influences.weights.astype(np.uint8 if ctype == UNSIGNED_BYTE else np.uint16)
 
 
 def not_normalized(weights: np.ndarray, ctype: int) -> int:
     """How many vertices' stored weights (v, m) do not sum to 1 (the glTF validator's tolerance)."""
-    if ctype == 5126:
+    if ctype == FLOAT:
         sums = weights.astype(np.float64).sum(axis=1)
         return int(np.count_nonzero(np.abs(sums - 1.0) > 2e-7 * weights.shape[1] + 1e-6))
     units = UNITS[ctype]

@@ -25,10 +25,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from glb import pack
 
-GLB_MAGIC, CHUNK_JSON, CHUNK_BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
-FLOAT, UBYTE, USHORT, UINT, BYTE, SHORT = 5126, 5121, 5123, 5125, 5120, 5122
-ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+from skellod_cli.components import BYTE, FLOAT, SHORT
+from skellod_cli.components import UNSIGNED_BYTE as UBYTE
+from skellod_cli.components import UNSIGNED_INT as UINT
+from skellod_cli.components import UNSIGNED_SHORT as USHORT
+from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC
+from skellod_cli.gltf_io.writer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER
 
 COMMANDS = ("inspect", "validate", "build", "init", "verify", "batch")
 SECRET_NAME = "secret.bin"     # in ../outside/, what hostile buffer URIs aim at
@@ -194,14 +198,8 @@ def unskinned() -> tuple[dict, bytes]:
 
 
 def glb(gltf: dict, binary: bytes | None) -> bytes:
-    """GLB bytes: the JSON chunk padded with spaces, the BIN chunk (if any) with zeros."""
-    text = json.dumps(gltf, separators=(",", ":"), ensure_ascii=False).encode()
-    text += b" " * (-len(text) % 4)
-    chunks = struct.pack("<II", len(text), CHUNK_JSON) + text
-    if binary:
-        binary = binary + b"\0" * (-len(binary) % 4)
-        chunks += struct.pack("<II", len(binary), CHUNK_BIN) + binary
-    return struct.pack("<III", GLB_MAGIC, 2, 12 + len(chunks)) + chunks
+    """GLB bytes of compact JSON and the BIN chunk (if any)."""
+    return pack(json.dumps(gltf, separators=(",", ":"), ensure_ascii=False).encode(), binary)
 
 
 def data_uri(data: bytes, mime: str = "application/octet-stream") -> str:
@@ -287,9 +285,9 @@ def glb_container() -> list[Case]:
     latin1 = json.dumps({"asset": {"version": "2.0"}, "nodes": [{"name": "é"}]}).replace(
         "\\u00e9", "\xe9").encode("latin-1")
     latin1 += b" " * (-len(latin1) % 4)
-    out.append(Case("glb-json-not-utf8", "glb", {"a.glb": _raw_glb(latin1)}, "a.glb",
+    out.append(Case("glb-json-not-utf8", "glb", {"a.glb": pack(latin1)}, "a.glb",
                     MALFORMED, ("UTF-8",)))
-    out.append(Case("glb-json-array", "glb", {"a.glb": _raw_glb(b"[1, 2]  ")}, "a.glb",
+    out.append(Case("glb-json-array", "glb", {"a.glb": pack(b"[1, 2]  ")}, "a.glb",
                     MALFORMED, ("not an object",)))
     no_bin = glb(gltf, None)
     out.append(Case("glb-bin-chunk-missing", "glb", {"a.glb": no_bin}, "a.glb", MALFORMED,
@@ -300,11 +298,6 @@ def glb_container() -> list[Case]:
                          MALFORMED, ("byteLength",)))
     out.append(Case("glb-as-vrm", "glb", {"a.vrm": good}, "a.vrm", SKINNED_OK, valid=True))
     return out
-
-
-def _raw_glb(json_bytes: bytes) -> bytes:
-    chunk = struct.pack("<II", len(json_bytes), CHUNK_JSON) + json_bytes
-    return struct.pack("<III", GLB_MAGIC, 2, 12 + len(chunk)) + chunk
 
 
 def json_text() -> list[Case]:

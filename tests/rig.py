@@ -19,15 +19,22 @@ from __future__ import annotations
 import base64
 import copy
 import json
-import struct
 from pathlib import Path
 
+import glb
 import numpy as np
 
-BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
-ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-_DTYPE = {BYTE: "<i1", UNSIGNED_BYTE: "<u1", SHORT: "<i2", UNSIGNED_SHORT: "<u2",
-          UNSIGNED_INT: "<u4", FLOAT: "<f4"}
+from skellod_cli.components import (
+    BYTE,
+    DTYPES,
+    FLOAT,
+    SHORT,
+    UNSIGNED_BYTE,
+    UNSIGNED_INT,
+    UNSIGNED_SHORT,
+)
+from skellod_cli.gltf_io.writer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER
+
 _TYPE = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 
 
@@ -110,7 +117,7 @@ class Rig:
                      np.dtype("uint32"): UNSIGNED_INT, np.dtype("int8"): BYTE,
                      np.dtype("int16"): SHORT, np.dtype("int32"): UNSIGNED_INT,
                      np.dtype("int64"): UNSIGNED_INT}.get(values.dtype, FLOAT)
-        stored = np.ascontiguousarray(values.astype(_DTYPE[ctype]))
+        stored = np.ascontiguousarray(values.astype(DTYPES[ctype]))
         raw = stored.reshape(len(stored), -1).view(np.uint8)
         size = raw.shape[1]
         view: dict = {"buffer": 0}
@@ -241,13 +248,7 @@ class Rig:
             binary = bytes(self.blob)
             if binary:
                 gltf["buffers"] = [{"byteLength": len(binary)}]
-            text = json.dumps(gltf).encode()
-            text += b" " * (-len(text) % 4)
-            binary += b"\0" * (-len(binary) % 4)
-            chunks = struct.pack("<II", len(text), 0x4E4F534A) + text
-            if binary:
-                chunks += struct.pack("<II", len(binary), 0x004E4942) + binary
-            path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks)
+            path.write_bytes(glb.pack(json.dumps(gltf).encode(), binary))
             return path
         if external_bin:
             bin_path = path.with_suffix(".bin")

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 import tempfile
 from pathlib import Path
 
+import glb
 import hostile_corpus as hc
 import pytest
 from conftest import SAMPLES
@@ -50,11 +50,7 @@ def _sample(index: int) -> tuple[str, bytes, dict[str, bytes]]:
 def _split(data: bytes) -> tuple[dict, bytes | None, bool]:
     """(JSON, BIN chunk, is GLB) of a sample."""
     if data[:4] == b"glTF":
-        json_len = struct.unpack_from("<I", data, 12)[0]
-        gltf = json.loads(data[20:20 + json_len])
-        rest = data[20 + json_len:]
-        binary = rest[8:8 + struct.unpack_from("<I", rest, 0)[0]] if len(rest) >= 8 else None
-        return gltf, binary, True
+        return *glb.unpack(data), True
     return json.loads(data), None, False
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import struct
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import glb
 import numpy as np
 import pytest
 import rig as R
@@ -787,20 +787,12 @@ def test_text_grouped_by_file_and_colored(tmp_path):
 
 
 def _glb_parts(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    n = struct.unpack_from("<I", data, 12)[0]
-    gltf = json.loads(data[20:20 + n])
-    rest = data[20 + n:]
-    return gltf, rest[8:8 + struct.unpack_from("<I", rest, 0)[0]] if rest else b""
+    gltf, binary = glb.unpack(path.read_bytes())
+    return gltf, binary or b""
 
 
 def _glb(gltf: dict, binary: bytes, path: Path) -> Path:
-    text = json.dumps(gltf).encode()
-    text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    gltf_bin = struct.pack("<II", len(text), 0x4E4F534A) + text
-    gltf_bin += struct.pack("<II", len(binary), 0x004E4942) + binary
-    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(gltf_bin)) + gltf_bin)
+    path.write_bytes(glb.pack(json.dumps(gltf).encode(), binary))
     return path
 
 

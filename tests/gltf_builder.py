@@ -27,27 +27,7 @@ from skellod_cli.gltf_io import Document, structure
 
 
 class Builder(Rig):
-    """A `Rig` that can also hold per-channel interpolation, morph targets, and become a Document."""
-
-    def channels(self, channels: list[tuple], name: str | None = None) -> int:
-        """Append an animation; each channel is (node, path, times (k,), values, interpolation).
-
-        values: (k, c) for STEP/LINEAR, (3k, c) for CUBICSPLINE, flattened per key for
-        `weights`. One sampler per channel. Returns the animation's index.
-        """
-        samplers, out = [], []
-        for c, (node, path, times, values, interpolation) in enumerate(channels):
-            times = np.asarray(times, np.float32).reshape(-1)
-            values = np.asarray(values, np.float32)
-            if path == "weights" or values.ndim == 1:
-                values = values.reshape(-1, 1)
-            samplers.append({"input": self.accessor(times, FLOAT, "SCALAR", minmax=True),
-                             "output": self.accessor(values, FLOAT),
-                             "interpolation": interpolation})
-            out.append({"sampler": c, "target": {"node": node, "path": path}})
-        anims = self.gltf.setdefault("animations", [])
-        anims.append({"channels": out, "samplers": samplers, **({"name": name} if name else {})})
-        return len(anims) - 1
+    """A `Rig` that can also hold morph targets and become a Document."""
 
     def morph_primitive(self, positions, deltas, **kw) -> dict:
         """A primitive (see `Rig.primitive`) with one POSITION target per (v, 3) array in `deltas`."""

@@ -211,12 +211,20 @@ class Rig:
                   interpolation: str = "LINEAR") -> int:
         """Append an animation; each channel is (node, path, times (k,), values (k, c)), one
         sampler per channel. Returns its index."""
+        return self.channels([(*channel, interpolation) for channel in channels], name)
+
+    def channels(self, channels: list[tuple], name: str | None = None) -> int:
+        """Append an animation; each channel is (node, path, times (k,), values, interpolation).
+
+        values: (k, c) for STEP/LINEAR, (3k, c) for CUBICSPLINE, flattened per key for
+        `weights`. One sampler per channel. Returns the animation's index.
+        """
         samplers, out = [], []
-        for c, (node, path, times, values) in enumerate(channels):
-            times = np.asarray(times, np.float32)
+        for c, (node, path, times, values, interpolation) in enumerate(channels):
+            times = np.asarray(times, np.float32).reshape(-1)
             values = np.asarray(values, np.float32)
-            if values.ndim == 1:
-                values = values[:, None]
+            if path == "weights" or values.ndim == 1:
+                values = values.reshape(-1, 1)
             samplers.append({"input": self.accessor(times, FLOAT, "SCALAR", minmax=True),
                              "output": self.accessor(values, FLOAT),
                              "interpolation": interpolation})

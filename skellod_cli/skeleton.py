@@ -58,8 +58,7 @@ class Skeleton:
         goes, and what makes a joint one of the skin's roots.
         """
         joints = self.skins[skin]
-        local = np.full(len(self), -1, np.int64)
-        local[joints] = np.arange(len(joints))
+        local = inverse_permutation(joints, len(self))
         out = np.full(len(joints), -1, np.int64)
         for k, j in enumerate(joints):
             p = self.parents[j]
@@ -67,6 +66,23 @@ class Skeleton:
                 p = self.parents[p]
             out[k] = local[p] if p != NO_PARENT else -1
         return out
+
+
+def inverse_permutation(new_to_old: np.ndarray, size: int | None = None) -> np.ndarray:
+    """(size,) int64 position of each index in `new_to_old` (k,), -1 for indices it leaves out.
+
+    `size` defaults to k, where the result is the inverse permutation (old_to_new).
+    """
+    out = np.full(len(new_to_old) if size is None else size, -1, np.int64)
+    out[new_to_old] = np.arange(len(new_to_old))
+    return out
+
+
+def permuted_parents(parents: np.ndarray, new_to_old: np.ndarray,
+                     old_to_new: np.ndarray) -> np.ndarray:
+    """(J,) int64 parent position of each joint taken in `new_to_old` order; roots stay roots."""
+    old_parent = parents[new_to_old]
+    return np.where(old_parent >= 0, old_to_new[np.maximum(old_parent, 0)], NO_PARENT)
 
 
 def joint_name(node: dict, index: int) -> str:
@@ -123,10 +139,7 @@ def from_gltf(gltf: dict, file: str) -> Skeleton:
     order = _stable_topological(union_parent)
     if len(order) != len(union):
         raise InputError("joint hierarchy has a cycle", file)
-    position = np.empty(len(union), np.int64)
-    position[order] = np.arange(len(union))
-    parents = np.where(union_parent[order] >= 0, position[np.maximum(union_parent[order], 0)],
-                       NO_PARENT)
+    parents = permuted_parents(union_parent, order, inverse_permutation(order))
     assert np.all(parents < np.arange(len(order))), "skeleton is not parents-first"
     node_of = np.asarray(union, np.int64)[order]
     joint_of_node = {int(n): i for i, n in enumerate(node_of)}

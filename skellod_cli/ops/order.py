@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli.skeleton import NO_PARENT
+from skellod_cli.skeleton import NO_PARENT, inverse_permutation, permuted_parents
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,8 @@ def sort(effective: np.ndarray, parents: np.ndarray) -> Order:
         new_to_old[k] = i
         for c in children[i]:
             heapq.heappush(ready, (-effective[c], c))
-    old_to_new = np.empty(n, np.int64)
-    old_to_new[new_to_old] = np.arange(n)
-    old_parent = parents[new_to_old]
-    new_parents = np.where(old_parent >= 0, old_to_new[np.maximum(old_parent, 0)], NO_PARENT)
+    old_to_new = inverse_permutation(new_to_old)
+    new_parents = permuted_parents(parents, new_to_old, old_to_new)
     assert np.all(new_parents < np.arange(n)), "order is not parents-first"
     eff = effective[new_to_old]
     assert np.all(np.diff(eff) <= 0), "order is not sorted by effective importance"

@@ -8,7 +8,7 @@ import numpy as np
 
 from skellod_cli.ops.order import Order
 from skellod_cli.ops.reduce import fold_targets
-from skellod_cli.skeleton import Skeleton
+from skellod_cli.skeleton import Skeleton, inverse_permutation
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,6 @@ def skin_lod(skeleton: Skeleton, order: Order, skin: int, k: int) -> SkinLod:
     in_prefix = by_position[positions[by_position] < k]
     extra = by_position[(positions[by_position] >= k) & kept[by_position]]
     entries = np.concatenate([in_prefix, extra]).astype(np.int64)
-    out_index = np.full(len(joints), -1, np.int64)
-    out_index[entries] = np.arange(len(entries))
-    remap = out_index[target]
+    remap = inverse_permutation(entries, len(joints))[target]
     assert np.all(remap >= 0), "a folded joint has no output entry"
     return SkinLod(entries=entries, positions=positions[entries], remap=remap)

@@ -21,7 +21,7 @@ import numpy as np
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
-from skellod_cli.skeleton import Skeleton
+from skellod_cli.skeleton import Skeleton, node_parents
 from skellod_cli.transform import (
     IDENTITY,
     affine,
@@ -268,10 +268,7 @@ def rest_matrices(doc: Document) -> np.ndarray:
 def hierarchy_levels(doc: Document) -> tuple[np.ndarray, list[np.ndarray]]:
     """(parent (N,) int64 with -1 for roots, nodes of each depth >= 1 as int64 arrays)."""
     nodes = doc.json.get("nodes", [])
-    parent = np.full(len(nodes), -1, np.int64)
-    for i, node in enumerate(nodes):
-        for c in node.get("children", []):
-            parent[c] = i
+    parent = node_parents(doc.json)
     depth = np.full(len(nodes), -1, np.int64)
     depth[parent < 0] = 0
     frontier = np.flatnonzero(parent < 0)

@@ -26,13 +26,9 @@ def suggest(subtree_share: np.ndarray) -> np.ndarray:
     return np.round(1.0 + 99.0 * np.sqrt(np.clip(subtree_share, 0.0, 1.0)), 1)
 
 
-def sidecar_text(input_path: Path, resource_root: Path | None = None) -> str:
-    """YAML listing every joint in tree order, indented in comments, with suggested importances."""
-    return _sidecar(Path(input_path), resource_root)[0]
-
-
 def _sidecar(input_path: Path, resource_root: Path | None):
-    """(YAML text, the Document it describes)."""
+    """(YAML text, the Document it describes): every joint in tree order, indented in comments,
+    with suggested importances."""
     # Joints come from the JSON, so compressed files work; their weights are left out.
     doc = read(input_path, resource_root, allow_compressed=True)
     sk = skeleton_mod.from_gltf(doc.json, doc.name)

@@ -46,11 +46,6 @@ class Skeleton:
                 depth[i] = depth[self.parents[i]] + 1
         return depth
 
-    def children_counts(self) -> np.ndarray:
-        """(J,) int64 number of child joints."""
-        mask = self.parents >= 0
-        return np.bincount(self.parents[mask], minlength=len(self)).astype(np.int64)
-
     def skin_parents(self, skin: int) -> np.ndarray:
         """(J_s,) parent of each entry of skin `skin` among that skin's own joints, or -1.
 

@@ -18,14 +18,6 @@ UNITS = {UNSIGNED_BYTE: 255, UNSIGNED_SHORT: 65535, FLOAT: FLOAT_UNITS}
 
 
 @dataclass(frozen=True)
-class ReduceOptions:
-    max_influences: int = 4  # influences a vertex keeps; runtimes have 4 (or 8) slots
-
-
-REDUCE_DEFAULTS = ReduceOptions()
-
-
-@dataclass(frozen=True)
 class Influences:
     """Cleaned influences: joints (v, m) int64 and weights (v, m) int64 in `units`, rows sorted
     by weight descending, rows summing to exactly `units`, zero-weight slots on joint 0."""

@@ -46,7 +46,6 @@ from itertools import pairwise
 
 import numpy as np
 
-NAME = "simplify"
 BACKENDS = ("auto", "meshoptimizer", "fast-simplification")
 MIN_TRIANGLES = 8  # a LOD below this many triangles is kept as it is: nothing worth removing
 MAX_ATTRIBUTES = 32  # meshoptimizer's kMaxAttributes; its asserts are compiled out, so check here

@@ -20,9 +20,9 @@ import numpy as np
 
 from skellod_cli.components import DTYPES
 from skellod_cli.errors import InputError, Unsupported
-from skellod_cli.gltf_io import resources
+from skellod_cli.gltf_io import resources, structure
 from skellod_cli.gltf_io.accessors import COMPONENTS, decode_accessor, to_float
-from skellod_cli.gltf_io.structure import MESHOPT, Layout, MissingBuffer
+from skellod_cli.gltf_io.structure import MAX_DEPTH, MESHOPT, Layout, MissingBuffer
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
@@ -81,8 +81,6 @@ class Document:
 
     def _layout(self) -> Layout:
         if self.layout is None:
-            from skellod_cli.gltf_io import structure
-
             self.layout = structure.check_all(self.json, self.buffers, self.name, strict=False,
                                               raise_problems=False)[1]
         return self.layout
@@ -174,8 +172,6 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     With `allow_compressed` a Draco or meshopt file is read (for reports); its compressed
     accessors then cannot be decoded (`Document.has_data`).
     """
-    from skellod_cli.gltf_io import structure
-
     path = Path(path)
     name = path.name
     if path.suffix.lower() not in SUFFIXES:
@@ -280,8 +276,6 @@ def _parse_json(data: bytes, name: str) -> dict:
 
 def _refuse_lone_surrogates(gltf: dict, name: str) -> None:
     """Strings must be valid Unicode: a lone UTF-16 surrogate cannot be printed or written."""
-    from skellod_cli.gltf_io.structure import MAX_DEPTH
-
     stack = [(gltf, 0)]
     while stack:
         value, depth = stack.pop()

@@ -63,6 +63,20 @@ class Skeleton:
         return out
 
 
+def over_subtrees(values: np.ndarray, parents: np.ndarray, combine) -> np.ndarray:
+    """(J,) each joint's value combined with its whole subtree's, e.g. `combine=np.add` sums it.
+
+    values (J,); parents (J,) int64 parents-first, so one backward pass carries every child's
+    result into its parent before the parent passes it on.
+    """
+    out = np.array(values, copy=True)
+    for i in range(len(parents) - 1, 0, -1):
+        p = parents[i]
+        if p != NO_PARENT:
+            out[p] = combine(out[p], out[i])
+    return out
+
+
 def inverse_permutation(new_to_old: np.ndarray, size: int | None = None) -> np.ndarray:
     """(size,) int64 position of each index in `new_to_old` (k,), -1 for indices it leaves out.
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.skeleton import NO_PARENT
+from skellod_cli.skeleton import over_subtrees
 
 
 def effective(importance: np.ndarray, parents: np.ndarray) -> np.ndarray:
@@ -12,9 +12,4 @@ def effective(importance: np.ndarray, parents: np.ndarray) -> np.ndarray:
 
     `parents` must be parents-first, so one backward pass carries each maximum up to the root.
     """
-    eff = importance.astype(np.float64).copy()
-    for i in range(len(parents) - 1, 0, -1):
-        p = parents[i]
-        if p != NO_PARENT and eff[i] > eff[p]:
-            eff[p] = eff[i]
-    return eff
+    return over_subtrees(importance.astype(np.float64), parents, max)

@@ -33,7 +33,7 @@ import numpy as np
 
 from skellod_cli.errors import UsageError
 from skellod_cli.ops.order import Order
-from skellod_cli.skeleton import NO_PARENT, Skeleton
+from skellod_cli.skeleton import NO_PARENT, Skeleton, over_subtrees
 from skellod_cli.transform import affine_inverse, column_major
 
 
@@ -185,12 +185,8 @@ def states(parents: np.ndarray, k: int, pinned: np.ndarray | None = None
 
 
 def with_ancestors(mask: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """(J,) bool mask closed over ancestors; parents-first, so one backward pass suffices."""
-    out = mask.copy()
-    for i in range(len(parents) - 1, -1, -1):
-        if out[i] and parents[i] >= 0:
-            out[parents[i]] = True
-    return out
+    """(J,) bool mask closed over ancestors (parents-first)."""
+    return over_subtrees(np.asarray(mask, bool), parents, np.logical_or)
 
 
 def _levels(parents: np.ndarray, based: np.ndarray) -> list[np.ndarray]:

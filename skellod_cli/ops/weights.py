@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from skellod_cli.skeleton import over_subtrees
+
 
 def subtree_totals(per_joint: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """(J,) per-joint values summed over each joint's subtree; `parents` parents-first."""
-    out = per_joint.astype(np.float64).copy()
-    for i in range(len(parents) - 1, 0, -1):
-        if parents[i] >= 0:
-            out[parents[i]] += out[i]
-    return out
+    return over_subtrees(per_joint.astype(np.float64), parents, np.add)

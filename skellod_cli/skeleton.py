@@ -40,11 +40,7 @@ class Skeleton:
     @property
     def depth(self) -> np.ndarray:
         """(J,) int64 number of joint ancestors of each joint."""
-        depth = np.zeros(len(self), np.int64)
-        for i in range(len(self)):  # parents-first, so one forward pass suffices
-            if self.parents[i] != NO_PARENT:
-                depth[i] = depth[self.parents[i]] + 1
-        return depth
+        return depths(self.parents)
 
     def skin_parents(self, skin: int) -> np.ndarray:
         """(J_s,) parent of each entry of skin `skin` among that skin's own joints, or -1.
@@ -61,6 +57,16 @@ class Skeleton:
                 p = self.parents[p]
             out[k] = local[p] if p != NO_PARENT else -1
         return out
+
+
+def depths(parents: np.ndarray) -> np.ndarray:
+    """(J,) int64 number of ancestors of each joint; parents (J,) parents-first, so one forward
+    pass suffices."""
+    depth = np.zeros(len(parents), np.int64)
+    for i, p in enumerate(parents):
+        if p != NO_PARENT:
+            depth[i] = depth[p] + 1
+    return depth
 
 
 def over_subtrees(values: np.ndarray, parents: np.ndarray, combine) -> np.ndarray:

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from test_order import forests
 
 from skellod_cli.errors import did_you_mean
-from skellod_cli.skeleton import inverse_permutation, over_subtrees, permuted_parents
+from skellod_cli.skeleton import depths, inverse_permutation, over_subtrees, permuted_parents
 
 
 def _ancestors(parents, j):
@@ -34,6 +34,14 @@ def test_over_subtrees_combines_each_joint_with_every_descendant(forest):
         below = [i for i in range(len(parents)) if i == j or j in set(_ancestors(parents, i))]
         assert highest[j] == values[below].max()
     assert np.array_equal(values, forest[1])  # the input is not modified
+
+
+@given(forests())
+@settings(max_examples=100, deadline=None)
+def test_depths_count_the_ancestors(forest):
+    parents = forest[0]
+    assert [len(list(_ancestors(parents, j))) for j in range(len(parents))] == \
+        depths(parents).tolist()
 
 
 @given(st.permutations(range(12)), st.integers(0, 12))

@@ -103,11 +103,17 @@ def cli():
 @click.option("--lock-borders", is_flag=True,
               help="Keep open mesh borders exactly, so separate pieces that meet at a border "
                    "cannot crack; coarse LODs may then stay above their triangle target.")
+@click.option("--keep-animations", is_flag=True,
+              help="Keep every animation channel in every LOD. By default LOD files drop the "
+                   "channels of joints that move nothing the LOD draws.")
+@click.option("--textures", type=click.Choice(["embed", "reference"]), default=None,
+              help="embed (default): every output holds its images. reference: write each image "
+                   "once beside the outputs, as <stem>.image<i>.<ext>, and refer to it.")
 @resource_root_option
 @json_option
 @common
 def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
-          resource_root, as_json):
+          keep_animations, textures, resource_root, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -131,6 +137,8 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
         verify=run_verify,
         simplifier=simplifier or BUILD_DEFAULTS.simplifier,
         lock_borders=lock_borders,
+        keep_animations=keep_animations,
+        textures=textures or BUILD_DEFAULTS.textures,
     )
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
     result = run_build(input_path, options, log=progress)

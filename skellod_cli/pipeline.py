@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import urllib.parse
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,6 +12,7 @@ import numpy as np
 
 from skellod_cli import manifest as manifest_mod
 from skellod_cli import mesh_lods
+from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
     Character,
@@ -21,7 +23,7 @@ from skellod_cli.character import (  # noqa: F401  (re-exported: the shared firs
 )
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io.atomic import write_files
-from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
+from skellod_cli.gltf_io.writer import Output, image_data, to_glb, to_gltf
 from skellod_cli.ops import simplify
 from skellod_cli.skins import common_root_warnings, rebind_skins
 
@@ -36,6 +38,8 @@ class BuildOptions:
     verify: bool = False               # play the written LODs and record their error
     simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
     lock_borders: bool = False         # keep open mesh borders exactly (no cracks between pieces)
+    keep_animations: bool = False      # keep every channel in every LOD, even those moving nothing
+    textures: str = "embed"            # "embed" images in each file, or "reference" one copy beside
 
 
 BUILD_DEFAULTS = BuildOptions()
@@ -63,6 +67,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     input_path = Path(input_path)
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
+    if options.textures not in TEXTURES:
+        raise UsageError(f"unknown textures mode '{options.textures}'; use embed or reference")
     ch = load_character(input_path, options.importance, options.resource_root)
     warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
     plans = plan_lods(ch)
@@ -78,6 +84,9 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
                         f"simplified from the one before); using {list(mesh_plan.fractions)}")
     stem = input_path.stem
     files: list[tuple[Path, bytes]] = []
+    images, image_uris = (_image_files(ch, options.out_dir, stem) if options.textures == "reference"
+                          else ([], None))
+    files += images
     lods, outputs = [], []
     for plan in plans:
         log(f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
@@ -87,20 +96,28 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
             stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
                                          mesh_options))
         outputs.append((out, stats))
+        if plan.level > 0 and not options.keep_animations:
+            prune_animations(out, ch)
         name = f"{stem}.lod{plan.level}.{options.format}"
-        files += _encode(out, options.out_dir, name, options.format)
+        encoded = _encode(out, options.out_dir, name, options.format, image_uris)
+        files += encoded
         if plan.level == 0:
             warnings.extend(out.warnings)
         lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        lods[-1]["bytes"] = sum(len(data) for _, data in encoded)
     manifest = manifest_mod.manifest(ch, input_path, lods)
+    if images:
+        manifest["images"] = [{"file": path.name, "bytes": len(data)} for path, data in images]
     if mesh_plan.primitives:
         manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}
     if options.chain:
         log("writing the LOD chain")
         chain_name = f"{stem}.lods.{options.format}"
         chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
-        files += _encode(chain, options.out_dir, chain_name, options.format)
+        encoded = _encode(chain, options.out_dir, chain_name, options.format, image_uris)
+        files += encoded
         manifest["chain_file"] = chain_name
+        manifest["chain_bytes"] = sum(len(data) for _, data in encoded)
     manifest_path = options.out_dir / f"{stem}.skellod.json"
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
@@ -128,12 +145,40 @@ def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, option
     write_files([(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())])
 
 
-def _encode(out: Output, folder: Path, name: str, fmt: str) -> list[tuple[Path, bytes]]:
+def _encode(out: Output, folder: Path, name: str, fmt: str,
+            image_uris: dict[int, str] | None = None) -> list[tuple[Path, bytes]]:
     if fmt == "glb":
-        return [(folder / name, to_glb(out))]
+        return [(folder / name, to_glb(out, image_uris))]
     bin_name = name.rsplit(".", 1)[0] + ".bin"
-    text, binary = to_gltf(out, bin_name)
+    text, binary = to_gltf(out, bin_name, image_uris)
     return [(folder / name, text), (folder / bin_name, binary)]
+
+
+TEXTURES = ("embed", "reference")
+EXTENSIONS = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp", "image/ktx2": "ktx2"}
+
+
+def _image_files(ch: Character, folder: Path, stem: str
+                 ) -> tuple[list[tuple[Path, bytes]], dict[int, str]]:
+    """`--textures reference`: each distinct input image once, as `<stem>.image<i>.<ext>`.
+
+    Returns the files and, per image index, the URI every output refers to it by. Images that
+    cannot be read are left out (the writer keeps their reference and warns).
+    """
+    files: list[tuple[Path, bytes]] = []
+    uris: dict[int, str] = {}
+    by_content: dict[bytes, str] = {}
+    for i in range(len(ch.doc.json.get("images", []))):
+        try:
+            data, mime = image_data(ch.doc, i)
+        except Exception:  # noqa: BLE001  (the writer reports it, once per file)
+            continue
+        if data not in by_content:
+            name = f"{stem}.image{i}.{EXTENSIONS.get(mime, 'bin')}"
+            files.append((folder / name, data))
+            by_content[data] = urllib.parse.quote(name)
+        uris[i] = by_content[data]
+    return files, uris
 
 
 def _backend(mesh_plan: mesh_lods.MeshPlan) -> str | None:

@@ -40,6 +40,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
     copies: dict[tuple[int, bytes], int] = {}
     used_meshes: set[int] = set()
     stats = {"max_influences": 0, "mesh_source": {}}
+    shared: dict[tuple, dict[str, int]] = {}
     for node in gltf.get("nodes", []):
         if "mesh" not in node or "skin" not in node:
             continue
@@ -50,7 +51,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             used_meshes.add(m)
             copies[key] = target
             stats["mesh_source"][target] = m
-            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
+            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats, shared)
         node["mesh"] = copies[key]
     return stats
 
@@ -93,13 +94,22 @@ def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
 
 
 def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod: SkinLod,
-                 warnings: list[str], stats: dict) -> None:
+                 warnings: list[str], stats: dict, shared: dict) -> None:
+    """Rebind the primitives of output mesh m; `shared` maps (input accessors, remap) to the
+    output accessors already written, so primitives that shared skin data still share it."""
     doc = ch.doc
     skin_size = len(ch.skeleton.skins[s])
     for p, prim in enumerate(out.json["meshes"][m]["primitives"]):
         attrs = prim["attributes"]
         sets = influence_sets(attrs)
         if not sets:
+            continue
+        names = [f"{kind}_{i}" for i in range(sets) for kind in ("JOINTS", "WEIGHTS")]
+        key = (tuple(attrs[n] for n in names), lod.remap.tobytes(), len(lod.entries))
+        if key in shared:
+            for n in names:
+                attrs.pop(n)
+            attrs.update(shared[key])
             continue
         where = f"mesh {m} primitive {p}"
         joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)],
@@ -134,15 +144,17 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         # 8-bit joint indices cannot address more than 256 joints
         j_type = 5123 if len(lod.entries) > 256 else j_acc["componentType"]
         stored = reduce_mod.stored_weights(cleaned, w_type)
-        for i in range(sets):
-            attrs.pop(f"JOINTS_{i}")
-            attrs.pop(f"WEIGHTS_{i}")
+        for n in names:
+            attrs.pop(n)
+        written = {}
         for i in range(cleaned.joints.shape[1] // 4):
             cols = slice(4 * i, 4 * i + 4)
-            attrs[f"JOINTS_{i}"] = out.add_accessor(
+            written[f"JOINTS_{i}"] = out.add_accessor(
                 cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
-            attrs[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
-                                                     normalized=w_type != 5126)
+            written[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
+                                                       normalized=w_type != 5126)
+        attrs.update(written)
+        shared[key] = written
 
 
 def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:

@@ -134,12 +134,12 @@ class Document:
         where = f"image {index}"
         if resources.is_data_uri(uri):
             data, mime = resources.decode_data_uri(uri, where, self.name)
-            return data, image.get("mimeType") or mime or _guess_mime(data)
+            return data, image.get("mimeType") or mime or guess_mime(data)
         path = self.image_paths.get(index)
         if path is None:
             path = resources.resolve_uri(uri, self.path.parent, self.root, where, self.name)
         data = resources.read_resource(path, where, self.name)
-        return data, image.get("mimeType") or _guess_mime(data)
+        return data, image.get("mimeType") or guess_mime(data)
 
     def source_paths(self) -> list[Path]:
         """Every file this document was read from or refers to: the asset, buffers, images.
@@ -355,7 +355,7 @@ def _image_paths(gltf: dict, path: Path, root: Path, name: str) -> dict[int, Pat
     return out
 
 
-def _guess_mime(data: bytes) -> str:
+def guess_mime(data: bytes) -> str:
     if data[:8] == b"\x89PNG\r\n\x1a\n":
         return "image/png"
     if data[:3] == b"\xff\xd8\xff":

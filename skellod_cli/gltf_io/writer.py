@@ -16,7 +16,7 @@ import numpy as np
 
 from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import COMPONENT_TYPES, DTYPES, TYPE_OF_WIDTH, layout
-from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document
+from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document, guess_mime
 
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 ALIGN = 4
@@ -113,9 +113,9 @@ def accessor_refs(gltf: dict):
             yield inst, name
 
 
-def to_glb(out: Output) -> bytes:
-    """The output as GLB bytes."""
-    gltf, binary = _pack(out)
+def to_glb(out: Output, image_uris: dict[int, str] | None = None) -> bytes:
+    """The output as GLB bytes; images in `image_uris` (index -> URI) are referenced, not embedded."""
+    gltf, binary = _pack(out, image_uris)
     if binary:
         gltf["buffers"] = [{"byteLength": len(binary)}]
     else:
@@ -129,9 +129,10 @@ def to_glb(out: Output) -> bytes:
     return struct.pack("<III", GLB_MAGIC, 2, 12 + len(chunks)) + chunks
 
 
-def to_gltf(out: Output, bin_name: str) -> tuple[bytes, bytes]:
+def to_gltf(out: Output, bin_name: str, image_uris: dict[int, str] | None = None
+            ) -> tuple[bytes, bytes]:
     """The output as (.gltf JSON bytes, .bin bytes); the JSON refers to the .bin as `bin_name`."""
-    gltf, binary = _pack(out)
+    gltf, binary = _pack(out, image_uris)
     if binary:
         gltf["buffers"] = [{"byteLength": len(binary), "uri": bin_name}]
     else:
@@ -145,7 +146,18 @@ def _dump(gltf: dict, indent: bool = False) -> bytes:
     return text.encode("utf-8")
 
 
-def _pack(out: Output) -> tuple[dict, bytes]:
+def image_data(doc: Document, index: int) -> tuple[bytes, str]:
+    """Bytes and mime type of the input's image `index`, from its buffer view or its URI."""
+    image = doc.json["images"][index]
+    if "bufferView" in image:
+        view = doc.json["bufferViews"][image["bufferView"]]
+        start = view.get("byteOffset", 0)
+        raw = bytes(doc.buffers[view["buffer"]][start:start + view["byteLength"]])
+        return raw, image.get("mimeType") or guess_mime(raw)
+    return doc.image_bytes(index)
+
+
+def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, bytes]:
     gltf = copy.deepcopy(out.json)
     data = dict(out.data)
     prefix_of = dict(out.prefix_of)
@@ -188,22 +200,22 @@ def _pack(out: Output) -> tuple[dict, bytes]:
             acc["bufferView"] = add_view(raw, usage.get(i), stride)
         if "min" in acc or "max" in acc or usage.get(("POSITION", i)) or i in inputs:
             _bounds(acc, values)
+    embedded: dict[bytes, int] = {}  # identical images share one buffer view
     for i, image in enumerate(gltf.get("images", [])):
-        if "bufferView" in image:
-            view = out.doc.json["bufferViews"][image["bufferView"]]
-            start = view.get("byteOffset", 0)
-            raw = out.doc.buffers[view["buffer"]][start:start + view["byteLength"]]
-            image["bufferView"] = add_view(bytes(raw))
+        if image_uris and i in image_uris:
+            image.pop("bufferView", None)
+            image["uri"] = image_uris[i]
             continue
         try:
-            found = out.doc.image_bytes(i)
+            data_bytes, mime = image_data(out.doc, i)
         except Exception as exc:  # a missing texture should not sink the skeleton work
             out.warnings.append(f"image {i} kept as an external reference: {getattr(exc, 'message', exc)}")
             continue
-        data_bytes, mime = found
-        image.pop("uri")
+        image.pop("uri", None)
         image["mimeType"] = mime
-        image["bufferView"] = add_view(data_bytes)
+        if data_bytes not in embedded:
+            embedded[data_bytes] = add_view(data_bytes)
+        image["bufferView"] = embedded[data_bytes]
     if views:
         gltf["bufferViews"] = views
     else:

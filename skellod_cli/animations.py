@@ -1,0 +1,135 @@
+"""The animation stage of `build`: each LOD file keeps only the channels its skins need.
+
+A joint that no LOD skin holds, with no kept joint and no mesh, camera or light below it, moves
+nothing the LOD draws. Its channels are dropped (the writer then drops their samplers' data),
+and its node is set to the rest transform the runtime loop gives it (`rest_relative`), so the
+file plays exactly as the loop does. Node indices never change. Every animation keeps at least
+one channel and its time span: where pruning would empty or shorten a clip, one constant
+two-key channel on a dropped joint holds it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skellod_cli import anim
+from skellod_cli.character import Character
+from skellod_cli.gltf_io.writer import Output
+from skellod_cli.ops import prune, runtime
+
+LIGHTS = "KHR_lights_punctual"
+
+
+def prune_animations(out: Output, ch: Character) -> int:
+    """Drop the channels of `out` (a LOD whose skins are already rebound) that it does not need.
+
+    Returns how many channels are left.
+    """
+    gltf = out.json
+    nodes = gltf.get("nodes", [])
+    animations = gltf.get("animations", [])
+    if not animations:
+        return 0
+    # (1) Mark what the LOD draws with, close over ancestors.
+    seeds = np.zeros(len(nodes), bool)
+    for skin in gltf.get("skins", []):
+        seeds[skin["joints"]] = True
+    seeds[[i for i, n in enumerate(nodes) if _attached(n)]] = True
+    needed = prune.needed_nodes(ch.skeleton.node_parents, seeds)
+    is_joint = np.zeros(len(nodes), bool)
+    is_joint[ch.skeleton.nodes] = True
+    dropped = np.flatnonzero(is_joint & ~needed)
+    if not len(dropped):
+        return sum(len(a.get("channels", [])) for a in animations)
+    # (2) Dropped joints rest where the runtime loop puts them.
+    _rest_dropped(out, ch, dropped)
+    keeper = next((int(n) for n in dropped if "matrix" not in nodes[n]), None)
+    # (3) Keep the needed channels of each clip, and its time span.
+    left = 0
+    for a, animation in enumerate(animations):
+        channels = animation.get("channels", [])
+        targets = np.array([c.get("target", {}).get("node", -1) for c in channels], np.int64)
+        keep = prune.kept_channels(targets, is_joint, needed)
+        kept = [c for c, k in zip(channels, keep) if k]
+        span = _span(ch, animation, channels)
+        if len(kept) < len(channels) and span != _span(ch, animation, kept):
+            if keeper is None:  # no node can hold the span without a shear: keep the clip whole
+                left += len(channels)
+                continue
+            kept.append(_constant_channel(out, animation, keeper, span))
+        _keep_channels(animation, kept)
+        left += len(kept)
+    return left
+
+
+def _attached(node: dict) -> bool:
+    return "mesh" in node or "camera" in node or LIGHTS in node.get("extensions", {})
+
+
+def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
+    """Give each dropped joint's node its runtime rest transform relative to its parent joint.
+
+    Non-joint nodes between a joint and its parent joint keep their own rest transforms, which
+    are divided out. Nodes already at that transform are left as they are.
+    """
+    doc, sk, order = ch.doc, ch.skeleton, ch.order
+    rest = anim.rest_matrices(doc)
+    relative = anim.column_major(runtime.rest_relative(doc, sk, order))
+    joint_of = {int(n): j for j, n in enumerate(sk.nodes)}
+    nodes = out.json["nodes"]
+    for n in dropped:
+        j = joint_of[int(n)]
+        parent = sk.parents[j]
+        if parent < 0:
+            continue
+        between = np.eye(4)
+        up = sk.node_parents[n]
+        while up != sk.nodes[parent]:
+            between = rest[up] @ between
+            up = sk.node_parents[up]
+        local = anim.affine_inverse(between) @ relative[order.old_to_new[j]]
+        if np.allclose(local, rest[n], rtol=0, atol=1e-7):
+            continue
+        node = nodes[n]
+        t, r, s = anim.decompose(local[None])
+        if "matrix" not in node and np.allclose(anim.trs_matrices(t, r, s)[0], local, atol=1e-6):
+            node["translation"], node["rotation"], node["scale"] = _floats(t[0]), _floats(r[0]), \
+                _floats(s[0])
+        else:  # a shear only a matrix can hold; no channel targets this node any more
+            for key in ("translation", "rotation", "scale"):
+                node.pop(key, None)
+            node["matrix"] = _floats(np.swapaxes(local, 0, 1).reshape(16))
+
+
+def _floats(values: np.ndarray) -> list[float]:
+    return [float(x) for x in values]
+
+
+def _span(ch: Character, animation: dict, channels: list[dict]) -> tuple[float, float] | None:
+    """(first, last) key time over the samplers `channels` use, None without channels."""
+    samplers = animation.get("samplers", [])
+    times = [ch.doc.floats(samplers[s]["input"]) for s in {c["sampler"] for c in channels}]
+    if not times:
+        return None
+    return (float(min(t.min() for t in times)), float(max(t.max() for t in times)))
+
+
+def _constant_channel(out: Output, animation: dict, node: int, span: tuple[float, float]) -> dict:
+    """A channel holding `node`'s rest rotation over `span`: the clip's length, nothing moving."""
+    times = np.unique(np.asarray(span, np.float32))
+    rotation = np.tile(np.asarray(out.json["nodes"][node].get("rotation", [0, 0, 0, 1]),
+                                  np.float32), (len(times), 1))
+    samplers = animation.setdefault("samplers", [])
+    samplers.append({"input": out.add_accessor(times[:, None], 5126, "SCALAR"),
+                     "output": out.add_accessor(rotation, 5126, "VEC4"),
+                     "interpolation": "LINEAR"})
+    return {"sampler": len(samplers) - 1, "target": {"node": node, "path": "rotation"}}
+
+
+def _keep_channels(animation: dict, kept: list[dict]) -> None:
+    """Leave only `kept` channels and the samplers they use, renumbered in their order."""
+    samplers = animation.get("samplers", [])
+    used = sorted({c["sampler"] for c in kept})
+    new_index = {old: new for new, old in enumerate(used)}
+    animation["samplers"] = [samplers[s] for s in used]
+    animation["channels"] = [{**c, "sampler": new_index[c["sampler"]]} for c in kept]

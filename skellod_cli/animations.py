@@ -88,7 +88,7 @@ def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
             between = rest[up] @ between
             up = sk.node_parents[up]
         local = anim.affine_inverse(between) @ relative[order.old_to_new[j]]
-        if np.allclose(local, rest[n], rtol=0, atol=1e-7):
+        if _same(local, rest[n]):
             continue
         node = nodes[n]
         t, r, s = anim.decompose(local[None])
@@ -99,6 +99,13 @@ def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
             for key in ("translation", "rotation", "scale"):
                 node.pop(key, None)
             node["matrix"] = _floats(np.swapaxes(local, 0, 1).reshape(16))
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal up to the float32 noise of inverting bind matrices (translations relative to size)."""
+    size = max(1.0, float(np.abs(b[:3, 3]).max()))
+    return bool(np.allclose(a[:3, :3], b[:3, :3], rtol=0, atol=1e-5)
+                and np.allclose(a[:3, 3], b[:3, 3], rtol=0, atol=1e-5 * size))
 
 
 def _floats(values: np.ndarray) -> list[float]:

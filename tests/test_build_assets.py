@@ -195,21 +195,64 @@ def test_influences_fold_onto_nearest_kept_ancestors(built, name):
                     assert got <= allowed, (v, got, allowed)
 
 
+def unneeded_joints(gltf: dict, source: dict) -> set[int]:
+    """Joints of the input's skins (`source`) that a LOD's skins (`gltf`) do not hold and that have no held joint,
+    mesh, camera or light below them: the nodes whose channels a LOD file may drop."""
+    nodes = gltf["nodes"]
+    parent = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
+    needed = set()
+    for i, node in enumerate(nodes):
+        held = any(i in s["joints"] for s in gltf.get("skins", []))
+        attached = "mesh" in node or "camera" in node or \
+            "KHR_lights_punctual" in node.get("extensions", {})
+        while (held or attached) and i is not None and i not in needed:
+            needed.add(i)
+            i = parent.get(i)
+    return {j for s in source.get("skins", []) for j in s["joints"]} - needed
+
+
+def clip_span(g: Gltf, animation: dict) -> tuple[float, float]:
+    times = [g.floats(animation["samplers"][c["sampler"]]["input"]) for c in animation["channels"]]
+    return min(float(t.min()) for t in times), max(float(t.max()) for t in times)
+
+
 @pytest.mark.parametrize("name", ids(SAMPLE_FILES))
 def test_nodes_and_animations_are_the_inputs(built, name):
+    """LOD0 keeps every node and channel; a LOD k file keeps every channel but those of joints
+    that move nothing it draws, whose nodes alone may change (to their rest transform)."""
     asset, _, result = built[name]
     src = Gltf(asset)
+    src_anims = src.json.get("animations", [])
     for lod in result.manifest["lods"]:
         g = Gltf(result.files[0].parent / lod["file"])
+        dropped = unneeded_joints(g.json, src.json) if lod["level"] else set()
         assert len(g.json["nodes"]) == len(src.json["nodes"])
-        for a, b in zip(src.json["nodes"], g.json["nodes"]):
-            assert {k: v for k, v in a.items() if k != "mesh"} == {k: v for k, v in b.items() if k != "mesh"}
-        assert len(g.json.get("animations", [])) == len(src.json.get("animations", []))
-        for anim_in, anim_out in zip(src.json.get("animations", []), g.json.get("animations", [])):
-            assert anim_in["channels"] == anim_out["channels"]
-            for s_in, s_out in zip(anim_in["samplers"], anim_out["samplers"]):
+        for n, (a, b) in enumerate(zip(src.json["nodes"], g.json["nodes"])):
+            ignored = {"mesh"} | ({"translation", "rotation", "scale", "matrix"} if n in dropped
+                                 else set())
+            assert {k: v for k, v in a.items() if k not in ignored} == \
+                {k: v for k, v in b.items() if k not in ignored}
+        assert len(g.json.get("animations", [])) == len(src_anims)
+        channels = 0
+        for anim_in, anim_out in zip(src_anims, g.json.get("animations", [])):
+            kept = [c for c in anim_in["channels"] if c["target"].get("node") not in dropped]
+            out = anim_out["channels"]
+            assert out[:len(kept)] == [{**c, "sampler": out[i]["sampler"]} for i, c in enumerate(kept)]
+            for c_in, c_out in zip(kept, out):
+                s_in = anim_in["samplers"][c_in["sampler"]]
+                s_out = anim_out["samplers"][c_out["sampler"]]
+                assert s_in["interpolation"] == s_out["interpolation"] if "interpolation" in s_in else True
                 np.testing.assert_array_equal(src.raw(s_in["input"]), g.raw(s_out["input"]))
                 np.testing.assert_array_equal(src.raw(s_in["output"]), g.raw(s_out["output"]))
+            for extra in out[len(kept):]:  # at most one channel holding the clip's length, still
+                assert len(out) == len(kept) + 1 and extra["target"]["node"] in dropped
+                values = g.floats(anim_out["samplers"][extra["sampler"]]["output"])
+                assert np.all(values == values[0])
+            assert out and clip_span(g, anim_out) == clip_span(src, anim_in)
+            channels += len(kept)
+        if lod["level"] and any(c["target"].get("node") in dropped
+                                for a in src_anims for c in a["channels"]):
+            assert channels < sum(len(a["channels"]) for a in src_anims)
         assert len(g.json.get("materials", [])) == len(src.json.get("materials", []))
         assert g.json.get("extensionsUsed") == src.json.get("extensionsUsed")
 

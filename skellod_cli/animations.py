@@ -1,9 +1,9 @@
 """The animation stage of `build`: each LOD file keeps only the channels its skins need.
 
 A joint that no LOD skin holds, with no kept joint and no mesh, camera or light below it, moves
-nothing the LOD draws. Its channels are dropped (the writer then drops their samplers' data),
-and its node is set to the rest transform the runtime loop gives it (`rest_relative`), so the
-file plays exactly as the loop does. Node indices never change. Every animation keeps at least
+nothing the LOD draws (see `ops/prune.py`). Its channels are dropped (the writer then drops
+their samplers' data), and its node is set to the rest transform the runtime loop gives it
+(`rest_relative`), so the file plays exactly as the loop does. Node indices never change. Every animation keeps at least
 one channel and its time span: where pruning would empty or shorten a clip, one constant
 two-key channel on a dropped joint holds it.
 """
@@ -20,16 +20,13 @@ from skellod_cli.ops import prune, runtime
 LIGHTS = "KHR_lights_punctual"
 
 
-def prune_animations(out: Output, ch: Character) -> int:
-    """Drop the channels of `out` (a LOD whose skins are already rebound) that it does not need.
-
-    Returns how many channels are left.
-    """
+def prune_animations(out: Output, ch: Character) -> None:
+    """Drop the channels of `out` (a LOD whose skins are already rebound) that it does not need."""
     gltf = out.json
     nodes = gltf.get("nodes", [])
     animations = gltf.get("animations", [])
     if not animations:
-        return 0
+        return
     # (1) Mark what the LOD draws with, close over ancestors.
     seeds = np.zeros(len(nodes), bool)
     for skin in gltf.get("skins", []):
@@ -38,28 +35,25 @@ def prune_animations(out: Output, ch: Character) -> int:
     needed = prune.needed_nodes(ch.skeleton.node_parents, seeds)
     is_joint = np.zeros(len(nodes), bool)
     is_joint[ch.skeleton.nodes] = True
-    dropped = np.flatnonzero(is_joint & ~needed)
+    droppable = prune.droppable_nodes(ch.skeleton.node_parents, is_joint, needed)
+    dropped = np.flatnonzero(is_joint & droppable)
     if not len(dropped):
-        return sum(len(a.get("channels", [])) for a in animations)
+        return
     # (2) Dropped joints rest where the runtime loop puts them.
     _rest_dropped(out, ch, dropped)
     keeper = next((int(n) for n in dropped if "matrix" not in nodes[n]), None)
     # (3) Keep the needed channels of each clip, and its time span.
-    left = 0
-    for a, animation in enumerate(animations):
+    for animation in animations:
         channels = animation.get("channels", [])
         targets = np.array([c.get("target", {}).get("node", -1) for c in channels], np.int64)
-        keep = prune.kept_channels(targets, is_joint, needed)
+        keep = prune.kept_channels(targets, droppable)
         kept = [c for c, k in zip(channels, keep) if k]
         span = _span(ch, animation, channels)
         if len(kept) < len(channels) and span != _span(ch, animation, kept):
             if keeper is None:  # no node can hold the span without a shear: keep the clip whole
-                left += len(channels)
                 continue
             kept.append(_constant_channel(out, animation, keeper, span))
         _keep_channels(animation, kept)
-        left += len(kept)
-    return left
 
 
 def _attached(node: dict) -> bool:

@@ -195,9 +195,10 @@ def test_influences_fold_onto_nearest_kept_ancestors(built, name):
                     assert got <= allowed, (v, got, allowed)
 
 
-def unneeded_joints(gltf: dict, source: dict) -> set[int]:
-    """Joints of the input's skins (`source`) that a LOD's skins (`gltf`) do not hold and that have no held joint,
-    mesh, camera or light below them: the nodes whose channels a LOD file may drop."""
+def unneeded_nodes(gltf: dict, source: dict) -> tuple[set[int], set[int]]:
+    """(joints, nodes): the joints of the input's skins (`source`) that a LOD's skins (`gltf`)
+    do not hold, with no held joint, mesh, camera or light below them; and with them the
+    non-joint nodes above such joints with nothing needed below: whose channels a LOD drops."""
     nodes = gltf["nodes"]
     parent = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
     needed = set()
@@ -208,7 +209,13 @@ def unneeded_joints(gltf: dict, source: dict) -> set[int]:
         while (held or attached) and i is not None and i not in needed:
             needed.add(i)
             i = parent.get(i)
-    return {j for s in source.get("skins", []) for j in s["joints"]} - needed
+    joints = {j for s in source.get("skins", []) for j in s["joints"]}
+    above = set()
+    for j in joints:
+        while j is not None:
+            above.add(j)
+            j = parent.get(j)
+    return joints - needed, above - needed
 
 
 def clip_span(g: Gltf, animation: dict) -> tuple[float, float]:
@@ -225,10 +232,10 @@ def test_nodes_and_animations_are_the_inputs(built, name):
     src_anims = src.json.get("animations", [])
     for lod in result.manifest["lods"]:
         g = Gltf(result.files[0].parent / lod["file"])
-        dropped = unneeded_joints(g.json, src.json) if lod["level"] else set()
+        moved, dropped = unneeded_nodes(g.json, src.json) if lod["level"] else (set(), set())
         assert len(g.json["nodes"]) == len(src.json["nodes"])
         for n, (a, b) in enumerate(zip(src.json["nodes"], g.json["nodes"])):
-            ignored = {"mesh"} | ({"translation", "rotation", "scale", "matrix"} if n in dropped
+            ignored = {"mesh"} | ({"translation", "rotation", "scale", "matrix"} if n in moved
                                  else set())
             assert {k: v for k, v in a.items() if k not in ignored} == \
                 {k: v for k, v in b.items() if k not in ignored}
@@ -245,7 +252,7 @@ def test_nodes_and_animations_are_the_inputs(built, name):
                 np.testing.assert_array_equal(src.raw(s_in["input"]), g.raw(s_out["input"]))
                 np.testing.assert_array_equal(src.raw(s_in["output"]), g.raw(s_out["output"]))
             for extra in out[len(kept):]:  # at most one channel holding the clip's length, still
-                assert len(out) == len(kept) + 1 and extra["target"]["node"] in dropped
+                assert len(out) == len(kept) + 1 and extra["target"]["node"] in moved
                 values = g.floats(anim_out["samplers"][extra["sampler"]]["output"])
                 assert np.all(values == values[0])
             assert out and clip_span(g, anim_out) == clip_span(src, anim_in)

@@ -6,7 +6,8 @@
 
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
-simplified character from the original, both posed by skellod's player at several times.
+simplified character from the original, both posed by skellod's player at several times,
+5 bytes per LOD file against the input.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -606,6 +607,69 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
               f"{s['matched_counts']})")
 
 
+# --- 5. file sizes --------------------------------------------------------------------------
+
+
+def bench_sizes(tmp: Path) -> list[dict]:
+    """Bytes of each output of a BUILD_LODS build with --chain, against the input's files;
+    and the coarsest LOD again with --keep-animations, and with --textures reference."""
+    from skellod_cli.pipeline import BuildOptions, build
+
+    rows = []
+    for path in sample_characters():
+        row: dict = {"character": path.name}
+        try:
+            doc = read(path)
+            row["input"] = sum(p.stat().st_size for p in set(doc.source_paths()))
+            folder = tmp / path.name
+            folder.mkdir(parents=True, exist_ok=True)
+            sidecar = folder / f"{path.stem}.skellod.yaml"
+            write_sidecar(sidecar, doc, BUILD_LODS, distinct=True)
+            runs = {}
+            for key, extra in (("default", {}), ("keep", {"keep_animations": True}),
+                               ("reference", {"textures": "reference"})):
+                options = BuildOptions(out_dir=folder / key, importance=sidecar, chain=True,
+                                       **extra)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    runs[key] = build(path, options).manifest
+            row["lods"] = [lod["bytes"] for lod in runs["default"]["lods"]]
+            row["last"] = row["lods"][-1]
+            row["chain"] = runs["default"]["chain_bytes"]
+            row["keep_last"] = runs["keep"]["lods"][-1]["bytes"]
+            row["reference_lods"] = [lod["bytes"] for lod in runs["reference"]["lods"]]
+            row["reference_images"] = sum(i["bytes"] for i in runs["reference"].get("images", []))
+        except Exception as exc:  # noqa: BLE001 - one character failing is a row, not a crash
+            row["notes"] = [failure(exc)]
+        rows.append(row)
+    return rows
+
+
+def print_sizes(rows: list[dict]) -> None:
+    heading(f"5. File sizes (KB; LODs {fmt_lods()}, chain=True)")
+
+    def kb(values) -> str:
+        return "/".join(f"{v / 1024:.0f}" for v in values) if values else "-"
+
+    def share(r: dict, key: str) -> str:
+        return f"{100 * r[key] / r['input']:.0f} %" if r.get(key) and r.get("input") else "-"
+
+    print(table([
+        Column("character", lambda r: r["character"]),
+        Column("input", lambda r: kb([r["input"]]) if "input" in r else "-"),
+        Column("LOD0/1/2", lambda r: kb(r.get("lods"))),
+        Column("LOD2 of input", lambda r: share(r, "last")),
+        Column("LOD2 keep-anim", lambda r: kb([r["keep_last"]]) if "keep_last" in r else "-"),
+        Column("chain", lambda r: kb([r["chain"]]) if "chain" in r else "-"),
+        Column("reference LODs + images", lambda r: f"{kb(r.get('reference_lods'))} + "
+               f"{kb([r.get('reference_images', 0)])}" if r.get("reference_lods") else "-"),
+    ], rows))
+    print("  input: the asset and every file it refers to; LOD2 keep-anim: the coarsest LOD with "
+          "every channel kept;\n  reference: --textures reference, each image once beside the "
+          "LOD files.")
+    print_notes(rows)
+
+
 # --- main -----------------------------------------------------------------------------------
 
 
@@ -631,18 +695,23 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify}
+def run_sizes(settings: Settings, tmp: Path, results: dict) -> None:
+    results["sizes"] = bench_sizes(tmp / "sizes")
+    print_sizes(results["sizes"])
+
+
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default="1,2,3,4", help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default="1,2,3,4,5", help="which sections, e.g. 1,4")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:
-        parser.error(f"unknown section {', '.join(unknown)}; choose from 1, 2, 3, 4")
+        parser.error(f"unknown section {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")
     settings = QUICK if args.quick else FULL
     started = time.perf_counter()
     env = environment()

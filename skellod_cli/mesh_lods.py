@@ -198,7 +198,7 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
             if entry is None or entry.layout is None:
                 continue
             lay = entry.layout
-            n_k = lay.prefix[level]
+            n_k = lay.prefix[level] if level else _used_prefix(lay)
             select = lay.order[:n_k]
 
             def take(index: int, lay=lay, select=select) -> int:
@@ -224,6 +224,12 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
                                             "vertices": int(n_k),
                                             "error": round(float(lay.errors[level]), 8)})
     return stats
+
+
+def _used_prefix(lay: simplify.VipmLayout) -> int:
+    """Vertices LOD0's triangles use: the order puts unused ones last, so primitives that share
+    one vertex buffer do not each carry a copy of all of it (the chain file's LOD0)."""
+    return int(lay.indices[0].max()) + 1 if lay.indices[0].size else 0
 
 
 def _indices(out: Output, indices: np.ndarray, vertex_count: int) -> int:

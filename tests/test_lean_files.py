@@ -275,3 +275,19 @@ def test_cli_takes_keep_animations_and_textures(capsys, tmp_path):
     assert channel_count(out / "Fox.lod2.glb") == channel_count(asset)
     bad = skellod(capsys, "build", str(asset), "-o", str(tmp_path / "x"), "--textures", "inline")
     assert bad.code == 2 and not (tmp_path / "x").exists()
+
+
+def test_chain_of_primitives_sharing_one_vertex_buffer_holds_it_once(tmp_path):
+    """Simplified primitives each reorder their own vertices; the chain's LOD0 keeps only the
+    vertices each primitive draws, so it is not three copies of the shared buffer."""
+    path = shared_character(tmp_path / "vrmlike.glb")
+    side = tmp_path / "vrmlike.skellod.yaml"
+    side.write_text("skellod: 1\nimportance: {Hips: 4, Spine: 3, Head: 2, Leg: 1}\n"
+                    "lods:\n  - bones: 3\n    triangles: 0.5\n")
+    result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out", importance=side,
+                                                        chain=True))
+    lods = result.manifest["lods"]
+    assert result.manifest["chain_bytes"] < sum(lod["bytes"] for lod in lods)
+    chain = Gltf(tmp_path / "out" / result.manifest["chain_file"])
+    base = chain.json["meshes"][0]["primitives"]
+    assert sum(chain.json["accessors"][p["attributes"]["POSITION"]]["count"] for p in base) == 90

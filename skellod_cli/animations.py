@@ -49,8 +49,8 @@ def prune_animations(out: Output, ch: Character) -> None:
         keep = prune.kept_channels(targets, droppable)
         kept = [c for c, k in zip(channels, keep) if k]
         span = _span(ch, animation, channels)
-        if len(kept) < len(channels) and span != _span(ch, animation, kept):
-            if keeper is None:  # no node can hold the span without a shear: keep the clip whole
+        if len(kept) < len(channels) and (not kept or span != _span(ch, animation, kept)):
+            if keeper is None or span is None:  # nothing can hold the span: keep the clip whole
                 continue
             kept.append(_constant_channel(out, animation, keeper, span))
         _keep_channels(animation, kept)
@@ -109,10 +109,10 @@ def _floats(values: np.ndarray) -> list[float]:
 def _span(ch: Character, animation: dict, channels: list[dict]) -> tuple[float, float] | None:
     """(first, last) key time over the samplers `channels` use, None without channels."""
     samplers = animation.get("samplers", [])
-    times = [ch.doc.floats(samplers[s]["input"]) for s in {c["sampler"] for c in channels}]
-    if not times:
-        return None
-    return (float(min(t.min() for t in times)), float(max(t.max() for t in times)))
+    times = np.concatenate([ch.doc.floats(samplers[s]["input"]).reshape(-1)
+                            for s in {c["sampler"] for c in channels}] or [np.zeros(0)])
+    times = times[np.isfinite(times)]
+    return (float(times.min()), float(times.max())) if len(times) else None
 
 
 def _constant_channel(out: Output, animation: dict, node: int, span: tuple[float, float]) -> dict:

@@ -157,10 +157,14 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
             exact += f"  error {100 * lod['max_error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
-                   f"{exact}  -> {Path(options.out_dir) / lod['file']}")
+                   f"{exact}  {_size(lod['bytes'])}  -> {Path(options.out_dir) / lod['file']}")
     if "chain_file" in m:
-        click.echo(f"  chain    -> {Path(options.out_dir) / m['chain_file']}")
+        click.echo(f"  chain    {_size(m['chain_bytes'])}  -> {Path(options.out_dir) / m['chain_file']}")
     click.echo(f"  manifest -> {Path(options.out_dir) / (input_path.stem + '.skellod.json')}")
+
+
+def _size(n: int) -> str:
+    return f"{n / 1024:.1f} KB" if n < 1024 * 1024 else f"{n / 1024 / 1024:.2f} MB"
 
 
 @cli.command()

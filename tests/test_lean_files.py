@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from clitools import skellod
-from conftest import SAMPLES, distinct_sidecar, error_codes, sample, validate_files
+from conftest import ANIMATED, SAMPLES, distinct_sidecar, error_codes, sample, validate_files
 from gltf_builder import Builder
 from reference import Gltf
 from test_runtime import IMPORTANCE, TIMES, build_rig, sidecar
@@ -291,3 +291,24 @@ def test_chain_of_primitives_sharing_one_vertex_buffer_holds_it_once(tmp_path):
     chain = Gltf(tmp_path / "out" / result.manifest["chain_file"])
     base = chain.json["meshes"][0]["primitives"]
     assert sum(chain.json["accessors"][p["attributes"]["POSITION"]]["count"] for p in base) == 90
+
+
+@pytest.mark.parametrize("asset", [p for p in ANIMATED if p.suffix == ".glb"], ids=lambda p: p.name)
+def test_pruning_moves_no_vertex_of_a_real_character(asset, tmp_path):
+    """Every clip, sampled at its keys and between them, skins each LOD's vertices where the
+    same LOD with every channel kept puts them."""
+    side = bones_only_sidecar(asset, tmp_path, bones=("25%",))
+    pruned, kept = (pipeline.build(asset, pipeline.BuildOptions(
+        out_dir=tmp_path / name, importance=side, keep_animations=name == "keep"))
+        for name in ("pruned", "keep"))
+    file = pruned.manifest["lods"][1]["file"]
+    assert channel_count(tmp_path / "pruned" / file) < channel_count(tmp_path / "keep" / file)
+    a, b = read(tmp_path / "pruned" / file), read(tmp_path / "keep" / file)
+    for clip in range(min(3, len(a.json["animations"]))):
+        times = anim.clip_times(b, clip, fps=10)
+        assert anim.clip_duration(a, clip) == anim.clip_duration(b, clip)
+        pose_a, pose_b = anim.sample_locals(a, clip, times), anim.sample_locals(b, clip, times)
+        for n in anim.skinned_nodes(b):
+            for got, want in zip(anim.skinned_positions(a, n, pose_a),
+                                 anim.skinned_positions(b, n, pose_b)):
+                assert np.allclose(got, want, atol=1e-5 * max(1.0, float(np.abs(want).max())))

@@ -131,13 +131,19 @@ def cli():
 @click.option("--lock-borders", is_flag=True,
               help="Keep open mesh borders exactly, so separate pieces that meet at a border "
                    "cannot crack; coarse LODs may then stay above their triangle target.")
+@click.option("--keep-animations", is_flag=True,
+              help="Keep every animation channel in every LOD. By default LOD files drop the "
+                   "channels of joints that move nothing the LOD draws.")
+@click.option("--textures", type=click.Choice(["embed", "reference"]), default=None,
+              help="embed (default): every output holds its images. reference: write each image "
+                   "once beside the outputs, as <stem>.image<i>.<ext>, and refer to it.")
 @resource_root_option
 @verbosity("Also print the seconds each stage took (read, order, rebind, reduce, simplify, "
            "write, verify) on stderr.")
 @json_option
 @common
 def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
-          resource_root, quiet, verbose, as_json):
+          keep_animations, textures, resource_root, quiet, verbose, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -164,6 +170,8 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
         verify=run_verify,
         simplifier=simplifier or BUILD_DEFAULTS.simplifier,
         lock_borders=lock_borders,
+        keep_animations=keep_animations,
+        textures=textures or BUILD_DEFAULTS.textures,
     )
     result = run_build(input_path, options, _progress(quiet, as_json))
     if not quiet:
@@ -184,10 +192,14 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
             exact += f"  error {100 * lod['max_error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
-                   f"{exact}  -> {Path(options.out_dir) / lod['file']}")
+                   f"{exact}  {_size(lod['bytes'])}  -> {Path(options.out_dir) / lod['file']}")
     if "chain_file" in m:
-        click.echo(f"  chain    -> {Path(options.out_dir) / m['chain_file']}")
+        click.echo(f"  chain    {_size(m['chain_bytes'])}  -> {Path(options.out_dir) / m['chain_file']}")
     click.echo(f"  manifest -> {result.manifest_path}")
+
+
+def _size(n: int) -> str:
+    return f"{n / 1024:.1f} KB" if n < 1024 * 1024 else f"{n / 1024 / 1024:.2f} MB"
 
 
 @cli.command()

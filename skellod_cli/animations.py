@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli import anim
+from skellod_cli import anim, transform
 from skellod_cli.character import Character
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import prune, runtime
@@ -68,7 +68,7 @@ def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
     """
     doc, sk, order = ch.doc, ch.skeleton, ch.order
     rest = anim.rest_matrices(doc)
-    relative = anim.column_major(runtime.rest_relative(doc, sk, order))
+    relative = transform.column_major(runtime.rest_relative(anim.first_skin_ibms(doc, sk), order))
     joint_of = {int(n): j for j, n in enumerate(sk.nodes)}
     nodes = out.json["nodes"]
     for n in dropped:
@@ -81,12 +81,12 @@ def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
         while up != sk.nodes[parent]:
             between = rest[up] @ between
             up = sk.node_parents[up]
-        local = anim.affine_inverse(between) @ relative[order.old_to_new[j]]
+        local = transform.affine_inverse(between) @ relative[order.old_to_new[j]]
         if _same(local, rest[n]):
             continue
         node = nodes[n]
-        t, r, s = anim.decompose(local[None])
-        if "matrix" not in node and np.allclose(anim.trs_matrices(t, r, s)[0], local, atol=1e-6):
+        t, r, s = transform.decompose(local[None])
+        if "matrix" not in node and np.allclose(transform.trs_matrices(t, r, s)[0], local, atol=1e-6):
             node["translation"], node["rotation"], node["scale"] = _floats(t[0]), _floats(r[0]), \
                 _floats(s[0])
         else:  # a shear only a matrix can hold; no channel targets this node any more

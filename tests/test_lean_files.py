@@ -78,7 +78,7 @@ def test_pruned_lod_poses_every_joint_as_the_runtime_loop(rig_build, level, k):
     dropped ones at their rest transform relative to the parent joint."""
     path, side, folder = rig_build
     ch = pipeline.load_character(path, side)
-    r = runtime.rig(ch.doc, ch.skeleton, ch.order)
+    r = runtime.rig(ch.skeleton, ch.order, anim.first_skin_ibms(ch.doc, ch.skeleton))
     pose = anim.sample_locals(ch.doc, 0, TIMES)
     world = anim.world_matrices(ch.doc, pose)
     local = runtime.joint_locals(world, r.nodes, r.parents)

@@ -36,7 +36,7 @@ fuzz: $(STAMP)
 	$(BIN)/python fuzz/fuzz_read.py -max_total_time=600 -timeout=20 -rss_limit_mb=4096
 
 lint: $(STAMP)
-	$(BIN)/ruff check skellod_cli tests scripts bench fuzz
+	$(BIN)/ruff check skellod skellod_cli tests scripts bench fuzz
 
 clean:
 	rm -rf $(VENV) node_modules build *.egg-info .pytest_cache .ruff_cache .hypothesis

@@ -21,6 +21,7 @@ from conftest import ROOT, SAMPLES
 pytestmark = pytest.mark.packaging
 
 PACKAGE = "skellod_cli"
+PACKAGES = (PACKAGE, "skellod")  # the implementation and the public API
 NETWORK_MODULES = {"socket", "ssl", "urllib", "http", "ftplib", "smtplib", "requests", "httpx",
                    "urllib3", "aiohttp"}
 # refuses any connection or name lookup in the process it runs in
@@ -50,8 +51,9 @@ def wheel(tmp_path_factory) -> tuple[Path, str]:
     src.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(ROOT / name, src / name)
-    shutil.copytree(ROOT / PACKAGE, src / PACKAGE,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for package in PACKAGES:
+        shutil.copytree(ROOT / package, src / package,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     command = [sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "-w", str(tmp / "dist"),
                str(src)]
     if _setuptools_is_new_enough():
@@ -77,8 +79,9 @@ def test_wheel_holds_only_the_package_and_its_licence(wheel):
         (info,) = {n.split("/")[0] for n in names if n.split("/")[0].endswith(".dist-info")}
         metadata = email.message_from_bytes(z.read(f"{info}/METADATA"))
         entry_points = z.read(f"{info}/entry_points.txt").decode()
-    assert {n.split("/")[0] for n in names} == {PACKAGE, info}
-    sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / PACKAGE).rglob("*.py")}
+    assert {n.split("/")[0] for n in names} == {*PACKAGES, info}
+    sources = {p.relative_to(ROOT).as_posix() for package in PACKAGES
+               for p in (ROOT / package).rglob("*.py")}
     assert sources == {n for n in names if n.endswith(".py")}
     assert f"{info}/licenses/LICENSE" in names
     assert metadata["License-Expression"] == "MIT"

@@ -7,7 +7,8 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
-5 how build's memory and time grow with the size of a synthetic character.
+5 bytes per LOD file against the input, 6 how build's memory and time grow with the size of a
+synthetic character.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -74,7 +75,7 @@ ERROR_CAPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 COUNT_TOLERANCE = 0.02   # gltfpack's triangle count counts as matched within 2 % of skellod's
 BISECTIONS = 4           # runs refining the cap between one that stops short and one past it
 
-# Section 5: synthetic characters of these many triangles (bench/big_character.py), and goals:
+# Section 6: synthetic characters of these many triangles (bench/big_character.py), and goals:
 # the largest one's peak resident set under PEAK_GOAL times its file size, its build time at
 # most GROWTH_GOAL times the first one's.
 SCALING_SIZES = (200_000, 1_000_000)
@@ -88,7 +89,7 @@ class Settings:
     frames: int             # section 3: frames played per character
     playback_repeats: int   # section 3: best of this many runs
     poses: int              # section 4: animation times compared per character
-    sizes: tuple[int, ...] = SCALING_SIZES  # section 5: triangles of the synthetic characters
+    scaling_sizes: tuple[int, ...] = SCALING_SIZES  # section 6: triangles of the synthetic ones
 
 
 FULL = Settings(read_runs=7, build_repeats=3, frames=300, playback_repeats=3, poses=8)
@@ -628,13 +629,13 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
               f"{num(s['median_matched'], '.3f')} over {s['matched_counts']})")
 
 
-# --- 5. scaling -----------------------------------------------------------------------------
+# --- 6. scaling -----------------------------------------------------------------------------
 
 
 def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
     """Per size, one build (and one warm repeat) of a synthetic character in a fresh process."""
     rows = []
-    for triangles in settings.sizes:
+    for triangles in settings.scaling_sizes:
         path = tmp / f"tube{triangles}.glb"
         row: dict = {"triangles": triangles}
         try:
@@ -658,7 +659,7 @@ def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
 
 
 def print_scaling(rows: list[dict]) -> None:
-    heading("5. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
+    heading("6. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
             "influences, one clip; LODs 50%/0.5 and 25%/0.25, chain=True; a fresh process each)")
     first = next((r for r in rows if "best_seconds" in r), None)
 
@@ -683,6 +684,69 @@ def print_scaling(rows: list[dict]) -> None:
           f"resident set during the first build (+MB: above its resident set before it).\n  "
           f"goals: the largest peaks below {PEAK_GOAL:g} x its file, and builds in at most "
           f"{GROWTH_GOAL:g} x the first one's time.")
+    print_notes(rows)
+
+
+# --- 5. file sizes --------------------------------------------------------------------------
+
+
+def bench_sizes(tmp: Path) -> list[dict]:
+    """Bytes of each output of a BUILD_LODS build with --chain, against the input's files;
+    and the coarsest LOD again with --keep-animations, and with --textures reference."""
+    from skellod_cli.pipeline import BuildOptions, build
+
+    rows = []
+    for path in sample_characters():
+        row: dict = {"character": path.name}
+        try:
+            doc = read(path)
+            row["input"] = sum(p.stat().st_size for p in set(doc.source_paths()))
+            folder = tmp / path.name
+            folder.mkdir(parents=True, exist_ok=True)
+            sidecar = folder / f"{path.stem}.skellod.yaml"
+            write_sidecar(sidecar, doc, BUILD_LODS, distinct=True)
+            runs = {}
+            for key, extra in (("default", {}), ("keep", {"keep_animations": True}),
+                               ("reference", {"textures": "reference"})):
+                options = BuildOptions(out_dir=folder / key, importance=sidecar, chain=True,
+                                       **extra)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    runs[key] = build(path, options).manifest
+            row["lods"] = [lod["bytes"] for lod in runs["default"]["lods"]]
+            row["last"] = row["lods"][-1]
+            row["chain"] = runs["default"]["chain_bytes"]
+            row["keep_last"] = runs["keep"]["lods"][-1]["bytes"]
+            row["reference_lods"] = [lod["bytes"] for lod in runs["reference"]["lods"]]
+            row["reference_images"] = sum(i["bytes"] for i in runs["reference"].get("images", []))
+        except Exception as exc:  # noqa: BLE001 - one character failing is a row, not a crash
+            row["notes"] = [failure(exc)]
+        rows.append(row)
+    return rows
+
+
+def print_sizes(rows: list[dict]) -> None:
+    heading(f"5. File sizes (KB; LODs {fmt_lods()}, chain=True)")
+
+    def kb(values) -> str:
+        return "/".join(f"{v / 1024:.0f}" for v in values) if values else "-"
+
+    def share(r: dict, key: str) -> str:
+        return f"{100 * r[key] / r['input']:.0f} %" if r.get(key) and r.get("input") else "-"
+
+    print(table([
+        Column("character", lambda r: r["character"]),
+        Column("input", lambda r: kb([r["input"]]) if "input" in r else "-"),
+        Column("LOD0/1/2", lambda r: kb(r.get("lods"))),
+        Column("LOD2 of input", lambda r: share(r, "last")),
+        Column("LOD2 keep-anim", lambda r: kb([r["keep_last"]]) if "keep_last" in r else "-"),
+        Column("chain", lambda r: kb([r["chain"]]) if "chain" in r else "-"),
+        Column("reference LODs + images", lambda r: f"{kb(r.get('reference_lods'))} + "
+               f"{kb([r.get('reference_images', 0)])}" if r.get("reference_lods") else "-"),
+    ], rows))
+    print("  input: the asset and every file it refers to; LOD2 keep-anim: the coarsest LOD with "
+          "every channel kept;\n  reference: --textures reference, each image once beside the "
+          "LOD files.")
     print_notes(rows)
 
 
@@ -716,15 +780,20 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,
-            "5": run_scaling}
+def run_sizes(settings: Settings, tmp: Path, results: dict) -> None:
+    results["sizes"] = bench_sizes(tmp / "sizes")
+    print_sizes(results["sizes"])
+
+
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
+            "6": run_scaling}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default="1,2,3,4,5", help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default=",".join(SECTIONS), help="which sections, e.g. 1,4")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:

@@ -17,6 +17,7 @@ import numpy as np
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
+from skellod_cli.progress import SILENT, Progress
 
 TRIANGLES = 4
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex (float), for `verify`
@@ -75,10 +76,11 @@ Deformation = Callable[[int, int], "np.ndarray | None"]
 
 
 def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFAULTS,
-         deformation: Deformation | None = None) -> MeshPlan:
+         deformation: Deformation | None = None, progress: Progress = SILENT) -> MeshPlan:
     """Simplify every triangle primitive of the input for all LOD fractions at once.
 
     fractions[0] must be 1.0; later ones are clamped so each LOD is nested in the one before.
+    `progress` counts the primitives, naming the one being simplified.
     """
     nested = [1.0]
     for f in fractions[1:]:
@@ -105,6 +107,7 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
                 result.primitives[key] = PrimitiveLayout(m, p, "too-small")
                 continue
             parts.append((m, p, prim, positions, indices))
+    progress.task("simplifying meshes", len(parts))
     # (2) One error for the whole character decides each primitive's share of the triangles.
     scales = mesh_scales(doc)
     budgets = simplify.shared_budget(
@@ -112,6 +115,7 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
          for m, _, _, positions, indices in parts], nested, sim)
     # (3) Each primitive's nested LODs.
     for (m, p, prim, positions, indices), budget in zip(parts, budgets):
+        progress.advance(1, f"mesh {m} primitive {p}")
         identical = identical_vertices(doc, prim, len(positions))
         # the poses are not kept here: _best_layout lets go of a big primitive's early
         layout = _best_layout(doc, prim, positions, indices, list(budget),
@@ -120,6 +124,7 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
         status = "simplified" if m in skinned else "unskinned"
         result.primitives[(m, p)] = PrimitiveLayout(m, p, status, layout)
     result.primitives = dict(sorted(result.primitives.items()))
+    progress.done()
     return result
 
 
@@ -277,7 +282,7 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
             if entry is None or entry.layout is None:
                 continue
             lay = entry.layout
-            n_k = lay.prefix[level]
+            n_k = lay.prefix[level] if level else _used_prefix(lay)
             select = lay.order[:n_k]
 
             def take(index: int, lay=lay, select=select) -> int:
@@ -303,6 +308,12 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
                                             "vertices": int(n_k),
                                             "error": round(float(lay.errors[level]), 8)})
     return stats
+
+
+def _used_prefix(lay: simplify.VipmLayout) -> int:
+    """Vertices LOD0's triangles use: the order puts unused ones last, so primitives that share
+    one vertex buffer do not each carry a copy of all of it (the chain file's LOD0)."""
+    return int(lay.indices[0].max()) + 1 if lay.indices[0].size else 0
 
 
 def _indices(out: Output, indices: np.ndarray, vertex_count: int) -> int:

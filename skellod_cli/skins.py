@@ -7,13 +7,13 @@ import copy
 import numpy as np
 
 from skellod_cli.character import Character, LodPlan
+from skellod_cli.components import DTYPES, FLOAT, UNSIGNED_SHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import DTYPES
+from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.manifest import MANIFEST_VERSION, number
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.ops.rebind import SkinLod, skin_lod
-from skellod_cli.ops.weights import influence_sets
 
 
 def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
@@ -33,13 +33,14 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             if repaired:
                 warnings.append(f"skin {s}: {repaired} inverse bind matrices were not affine; "
                                 "their last row is set to 0 0 0 1")
-            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
+            skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], FLOAT, "MAT4")
         extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
         skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
     # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
     copies: dict[tuple[int, bytes], int] = {}
     used_meshes: set[int] = set()
     stats = {"max_influences": 0, "mesh_source": {}}
+    shared: dict[tuple, dict[str, int]] = {}
     for node in gltf.get("nodes", []):
         if "mesh" not in node or "skin" not in node:
             continue
@@ -50,7 +51,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             used_meshes.add(m)
             copies[key] = target
             stats["mesh_source"][target] = m
-            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
+            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats, shared)
         node["mesh"] = copies[key]
     return stats
 
@@ -93,7 +94,9 @@ def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
 
 
 def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod: SkinLod,
-                 warnings: list[str], stats: dict) -> None:
+                 warnings: list[str], stats: dict, shared: dict) -> None:
+    """Rebind the primitives of output mesh m; `shared` maps (input accessors, remap) to the
+    output accessors already written, so primitives that shared skin data still share it."""
     doc = ch.doc
     skin_size = len(ch.skeleton.skins[s])
     for p, prim in enumerate(out.json["meshes"][m]["primitives"]):
@@ -101,10 +104,16 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         sets = influence_sets(attrs)
         if not sets:
             continue
+        names = [f"{kind}_{i}" for i in range(sets) for kind in ("JOINTS", "WEIGHTS")]
+        key = (tuple(attrs[n] for n in names), lod.remap.tobytes(), len(lod.entries))
+        if key in shared:
+            for n in names:
+                attrs.pop(n)
+            attrs.update(shared[key])
+            continue
         where = f"mesh {m} primitive {p}"
-        joints = np.concatenate([doc.accessor(attrs[f"JOINTS_{i}"]) for i in range(sets)],
-                                axis=1).astype(np.int64)
-        weights = np.concatenate([doc.floats(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+        joints = read_joints(doc, attrs, sets)
+        weights = read_weights(doc, attrs, sets)
         w_acc = doc.json["accessors"][attrs["WEIGHTS_0"]]
         j_acc = doc.json["accessors"][attrs["JOINTS_0"]]
         bad = (joints >= skin_size) & (weights > 0)
@@ -120,7 +129,7 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         # (2) One remap for every influence: input skin entry -> output skin entry.
         folded = lod.remap[np.minimum(joints, skin_size - 1)]
         if plan.level == 0:
-            raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+            raw = read_weights(doc, attrs, sets, stored=True)
             off = reduce_mod.not_normalized(raw, w_acc["componentType"])
             if off:
                 warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")
@@ -128,21 +137,23 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
                 warnings.append(f"{where}: {int(empty.sum())} vertices have no weight; bound to "
                                 "the skin's joint 0, as players do")
         # (3) Merge, keep the strongest, renormalize in the stored type.
-        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else 5126
+        w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else FLOAT
         cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
         stats["max_influences"] = max(stats["max_influences"], limit)
         # 8-bit joint indices cannot address more than 256 joints
-        j_type = 5123 if len(lod.entries) > 256 else j_acc["componentType"]
+        j_type = UNSIGNED_SHORT if len(lod.entries) > 256 else j_acc["componentType"]
         stored = reduce_mod.stored_weights(cleaned, w_type)
-        for i in range(sets):
-            attrs.pop(f"JOINTS_{i}")
-            attrs.pop(f"WEIGHTS_{i}")
+        for n in names:
+            attrs.pop(n)
+        written = {}
         for i in range(cleaned.joints.shape[1] // 4):
             cols = slice(4 * i, 4 * i + 4)
-            attrs[f"JOINTS_{i}"] = out.add_accessor(
+            written[f"JOINTS_{i}"] = out.add_accessor(
                 cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
-            attrs[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
-                                                     normalized=w_type != 5126)
+            written[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
+                                                       normalized=w_type != FLOAT)
+        attrs.update(written)
+        shared[key] = written
 
 
 def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:

@@ -53,7 +53,6 @@ from itertools import pairwise
 
 import numpy as np
 
-NAME = "simplify"
 BACKENDS = ("auto", "almeshopt", "meshoptimizer", "fast-simplification")
 # the cores "auto" tries, best first (see the README's simplifier table)
 PREFERRED = ("almeshopt", "meshoptimizer")

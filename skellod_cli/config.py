@@ -19,6 +19,7 @@ from pathlib import Path
 import yaml
 
 from skellod_cli.errors import ConfigError, UnreadableConfig
+from skellod_cli.rules.profiles import PROFILES
 
 FORMAT_VERSION = 1
 MAX_BYTES = 1024 * 1024
@@ -382,6 +383,9 @@ class _Reader:
             if key == "profile":
                 if self.visit(vnode) and isinstance(vnode, yaml.ScalarNode) and vnode.tag == _STR:
                     fields["profile"] = vnode.value
+                    if vnode.value not in PROFILES:
+                        self.add(vnode, f"unknown profile '{vnode.value}'; choose one of "
+                                        f"{', '.join(PROFILES)}{_did_you_mean(vnode.value, PROFILES)}")
                 else:
                     self.add(vnode, "profile must be a name")
             elif key in VALIDATE_KEYS:

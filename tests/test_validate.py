@@ -119,7 +119,8 @@ def test_json_shape(tmp_path):
     assert set(out) == {"files", "findings", "summary"}
     assert out["files"] == [str(tmp_path / "rig.gltf")]
     for f in out["findings"]:
-        assert set(f) == {"file", "code", "severity", "message", "pointer"}
+        assert set(f) == {"file", "code", "severity", "message", "pointer", "khronos", "count"}
+        assert f["khronos"] == V.RULES[f["code"]][1] and f["count"] >= 1
         assert f["code"] in V.RULES and f["severity"] in V.SEVERITIES and f["message"]
     assert out["summary"]["errors"] == 1 and out["summary"]["exit_code"] == 1
     assert out["summary"]["files"] == 1 and out["summary"]["codes"] == {"joint-name-duplicate": 1}
@@ -128,10 +129,11 @@ def test_json_shape(tmp_path):
 
 def test_every_rule_is_documented():
     text = DOCS.read_text()
-    for code, (severity, _) in V.RULES.items():
-        row = re.search(rf"^\|\s*`{re.escape(code)}`\s*\|\s*(\w+)\s*\|", text, re.M)
+    for code, (severity, khronos, _) in V.RULES.items():
+        row = re.search(rf"^\|\s*`{re.escape(code)}`\s*\|\s*(\w+)\s*\|\s*([^|]*?)\s*\|", text, re.M)
         assert row, f"{code} is not in {DOCS.name}"
         assert row.group(1) == severity, code
+        assert row.group(2) == (f"`{khronos}`" if khronos else ""), code
     for name, profile in V.PROFILES.items():
         row = re.search(rf"^\|\s*`{name}`\s*\|\s*(\d+)\s*\|\s*(\d+)\s*\|\s*(\d+)\s*\|", text, re.M)
         assert row, f"profile {name} is not in {DOCS.name}"
@@ -310,7 +312,10 @@ def test_joints_out_of_range(tmp_path):
     assert "mesh 0 ('Body') primitive 0: 2 vertices use JOINTS indices up to 9" in found.message
     assert "skin 0 has 5 joints (1 of these vertices give them weight)" in found.message
     assert found.pointer == "/meshes/0/primitives/0/attributes/JOINTS_0"
-    assert codes(report) == {"joints-out-of-range"} and report.exit_code == 1
+    assert found.khronos == "ACCESSOR_JOINTS_INDEX_OOB" and found.count == 2  # per component
+    # like the glTF-Validator, a weight on an index past the skin is not summed
+    assert codes(report) == {"joints-out-of-range", "weights-not-normalized"}
+    assert report.exit_code == 1
 
 
 def test_weights_negative(tmp_path):
@@ -319,7 +324,10 @@ def test_weights_negative(tmp_path):
     report = check(tmp_path, base(joints=j, weights=w)[0])
     found = only(report, "weights-negative")
     assert "1 of 10 vertices have negative weights (down to -0.25)" in found.message
-    assert codes(report) == {"weights-negative"} and report.exit_code == 1
+    assert found.khronos == "ACCESSOR_WEIGHTS_NEGATIVE" and found.count == 1
+    # a negative weight is not summed, so the vertex sums to 1.25
+    assert codes(report) == {"weights-negative", "weights-not-normalized"}
+    assert report.exit_code == 1
     w[4, 1] = np.nan
     found = only(check(tmp_path, base(joints=j, weights=w)[0]), "weights-negative")
     assert "2 of 10 vertices" in found.message and "1 with NaN or infinity" in found.message
@@ -344,11 +352,17 @@ def test_weights_not_normalized_float(tmp_path):
     w[5] = 0
     report = check(tmp_path, base(joints=j, weights=w)[0])
     found = only(report, "weights-not-normalized")
-    assert found.severity == "warning"
+    assert found.severity == "error"  # a MUST of the glTF specification
     assert "4 of 10 vertices" in found.message and "1 have no weight at all" in found.message
     assert found.pointer == "/meshes/0/primitives/0/attributes/WEIGHTS_0"
-    assert report.exit_code == 0
-    assert check(tmp_path, base(joints=j, weights=w)[0], strict=True).exit_code == 1
+    assert found.khronos == "ACCESSOR_WEIGHTS_NON_NORMALIZED" and found.count == 4
+    assert report.exit_code == 1
+    # a studio whose engine renormalizes relaxes the rule, unless --strict
+    relaxed = check(tmp_path, base(joints=j, weights=w)[0], profile="renormalizing")
+    assert only(relaxed, "weights-not-normalized").severity == "warning"
+    assert relaxed.exit_code == 0
+    assert check(tmp_path, base(joints=j, weights=w)[0], profile="renormalizing",
+                 strict=True).exit_code == 1
 
 
 def test_weights_not_normalized_bytes(tmp_path):
@@ -369,7 +383,10 @@ def test_weights_duplicate_joint(tmp_path):
     report = check(tmp_path, base(joints=j, weights=w)[0])
     found = only(report, "weights-duplicate-joint")
     assert "1 of 10 vertices name the same joint in two slots" in found.message
-    assert codes(report) == {"weights-duplicate-joint"} and report.exit_code == 0
+    assert found.khronos == "ACCESSOR_JOINTS_INDEX_DUPLICATE" and found.severity == "error"
+    # the repeated joint's weight is not summed again, as in the glTF-Validator
+    assert codes(report) == {"weights-duplicate-joint", "weights-not-normalized"}
+    assert report.exit_code == 1
 
 
 def test_influences_over_target(tmp_path):
@@ -479,8 +496,7 @@ def test_sidecar_uncovered_joint(tmp_path):
     text = SIDECAR.replace("default_importance: 1\n", "").replace("  Tail: 10\n", "")
     report = check(tmp_path, base()[0], sidecar=text)
     found = only(report, "sidecar-uncovered-joint")
-    assert "joint 'Tail' (node 4) gets no importance from rig.skellod.yaml" in found.message
-    assert found.pointer == "/nodes/4"
+    assert "1 joint(s) have no importance and there is no default_importance: Tail" in found.message
     assert codes(report) == {"sidecar-uncovered-joint"} and report.exit_code == 1
 
 
@@ -525,7 +541,7 @@ def test_lod_bones_out_of_range(tmp_path):
     report = check(tmp_path, base()[0], sidecar=text)
     found = [f for f in report.findings if f.code == "lod-bones-out-of-range"]
     assert [f.line for f in found] == [10, 11]
-    assert "LOD1 keeps bones: 9, but the skeleton has 5 joints" in found[0].message
+    assert "LOD1: bones: 9 is out of range; the skeleton has 5 joints" in found[0].message
     assert "importance: 500 is above every joint's effective importance" in found[1].message
     assert codes(report) == {"lod-bones-out-of-range"} and report.exit_code == 1
 
@@ -567,7 +583,9 @@ def test_anim_times_not_increasing(tmp_path):
     rig, nodes = base()
     rig.animation([(nodes["Tail"], "translation", [0.0, np.nan, 1.0], np.zeros((3, 3)))])
     report = check(tmp_path, rig)
-    assert codes(report) == {"anim-times-not-increasing"} and report.exit_code == 1
+    # JSON cannot hold NaN bounds, so the key times also lack min and max
+    assert codes(report) == {"anim-times-not-increasing", "anim-times-no-bounds"}
+    assert report.exit_code == 1
 
 
 def test_anim_rotation_not_unit(tmp_path):
@@ -823,8 +841,10 @@ def test_cesium_man_unnormalized_weights():
         report = V.run([path])
         found = only(report, "weights-not-normalized")
         assert found.message.startswith("mesh 0 ('Cesium_Man') primitive 0: 210 of 3273 vertices")
-        assert report.exit_code == 0
-        assert V.run([path], V.ValidateOptions(strict=True)).exit_code == 1
+        assert found.severity == "error" and found.count == 210  # as the glTF-Validator counts
+        assert report.exit_code == 1
+        relaxed = V.run([path], V.ValidateOptions(profile="renormalizing"))
+        assert relaxed.exit_code == 0
 
 
 def test_magnum_non_affine_and_no_common_root():

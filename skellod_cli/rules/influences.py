@@ -1,0 +1,136 @@
+"""Per-vertex influence rules over JOINTS_n / WEIGHTS_n arrays, as the glTF-Validator reads them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skellod_cli.ops.weights import influence_sets
+from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer
+from skellod_cli.rules.names import prim_text, skin_text
+
+
+@dataclass(frozen=True)
+class InfluenceCheck:
+    """What the rules find in one primitive's influences; masks are (v,) bool.
+
+    `*_elements` count the JOINTS/WEIGHTS components concerned, as the validator reports them
+    (one issue per component; one per set for an unnormalized vertex).
+    """
+
+    out_of_range: np.ndarray
+    out_of_range_elements: int
+    weighted_out_of_range: np.ndarray  # out of range and given weight: build cannot repair it
+    negative: np.ndarray
+    negative_elements: int
+    duplicate: np.ndarray
+    duplicate_elements: int
+    unnormalized: np.ndarray
+    unnormalized_elements: int
+    empty: np.ndarray                  # no weight at all
+    sums: np.ndarray                   # (v,) float64 the validator's float32 sum
+    largest: int                       # the largest JOINTS index
+    lowest: float                      # the lowest finite weight
+    nonfinite: int                     # vertices with a NaN or infinite weight
+    influences: np.ndarray             # (v,) int64 distinct joints with non-zero weight
+
+
+def check(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> InfluenceCheck:
+    """The influence rules of one primitive.
+
+    joints (v, 4*sets) integer and weights (v, 4*sets) float64 (normalized integers already
+    mapped to [0, 1]), in the stored order: set 0's four components, then set 1's...
+    joint_count is the smallest joint count of the skins that deform the primitive.
+    Like the validator: a weight is summed once per distinct joint (float32 accumulation), a
+    negative weight is not summed, an index past the skin is skipped, and a vertex is not
+    normalized when |sum - 1| exceeds WEIGHT_SUM_EPSILON per weight summed.
+    """
+    joints = np.asarray(joints, np.int64)
+    weights = np.asarray(weights, np.float64)
+    v, width = joints.shape
+    sets = width // 4
+    # the validator walks component c of every set before component c + 1
+    order = [4 * i + c for c in range(4) for i in range(sets)]
+    j, w = joints[:, order], weights[:, order]
+    oob = j >= joint_count
+    used = ~oob & (w != 0)
+    same = (j[:, :, None] == j[:, None, :]) & used[:, :, None] & used[:, None, :]
+    earlier = np.tril(np.ones((width, width), bool), -1)  # [k, k'] for k' < k
+    dup = (same & earlier[None]).any(axis=2)
+    summed = used & ~dup & (w > 0)
+    total = np.zeros(v, np.float32)
+    for k in range(width):  # float32 after every addition, in the validator's order
+        total = np.where(summed[:, k], (total.astype(np.float64) + w[:, k]).astype(np.float32),
+                         total)
+    distinct = (used & ~dup).sum(axis=1)
+    threshold = WEIGHT_SUM_EPSILON * summed.sum(axis=1)
+    unnormalized = np.abs(total.astype(np.float64) - 1.0) > threshold
+    negative = used & (w < 0)
+    bad_float = ~np.isfinite(w)
+    return InfluenceCheck(
+        out_of_range=oob.any(axis=1), out_of_range_elements=int(oob.sum()),
+        weighted_out_of_range=(oob & (w != 0)).any(axis=1),
+        negative=negative.any(axis=1) | bad_float.any(axis=1),
+        negative_elements=int(negative.sum()),
+        duplicate=dup.any(axis=1), duplicate_elements=int(dup.sum()),
+        unnormalized=unnormalized, unnormalized_elements=int(unnormalized.sum()) * sets,
+        empty=~(np.where(np.isfinite(w), w, 0.0) > 0).any(axis=1),
+        sums=total.astype(np.float64), influences=distinct.astype(np.int64),
+        largest=int(j.max(initial=0)), lowest=float(np.min(w, where=~bad_float, initial=0.0)),
+        nonfinite=int(bad_float.any(axis=1).sum()))
+
+
+def skinned(gltf: dict) -> list[tuple[int, int, int, int]]:
+    """(mesh, primitive, sets, skin) for each primitive with influences of each mesh a skinned
+    node uses, once per primitive; `skin` is the one with the fewest joints among the skins
+    that deform the mesh, which is what its JOINTS indices must stay below."""
+    fewest: dict[int, int] = {}
+    skins = gltf.get("skins", [])
+    for node in gltf.get("nodes", []):
+        if "mesh" in node and "skin" in node:
+            m, s = node["mesh"], node["skin"]
+            if m not in fewest or len(skins[s]["joints"]) < len(skins[fewest[m]]["joints"]):
+                fewest[m] = s
+    out = []
+    for m in sorted(fewest):
+        for p, prim in enumerate(gltf["meshes"][m]["primitives"]):
+            sets = influence_sets(prim.get("attributes", {}))
+            if sets:
+                out.append((m, p, sets, fewest[m]))
+    return out
+
+
+def problems(gltf: dict, m: int, p: int, s: int, found: InfluenceCheck) -> list[Problem]:
+    """The findings of `check` on mesh m primitive p, whose JOINTS index skin s."""
+    where = prim_text(gltf, m, p)
+    v = len(found.sums)
+    at = pointer("meshes", m, "primitives", p, "attributes")
+    out = []
+    if found.out_of_range.any():
+        count = len(gltf["skins"][s]["joints"])
+        out.append(Problem("joints-out-of-range", f"{where}: {int(found.out_of_range.sum())} "
+                           f"vertices use JOINTS indices up to {found.largest}, but "
+                           f"{skin_text(gltf, s)} has {count} joints "
+                           f"({int(found.weighted_out_of_range.sum())} of these vertices give "
+                           "them weight)", at + "/JOINTS_0",
+                           count=found.out_of_range_elements))
+    if found.negative.any():
+        nonfinite = f"; {found.nonfinite} with NaN or infinity" if found.nonfinite else ""
+        out.append(Problem("weights-negative", f"{where}: {int(found.negative.sum())} of {v} "
+                           f"vertices have negative weights (down to {found.lowest:.6g}"
+                           f"{nonfinite})", at + "/WEIGHTS_0",
+                           count=max(1, found.negative_elements)))
+    if found.unnormalized.any():
+        sums = found.sums[found.unnormalized]
+        empty = int(found.empty.sum())
+        extra = f"; {empty} have no weight at all" if empty else ""
+        out.append(Problem("weights-not-normalized", f"{where}: {int(found.unnormalized.sum())} "
+                           f"of {v} vertices have weights that do not sum to 1 (sums "
+                           f"{float(np.nanmin(sums)):.6g} to {float(np.nanmax(sums)):.6g}{extra})",
+                           at + "/WEIGHTS_0", count=found.unnormalized_elements))
+    if found.duplicate.any():
+        out.append(Problem("weights-duplicate-joint", f"{where}: {int(found.duplicate.sum())} of "
+                           f"{v} vertices name the same joint in two slots with weight",
+                           at + "/JOINTS_0", count=found.duplicate_elements))
+    return out

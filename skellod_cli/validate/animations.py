@@ -1,0 +1,62 @@
+"""validate's animation checks: sampler layout, key times and rotation keys (the shared rules)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skellod_cli.rules import animation as animation_rules
+from skellod_cli.rules.names import LISTED, anim_text, node_text, ptr
+
+
+def animations(fc) -> None:
+    gltf = fc.gltf
+    fc.report(animation_rules.layout_problems(gltf))
+    for a, anim in enumerate(gltf.get("animations", [])):
+        drives: dict[int, list[str]] = {}
+        rotations: dict[int, int] = {}  # sampler -> rotation channels it drives
+        for channel in anim.get("channels", []):
+            target = channel["target"]
+            what = f"{node_text(gltf, target['node'])} {target.get('path')}" if "node" in target \
+                else f"{target.get('path')}"
+            drives.setdefault(channel["sampler"], []).append(what)
+            if target.get("path") == "rotation" and "node" in target:
+                rotations[channel["sampler"]] = rotations.get(channel["sampler"], 0) + 1
+        name = anim_text(gltf, a)
+        for s, sampler in enumerate(anim.get("samplers", [])):
+            where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
+            at = ptr("animations", a, "samplers", s, "input")
+            times = fc.decoded(sampler["input"], "anim-times-not-increasing", where, at)
+            if times is None:
+                continue
+            t = np.asarray(times)[:, 0]
+            not_increasing, negative = animation_rules.bad_times(t)
+            if negative.any():
+                fc.add("anim-times-negative", f"{where}: {int(negative.sum())} key time(s) are "
+                       f"negative, down to {float(t[negative].min()):g}", at,
+                       count=int(negative.sum()))
+            if not_increasing.any():
+                i = int(np.flatnonzero(not_increasing)[0])
+                step = f"{t[i - 1]:g} then {t[i]:g}" if i else f"{t[i]:g}"
+                fc.add("anim-times-not-increasing", f"{where}: key times do not strictly "
+                       f"increase at key {i} ({step}); {int(not_increasing.sum())} bad key(s)", at,
+                       count=int(not_increasing.sum()))
+            if s in rotations:
+                rotation_keys(fc, a, s, sampler, where, rotations[s])
+
+
+def rotation_keys(fc, a: int, s: int, sampler: dict, where: str, channels: int) -> None:
+    """Rotation keys that are not unit quaternions; the validator counts them per channel."""
+    at = ptr("animations", a, "samplers", s, "output")
+    q = fc.decoded(sampler["output"], "anim-rotation-not-unit", where, at)
+    if q is None:
+        return
+    bad = animation_rules.rotation_not_unit(q, sampler.get("interpolation") == "CUBICSPLINE")
+    if bad is None or not bad.any():
+        return
+    keys = np.asarray(q)
+    if sampler.get("interpolation") == "CUBICSPLINE":
+        keys = keys.reshape(-1, 3, 4)[:, 1]
+    length = np.linalg.norm(keys[bad], axis=1)
+    fc.add("anim-rotation-not-unit", f"{where}: {int(bad.sum())} of {len(bad)} rotation keys are "
+           f"not unit quaternions (lengths {float(np.nanmin(length)):.6g} to "
+           f"{float(np.nanmax(length)):.6g})", at, count=int(bad.sum()) * channels)

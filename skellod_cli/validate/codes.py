@@ -1,0 +1,113 @@
+"""Every code `validate` reports: its severity, the Khronos glTF-Validator's code for the same
+problem (None where the validator has none), and what it means.
+
+Severities follow the glTF specification: what it says MUST hold is an error (the validator
+reports it as one too), as is anything that breaks skinning, retargeting by name, the sidecar
+or a target the user set; a warning deforms correctly but wastes or risks something, or is a
+likely authoring mistake; info has nothing to check.
+"""
+
+from __future__ import annotations
+
+from skellod_cli.rules.profiles import PROFILES, Profile  # noqa: F401  (part of this API)
+
+ERROR, WARNING, INFO = "error", "warning", "info"
+SEVERITIES = (ERROR, WARNING, INFO)
+FORMATS = ("text", "json", "junit", "github")
+
+# code -> (severity, Khronos code, what it means). The order is the order the checks run in.
+RULES: dict[str, tuple[str, str | None, str]] = {
+    "unreadable": (ERROR, None, "the file cannot be read as glTF 2.0 at all (exit code 2)"),
+    "no-files": (ERROR, None, "a folder given on the command line holds no .gltf, .glb or .vrm "
+                              "file"),
+    "no-skins": (INFO, None, "the file has no skins, so the skeleton rules do not apply"),
+    "hierarchy-cycle": (ERROR, "NODE_LOOP", "nodes form a cycle (a node is its own ancestor or "
+                                            "its own child)"),
+    "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
+                                                             "nodes"),
+    "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
+                                                     "joints"),
+    "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin's inverse bind matrices are not "
+                                                       "one per joint"),
+    "ibm-strided": (ERROR, "SKIN_IBM_ACCESSOR_WITH_BYTESTRIDE", "inverse bind matrices sit in a "
+                                                               "buffer view with a byteStride"),
+    "ibm-not-affine": (ERROR, "ACCESSOR_INVALID_IBM", "an inverse bind matrix's last row is not "
+                                                      "exactly (0, 0, 0, 1)"),
+    "ibm-not-invertible": (ERROR, None, "an inverse bind matrix is singular or holds "
+                                        "NaN/infinity"),
+    "no-common-root": (ERROR, "SKIN_NO_COMMON_ROOT", "a skin's joints do not share a common root "
+                                                     "node"),
+    "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
+                                     "ancestor (or self) of every joint of the skin"),
+    "joint-name-duplicate": (ERROR, None, "two joints have the same name, which breaks "
+                                          "retargeting and sidecar rules by name"),
+    "joint-unnamed": (WARNING, None, "joints without a name (sidecars must use `#<node>`; "
+                                     "retargeting by name cannot find them)"),
+    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n are not VEC4, use a component "
+                                             "type glTF does not allow, or differ in count from "
+                                             "POSITION"),
+    "joints-out-of-range": (ERROR, "ACCESSOR_JOINTS_INDEX_OOB", "a JOINTS_n index is not smaller "
+                                                                "than the skin's joint count"),
+    "weights-negative": (ERROR, "ACCESSOR_WEIGHTS_NEGATIVE", "a vertex has a negative weight (or "
+                                                             "NaN or infinity)"),
+    "weights-not-normalized": (ERROR, "ACCESSOR_WEIGHTS_NON_NORMALIZED", "a vertex's weights do "
+                               "not sum to 1 (build renormalizes)"),
+    "weights-duplicate-joint": (ERROR, "ACCESSOR_JOINTS_INDEX_DUPLICATE", "a vertex has the same "
+                                "joint in two slots with weight (build merges them)"),
+    "joint-unweighted": (WARNING, None, "a joint with no weight, no weighted descendant joint and "
+                                        "no rigid mesh under it"),
+    "bones-over-target": (ERROR, None, "a skin has more joints than the max_bones target"),
+    "influences-over-target": (ERROR, None, "vertices with more influences than the "
+                                            "max_influences target"),
+    "depth-over-target": (ERROR, None, "joints deeper than the max_depth target (a root is "
+                                       "depth 1)"),
+    "sidecar-invalid": (ERROR, None, "the sidecar YAML has a problem (each with its line)"),
+    "sidecar-unmatched-name": (ERROR, None, "a sidecar name or pattern matches no joint (closest "
+                                            "names suggested)"),
+    "sidecar-uncovered-joint": (ERROR, None, "joints get no importance and the sidecar has no "
+                                             "default_importance"),
+    "importance-inversion": (WARNING, None, "a joint is more important than its parent, which "
+                                            "pulls the parent (and maybe more) into LODs"),
+    "lod-bones-out-of-range": (ERROR, None, "a LOD's bone count exceeds the skeleton, or its "
+                                            "importance threshold selects no joint"),
+    "lod-not-decreasing": (WARNING, None, "a LOD keeps as many bones as the LOD before it, or "
+                                          "more"),
+    "lod-threshold-tie": (WARNING, None, "a LOD cut falls between joints of equal effective "
+                                         "importance, so no importance threshold selects "
+                                         "exactly that LOD"),
+    "anim-data-strided": (ERROR, "ANIMATION_SAMPLER_ACCESSOR_WITH_BYTESTRIDE", "animation sampler "
+                          "data sits in a buffer view with a byteStride"),
+    "anim-times-no-bounds": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS", "an "
+                             "animation sampler's key times accessor has no min and max"),
+    "anim-times-negative": (ERROR, "ACCESSOR_ANIMATION_INPUT_NEGATIVE", "an animation key time "
+                                                                        "is negative"),
+    "anim-times-not-increasing": (ERROR, "ACCESSOR_ANIMATION_INPUT_NON_INCREASING", "an animation "
+                                  "sampler's key times are not strictly increasing (or not "
+                                  "finite)"),
+    "anim-rotation-not-unit": (ERROR, "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
+                               "an animation rotation key is not a unit quaternion"),
+    "anim-target-missing": (ERROR, "UNRESOLVED_REFERENCE", "an animation channel targets a node "
+                                                           "that does not exist"),
+}
+
+HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents")
+SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-strided", "ibm-not-affine",
+                  "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
+                  "joint-name-duplicate", "joint-unnamed", "skin-attributes-invalid",
+                  "joints-out-of-range", "weights-negative", "weights-not-normalized",
+                  "weights-duplicate-joint", "joint-unweighted")
+ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-negative",
+                   "anim-times-not-increasing", "anim-rotation-not-unit", "anim-target-missing")
+# The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
+# which only a new node hierarchy could repair and which it carries over.
+BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",
+            "weights-not-normalized", "weights-duplicate-joint", "anim-data-strided",
+            "anim-times-no-bounds")
+
+
+def severity(code: str) -> str:
+    return RULES[code][0]
+
+
+def khronos(code: str) -> str | None:
+    return RULES[code][1]

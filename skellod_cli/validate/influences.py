@@ -1,0 +1,146 @@
+"""validate's influence checks: JOINTS_n/WEIGHTS_n (the shared rules), unweighted joints,
+targets."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skellod_cli.ops import weights as weights_mod
+from skellod_cli.rules import influences as influence_rules
+from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
+from skellod_cli.validate.reading import INFLUENCE_FORMATS
+
+
+def vertices(fc, sk) -> dict:
+    """Influence checks per primitive; returns per-joint weight totals (J,), influence counts
+    per primitive, and whether every skinned primitive's weights were read."""
+    gltf, doc = fc.gltf, fc.doc
+    position = {int(n): i for i, n in enumerate(sk.nodes)}
+    entry_joint = [np.array([position[j] for j in skin["joints"]], np.int64)
+                   for skin in gltf["skins"]]
+    totals = np.zeros(len(sk))
+    influence: list[tuple[int, int, np.ndarray]] = []
+    reported: set[tuple[int, int]] = set()
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh["primitives"]):
+            attrs = prim.get("attributes", {})
+            if weights_mod.influence_sets(attrs) == 0 and any(
+                    k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
+                skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
+                reported.add((m, p))
+    readable: set[tuple[int, int]] = set()
+    complete = True  # every skinned primitive's weights were read
+    for m, p, sets, s in influence_rules.skinned(gltf):
+        attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
+        if not skin_attributes(fc, m, p, attrs, sets, (m, p) in reported):
+            complete = False
+            continue
+        readable.add((m, p))
+        joints, w = weights_mod.influences(doc, m, p, sets)
+        found = influence_rules.check(joints, w, len(gltf["skins"][s]["joints"]))
+        fc.report(influence_rules.problems(gltf, m, p, s, found))
+        influence.append((m, p, found.influences))
+    # each skin's joints carry the weights of the primitives it deforms
+    for m, p, s, sets in weights_mod.skinned_primitives(gltf):
+        if (m, p) in readable:
+            joints, w = weights_mod.influences(doc, m, p, sets)
+            ok = (joints < len(entry_joint[s])) & (w > 0)
+            totals += np.bincount(entry_joint[s][joints[ok]], w[ok], minlength=len(sk))
+    return {"totals": totals, "influence": influence, "complete": complete}
+
+
+def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) -> bool:
+    """Whether the influence accessors can be read as (v, 4*sets) arrays at all."""
+    accessors = fc.gltf["accessors"]
+    problems = []
+    counts = {}
+    for i in range(sets):
+        for kind, allowed in INFLUENCE_FORMATS.items():
+            a = attrs[f"{kind}_{i}"]
+            if not is_index(a, len(accessors)):  # only a salvaged read lets this through
+                problems.append(f"{kind}_{i} refers to accessor {a!r}, which does not exist")
+                continue
+            acc = accessors[a]
+            counts[f"{kind}_{i}"] = acc["count"]
+            if acc["type"] != "VEC4":
+                problems.append(f"{kind}_{i} is {acc['type']}, not VEC4")
+            elif (acc["componentType"], bool(acc.get("normalized", False))) not in allowed:
+                problems.append(f"{kind}_{i} has component type {acc['componentType']}"
+                                f"{' (normalized)' if acc.get('normalized') else ''}, which "
+                                f"glTF does not allow for {kind}")
+    # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
+    for name in attrs:
+        kind, _, n = name.partition("_")
+        if kind in ("JOINTS", "WEIGHTS") and n.isdigit() and int(n) >= sets:
+            other = "WEIGHTS" if kind == "JOINTS" else "JOINTS"
+            if f"{other}_{n}" not in attrs:
+                problems.append(f"{name} has no {other}_{n}")
+    if "POSITION" in attrs:
+        counts["POSITION"] = accessors[attrs["POSITION"]]["count"]
+    if len(set(counts.values())) > 1:
+        problems.append("counts differ: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    if problems and not reported:
+        fc.add("skin-attributes-invalid", f"{prim_text(fc.gltf, m, p)}: {'; '.join(problems)}; "
+               "its weights were not checked", ptr("meshes", m, "primitives", p, "attributes"))
+    return not problems
+
+def unweighted(fc, sk, totals: np.ndarray) -> None:
+    gltf = fc.gltf
+    # A rigid (unskinned) mesh below a joint is moved by it: not a stray joint.
+    carries = np.zeros(len(gltf.get("nodes", [])), bool)
+    for n, node in enumerate(gltf.get("nodes", [])):
+        if "mesh" in node and "skin" not in node:
+            x, steps = n, 0
+            while x != -1 and not carries[x] and steps <= len(carries):
+                carries[x] = True
+                x, steps = int(sk.node_parents[x]), steps + 1
+    dead = (weights_mod.subtree_totals(totals, sk.parents) <= 0) & ~carries[sk.nodes]
+    top = np.full(len(sk), -1, np.int64)
+    below: dict[int, list[int]] = {}
+    for j in range(len(sk)):  # parents-first: a dead joint's top is known before it
+        if not dead[j]:
+            continue
+        p = sk.parents[j]
+        top[j] = top[p] if p >= 0 and dead[p] else j
+        if top[j] != j:
+            below.setdefault(int(top[j]), []).append(int(sk.nodes[j]))
+    for j in np.flatnonzero(top == np.arange(len(sk))):
+        node = int(sk.nodes[j])
+        more = below.get(int(j), [])
+        tail = f" (nor do its {len(more)} descendant joints: {list_nodes(gltf, more)})" \
+            if more else ""
+        fc.add("joint-unweighted", f"joint {node_text(gltf, node)} carries no skin weight, has no "
+               f"weighted descendant and no mesh under it{tail}; remove it or --ignore "
+               "joint-unweighted if it is an attachment socket", ptr("nodes", node))
+
+def target_checks(fc, sk, stats: dict, targets: dict[str, tuple[int, str]]) -> None:
+    gltf = fc.gltf
+    if "max_bones" in targets:
+        fc.mark("bones-over-target")
+        limit, source = targets["max_bones"]
+        for s, skin in enumerate(gltf["skins"]):
+            if len(skin["joints"]) > limit:
+                fc.add("bones-over-target", f"{skin_text(gltf, s)} has {len(skin['joints'])} "
+                       f"joints, more than the target of {limit} ({source}); a LOD with "
+                       f"`bones: {limit}` or splitting the skin fits it",
+                       ptr("skins", s, "joints"))
+    if "max_influences" in targets:
+        fc.mark("influences-over-target")
+        limit, source = targets["max_influences"]
+        for m, p, counts in stats["influence"]:
+            over = counts > limit
+            if over.any():
+                fc.add("influences-over-target", f"{prim_text(gltf, m, p)}: {int(over.sum())} of "
+                       f"{len(counts)} vertices have more than {limit} influences (up to "
+                       f"{int(counts.max())}; target from {source})",
+                       ptr("meshes", m, "primitives", p))
+    if "max_depth" in targets:
+        fc.mark("depth-over-target")
+        limit, source = targets["max_depth"]
+        depth = sk.depth + 1
+        over = depth > limit
+        if over.any():
+            deepest = int(np.argmax(depth))
+            fc.add("depth-over-target", f"{int(over.sum())} joint(s) are deeper than the target "
+                   f"of {limit} ({source}); the deepest, {node_text(gltf, int(sk.nodes[deepest]))}, "
+                   f"is at depth {int(depth[deepest])}", ptr("nodes", int(sk.nodes[deepest])))

@@ -1,0 +1,152 @@
+"""Reading a file for `validate`: the reader's own steps, with the problems that are rules here
+patched out so every other rule can still run."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+from skellod_cli.errors import InputError, SkellodError
+from skellod_cli.gltf_io import Document
+from skellod_cli.gltf_io import read as read_document
+from skellod_cli.rules import Problem
+from skellod_cli.rules.names import anim_text, is_index, ptr, skin_text
+
+
+def read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[Problem]]:
+    """The document, the glTF JSON the rules check, and the problem of each dangling reference
+    patched out of it.
+
+    The reader rejects some problems that are rules here: too few inverse bind matrices, a
+    channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
+    On failure the file is read once more with those patched; any other problem keeps the
+    reader's own error.
+    """
+    try:
+        doc = read_document(path, resource_root, strict=False)
+        return doc, doc.json, []
+    except InputError as exc:
+        first = exc
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, RecursionError) as exc:
+        # A JSON shape the structure check does not expect (e.g. a list where a number belongs):
+        # the file is malformed either way, and one file must not end the report of the others.
+        raise InputError(f"malformed glTF JSON ({type(exc).__name__}: {exc})", path.name,
+                         hint="run the Khronos glTF-Validator for the details") from None
+    try:
+        patched = _read_patched(path, resource_root)
+    except (SkellodError, OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
+        patched = None
+    if patched is None:
+        raise first
+    return patched
+
+
+def _read_patched(path: Path, resource_root: Path | None):
+    """The reader's steps, with the rule-checked problems patched between parsing and checking.
+
+    Two copies, with the same accessors: the Document (for decoding) holds `checked`, where
+    duplicate joints are replaced by placeholder nodes and malformed influence sets are left
+    out; the rules check `gltf`, where only the dangling references are removed, so they still
+    see those problems (and never decode a malformed influence set).
+    """
+    from skellod_cli.gltf_io import reader, resources, structure
+
+    name = path.name
+    raw = resources.read_file(path, reader.MAX_INPUT_BYTES, name)  # never blocks on a pipe
+    is_glb = raw[:4] == b"glTF"
+    json_bytes, bin_chunk = reader._split_glb(raw, name) if is_glb else (raw, None)
+    gltf = reader._parse_json(json_bytes, name)
+    patches = _patch_references(gltf)
+    checked = copy.deepcopy(gltf)
+    if not _patch_for_checks(checked) and not patches:
+        return None
+    reader._refuse_unsupported(checked, name)
+    structure.check_top(checked, name)
+    root = Path(resource_root) if resource_root else path.parent
+    buffers = reader._load_buffers(checked, bin_chunk, path, root, name)
+    graph = structure.check(checked, buffers, name, strict=False)
+    doc = Document(path=path, json=checked, buffers=buffers, root=root, is_glb=is_glb,
+                   problems=graph)
+    return doc, gltf, patches
+
+
+def _patch_for_checks(gltf: dict) -> bool:
+    """Make duplicate joints and malformed influence sets pass the structure check; whether
+    anything changed. The rules report both from the unpatched JSON."""
+    changed = False
+    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
+    for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
+        joints = skin.get("joints") if isinstance(skin, dict) else None
+        if nodes is None or not isinstance(joints, list):
+            continue
+        seen = set()
+        for k, j in enumerate(joints):
+            if is_index(j, len(nodes)) and j in seen:
+                nodes.append({})  # a fresh node keeps every later index of the skin valid
+                joints[k] = len(nodes) - 1
+                changed = True
+            seen.add(j)
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+
+    def usable(a, kind: str, count) -> bool:
+        acc = accessors[a] if is_index(a, len(accessors)) else None
+        if not isinstance(acc, dict) or acc.get("type") != "VEC4":
+            return False
+        if count is not None and acc.get("count") != count:
+            return False
+        return (acc.get("componentType"), bool(acc.get("normalized", False))) in INFLUENCE_FORMATS[kind]
+
+    for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
+        prims = mesh.get("primitives") if isinstance(mesh, dict) else None
+        for prim in prims if isinstance(prims, list) else []:
+            attrs = prim.get("attributes") if isinstance(prim, dict) else None
+            if not isinstance(attrs, dict):
+                continue
+            pos = attrs.get("POSITION")
+            count = accessors[pos].get("count") if is_index(pos, len(accessors)) and \
+                isinstance(accessors[pos], dict) else None
+            i = 0
+            while f"JOINTS_{i}" in attrs or f"WEIGHTS_{i}" in attrs:
+                keys = (f"JOINTS_{i}", f"WEIGHTS_{i}")
+                if not all(k in attrs and usable(attrs[k], k.split("_")[0], count) for k in keys):
+                    for k in keys:
+                        attrs.pop(k, None)
+                    changed = True
+                i += 1
+    return changed
+
+
+# (component type, normalized) that glTF allows for the influence attributes.
+INFLUENCE_FORMATS = {"JOINTS": {(5121, False), (5123, False)},
+                      "WEIGHTS": {(5126, False), (5121, True), (5123, True)}}
+
+
+def _patch_references(gltf: dict) -> list[Problem]:
+    """Remove short inverse bind matrix references and channel targets past the node array."""
+    out = []
+    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
+    for s, skin in enumerate(skins):
+        if not isinstance(skin, dict) or not isinstance(skin.get("joints"), list):
+            continue
+        ibm = skin.get("inverseBindMatrices")
+        if is_index(ibm, len(accessors)) and isinstance(accessors[ibm], dict):
+            count = accessors[ibm].get("count")
+            if isinstance(count, int) and count < len(skin["joints"]):
+                out.append(Problem("ibm-count", f"{skin_text(gltf, s)} has {count} inverse bind matrices "
+                            f"(accessor {ibm}) for {len(skin['joints'])} joints; the checks below "
+                            "use identity matrices", ptr("skins", s, "inverseBindMatrices")))
+                del skin["inverseBindMatrices"]
+    animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
+    for a, anim in enumerate(animations):
+        channels = anim.get("channels") if isinstance(anim, dict) else None
+        for c, channel in enumerate(channels if isinstance(channels, list) else []):
+            target = channel.get("target") if isinstance(channel, dict) else None
+            if isinstance(target, dict) and "node" in target and not is_index(target["node"], len(nodes)):
+                out.append(Problem("anim-target-missing", f"{anim_text(gltf, a)} channel {c} "
+                            f"({target.get('path')}) targets node {target['node']!r}, but the "
+                            f"file has {len(nodes)} nodes",
+                            ptr("animations", a, "channels", c, "target", "node")))
+                del target["node"]
+    return out

@@ -14,6 +14,7 @@ from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
+from skellod_cli.rules import sidecar as sidecar_rules
 from skellod_cli.skeleton import Skeleton
 
 
@@ -65,16 +66,13 @@ def load_character(input_path: Path, importance: Path | None = None,
 
 def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:
     """Per-joint importance; every problem of the sidecar against this skeleton at once."""
-    problems = list(config.problems)
-    problems += [p for spec in config.lods
-                 if (p := order_mod.bones_problem(spec, len(skeleton))) is not None]
-    try:
-        values = importance_mod.resolve(config, skeleton)
-    except ConfigError as exc:
-        problems = exc.problems + problems
-        raise ConfigError(sorted(problems, key=lambda p: p[0] or 0), config.file, exc.hint) from None
+    values, problems = sidecar_rules.skeleton_problems(config, skeleton)
+    problems = sidecar_rules.content_problems(config) + problems
     if problems:
-        raise ConfigError(problems, config.file)
+        hint = ("run `skellod init` for a sidecar that lists every joint"
+                if any(p.code.startswith("sidecar-u") for p in problems) else None)
+        raise ConfigError(sorted(((p.line, p.message) for p in problems), key=lambda p: p[0] or 0),
+                          config.file, hint)
     return values
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,8 @@ from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
 from skellod_cli.ops import simplify
-from skellod_cli.skins import common_root_warnings, rebind_skins
+from skellod_cli.rules import Problem, repairs
+from skellod_cli.skins import rebind_skins
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,7 @@ class BuildResult:
     manifest: dict
     files: list[Path]
     warnings: list[str]
+    problems: list[Problem] = field(default_factory=list)  # the input's, repaired or carried over
 
 
 Log = Callable[[str], None]
@@ -64,7 +66,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
     ch = load_character(input_path, options.importance, options.resource_root)
-    warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
+    problems = repairs.input_problems(ch.doc)
+    warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
     plans = plan_lods(ch)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     if any(f < 1.0 for f in fractions):
@@ -108,7 +111,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     if options.verify:
         log("verifying")
         _record_errors(input_path, manifest_path, manifest, options, warnings)
-    return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+    return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings,
+                       problems=problems)
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,

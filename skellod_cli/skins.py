@@ -14,6 +14,7 @@ from skellod_cli.manifest import MANIFEST_VERSION, number
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.ops.rebind import SkinLod, skin_lod
 from skellod_cli.ops.weights import influence_sets
+from skellod_cli.rules.matrices import made_affine
 
 
 def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
@@ -29,10 +30,8 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
         in_joints = ch.skeleton.skins[s]
         skin["joints"] = [int(ch.skeleton.nodes[in_joints[e]]) for e in lod.entries]
         if "inverseBindMatrices" in ch.doc.json["skins"][s]:
-            ibm, repaired = affine(ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"]))
-            if repaired:
-                warnings.append(f"skin {s}: {repaired} inverse bind matrices were not affine; "
-                                "their last row is set to 0 0 0 1")
+            # the input's problems, this one too, are reported once by the build
+            ibm, _ = made_affine(ch.doc.accessor(ch.doc.json["skins"][s]["inverseBindMatrices"]))
             skin["inverseBindMatrices"] = out.add_accessor(ibm[lod.entries], 5126, "MAT4")
         extras = skin.get("extras") if isinstance(skin.get("extras"), dict) else {}
         skin["extras"] = {**extras, "skellod": _skin_extras(ch, plan, lod)}
@@ -53,37 +52,6 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats)
         node["mesh"] = copies[key]
     return stats
-
-
-def affine(ibm: np.ndarray) -> tuple[np.ndarray, int]:
-    """Inverse bind matrices (n, 16) column-major with the last row forced to 0 0 0 1.
-
-    glTF requires affine matrices; exporters that write a zero last row mean the identity row.
-    Returns the matrices and how many were changed.
-    """
-    last = ibm[:, [3, 7, 11, 15]]
-    bad = ~np.all(np.abs(last - [0.0, 0.0, 0.0, 1.0]) <= 1e-6, axis=1)
-    if not bad.any():
-        return ibm, 0
-    fixed = np.array(ibm, np.float32)
-    fixed[np.ix_(bad, [3, 7, 11, 15])] = [0.0, 0.0, 0.0, 1.0]
-    return fixed, int(bad.sum())
-
-
-def common_root_warnings(ch: Character) -> list[str]:
-    """Skins whose joints sit in separate node trees: only a new hierarchy could repair that."""
-    out = []
-    parents = ch.skeleton.node_parents
-    for s, skin in enumerate(ch.doc.json["skins"]):
-        tops = set()
-        for n in skin["joints"]:
-            while parents[n] != -1:
-                n = parents[n]
-            tops.add(int(n))
-        if len(tops) > 1:
-            out.append(f"skin {s}: its joints have no common root ({len(tops)} separate node "
-                       "trees); carried into the output unchanged")
-    return out
 
 
 def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
@@ -120,10 +88,6 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         # (2) One remap for every influence: input skin entry -> output skin entry.
         folded = lod.remap[np.minimum(joints, skin_size - 1)]
         if plan.level == 0:
-            raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
-            off = reduce_mod.not_normalized(raw, w_acc["componentType"])
-            if off:
-                warnings.append(f"{where}: {off} vertices' weights do not sum to 1; renormalized")
             if empty.any():
                 warnings.append(f"{where}: {int(empty.sum())} vertices have no weight; bound to "
                                 "the skin's joint 0, as players do")

@@ -106,12 +106,3 @@ def stored_weights(influences: Influences, ctype: int) -> np.ndarray:
     if ctype == 5126:
         return (influences.weights / FLOAT_UNITS).astype(np.float32)
     return influences.weights.astype(np.uint8 if ctype == 5121 else np.uint16)
-
-
-def not_normalized(weights: np.ndarray, ctype: int) -> int:
-    """How many vertices' stored weights (v, m) do not sum to 1 (the glTF validator's tolerance)."""
-    if ctype == 5126:
-        sums = weights.astype(np.float64).sum(axis=1)
-        return int(np.count_nonzero(np.abs(sums - 1.0) > 2e-7 * weights.shape[1] + 1e-6))
-    units = UNITS[ctype]
-    return int(np.count_nonzero(weights.astype(np.int64).sum(axis=1) != units))

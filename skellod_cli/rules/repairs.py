@@ -1,0 +1,52 @@
+"""The problems of a readable input that `build` repairs in its outputs, or carries over.
+
+`build` reports each as a warning (the message and what it did); `validate` reports the same
+problems, found by the same rules, as findings of the same codes.
+"""
+
+from __future__ import annotations
+
+from skellod_cli.gltf_io import Document
+from skellod_cli.ops import weights as weights_mod
+from skellod_cli.rules import Problem
+from skellod_cli.rules import animation as animation_rules
+from skellod_cli.rules import influences as influence_rules
+from skellod_cli.rules import skins as skin_rules
+from skellod_cli.skeleton import node_parents
+
+# code -> what build does about it
+REPAIRS = {
+    "ibm-count": "only the matrices of the joints are written",
+    "ibm-strided": "rewritten tightly packed",
+    "ibm-not-affine": "their last row is set to 0 0 0 1",
+    "no-common-root": "carried into the output unchanged",
+    "weights-not-normalized": "renormalized",
+    "weights-duplicate-joint": "the slots are merged",
+    "anim-data-strided": "rewritten tightly packed",
+    "anim-times-no-bounds": "min and max are written",
+}
+
+
+def input_problems(doc: Document) -> list[Problem]:
+    """Every problem of `doc` that REPAIRS lists, in the order validate reports them."""
+    gltf = doc.json
+    parents = node_parents(gltf)
+    out = []
+    for s, skin in enumerate(gltf.get("skins", [])):
+        if skin.get("inverseBindMatrices") is not None:
+            count = skin_rules.ibm_count(gltf, s)
+            out += [count] if count else []
+            out += skin_rules.ibm_values(gltf, s, doc.floats(skin["inverseBindMatrices"]))
+        out += skin_rules.roots(gltf, s, list(dict.fromkeys(skin["joints"])), parents)
+    out += skin_rules.ibm_strided(gltf)
+    for m, p, sets, s in influence_rules.skinned(gltf):
+        joints, weights = weights_mod.influences(doc, m, p, sets)
+        found = influence_rules.check(joints, weights, len(gltf["skins"][s]["joints"]))
+        out += influence_rules.problems(gltf, m, p, s, found)
+    out += animation_rules.layout_problems(gltf)
+    return [p for p in out if p.code in REPAIRS]
+
+
+def warning(problem: Problem) -> str:
+    """The build warning for a problem of REPAIRS."""
+    return f"{problem.message}; {REPAIRS[problem.code]}"

@@ -1,0 +1,272 @@
+"""The shared rules: `build` and `validate` find the same problems, and `validate --strict`
+finds every skeleton error the Khronos glTF-Validator finds, with the same counts."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SAMPLE_FILES, SAMPLES, sample, validate_files
+
+from skellod_cli import pipeline
+from skellod_cli import validate as V
+from skellod_cli.errors import ConfigError
+from skellod_cli.gltf_io import read
+from skellod_cli.rules import animation, influences, matrices, repairs
+from skellod_cli.validate.codes import BUILD_WARNS
+
+ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
+# Khronos codes whose counts validate reproduces; the graph and reference codes it names too,
+# but the validator counts them per node or per reference where skellod reports per loop.
+COUNTED = {kh for _, kh, _ in V.RULES.values() if kh} - {
+    "NODE_LOOP", "NODE_PARENT_OVERRIDE", "DUPLICATE_ELEMENTS", "UNRESOLVED_REFERENCE"}
+
+
+# --- the rules on arrays ------------------------------------------------------------------------
+
+
+def test_weight_sums_follow_the_validator():
+    j = np.array([[0, 1, 0, 0], [0, 1, 2, 3], [0, 0, 1, 2], [5, 1, 0, 0], [0, 1, 0, 0]])
+    w = np.array([[0.5, 0.5, 0, 0],          # exact
+                  [0.25, 0.25, 0.25, 0.2],   # 0.95: off
+                  [0.5, 0.5, 0, 0],          # joint 0 twice: counted once, sums 0.5
+                  [0.5, 0.5, 0, 0],          # joint 5 is past a 4-joint skin: not summed
+                  [1.5, -0.5, 0, 0]])        # a negative weight is not summed
+    found = influences.check(j, w, 4)
+    assert found.unnormalized.tolist() == [False, True, True, True, True]
+    assert found.duplicate.tolist() == [False, False, True, False, False]
+    assert found.out_of_range.tolist() == [False, False, False, True, False]
+    assert found.negative.tolist() == [False, False, False, False, True]
+    assert found.unnormalized_elements == 4 and found.out_of_range_elements == 1
+    # float32 rounding: within 2e-7 per weight summed
+    assert not influences.check([[0, 1, 2, 3]], [[0.1, 0.2, 0.3, 0.4 + 5e-7]], 4).unnormalized[0]
+    assert influences.check([[0, 1, 2, 3]], [[0.1, 0.2, 0.3, 0.4 + 5e-6]], 4).unnormalized[0]
+
+
+def test_two_sets_count_one_issue_per_set():
+    j = np.tile(np.arange(8), (3, 1))
+    w = np.full((3, 8), 0.125)
+    w[1, 7] = 0.0
+    found = influences.check(j, w, 8)
+    assert found.unnormalized.tolist() == [False, True, False]
+    assert found.unnormalized_elements == 2
+
+
+def test_ibm_last_row_is_exact():
+    ibm = np.tile(np.eye(4).ravel(), (3, 1))
+    ibm[1, 3] = 1e-9  # column-major: element (3, 0)
+    ibm[2, 15] = np.nan
+    assert matrices.not_affine(ibm).tolist() == [False, True, True]
+    fixed, changed = matrices.made_affine(ibm)
+    assert changed == 2 and not matrices.not_affine(fixed).any()
+
+
+def test_key_times_as_the_validator_reads_them():
+    not_increasing, negative = animation.bad_times(np.array([0.0, 1.0, -1.0, 1.0, 2.0, 1.5, 3.0]))
+    assert negative.tolist() == [False, False, True, False, False, False, False]
+    # 1.0 after 1.0 (the negative key skipped), and 1.5 after 2.0
+    assert not_increasing.tolist() == [False, False, False, True, False, True, False]
+
+
+def test_rotation_tolerance():
+    q = np.array([[0, 0, 0, 1.0], [0, 0, 0, 1.007], [0, 0, 0, 1.008]])
+    assert animation.rotation_not_unit(q, cubic=False).tolist() == [False, False, True]
+
+
+# --- build and validate agree -------------------------------------------------------------------
+
+
+def _build_warnings(path: Path) -> list[tuple[str, str, int]]:
+    return sorted((p.code, p.message, p.count) for p in repairs.input_problems(read(path)))
+
+
+def _validate_findings(path: Path, **options) -> list[tuple[str, str, int]]:
+    report = V.run([path], V.ValidateOptions(**options))
+    return sorted((f.code, f.message, f.count) for f in report.findings if f.code in BUILD_WARNS)
+
+
+@pytest.mark.parametrize("path", ALL_SAMPLES, ids=lambda p: p.name)
+def test_build_and_validate_find_the_same_input_problems(path):
+    assert _build_warnings(path) == _validate_findings(path)
+
+
+def test_build_warns_once_per_problem(tmp_path):
+    for name in ("CesiumMan.glb", "skin-multiple-sets.gltf"):
+        path = sample(name)
+        result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / path.stem))
+        assert result.problems == repairs.input_problems(read(path)) and result.problems
+        for problem in result.problems:
+            assert result.warnings.count(repairs.warning(problem)) == 1
+
+
+BAD_SIDECARS = {
+    "unknown key": "skellod: 1\nimportence:\n  Hips: 2\n",
+    "unmatched name": "skellod: 1\nimportance:\n  Hipz: 2\n  \"*Tale*\": 1\n",
+    "bones out of range": "skellod: 1\nlods:\n  - bones: 9999\n  - bones: 0\n",
+    "threshold above every joint": "skellod: 1\nlods:\n  - importance: 50\n",
+    "no default": "skellod: 1\ndefault_importance: null\nimportance:\n  \"#0\": 3\n",
+    "unknown profile": "skellod: 1\nvalidate:\n  profile: mobil\n",
+    "bad values": "skellod: 1\nimportance:\n  Hips: -1\nlods:\n  - bones: 3\n    max_influences: 12\n",
+    "everything": "skellod: 1\nfoo: 1\nimportance:\n  Nope: 2\nlods:\n  - bones: 9999\n"
+                  "validate:\n  profile: x\n",
+}
+
+
+def _build_sidecar_problems(path: Path, side: Path) -> list[tuple[int | None, str]]:
+    try:
+        pipeline.build(path, pipeline.BuildOptions(out_dir=side.parent / "out", importance=side))
+    except ConfigError as exc:
+        return sorted(exc.problems, key=str)
+    return []
+
+
+def _validate_sidecar_problems(path: Path, side: Path) -> list[tuple[int | None, str]]:
+    report = V.run([path], V.ValidateOptions(importance=side))
+    out = []
+    for f in report.findings:
+        if f.sidecar is not None and f.severity == "error":
+            prefix = f"{side.name} line {f.line}: " if f.line is not None else f"{side.name}: "
+            assert f.message.startswith(prefix), f.message
+            out.append((f.line, f.message[len(prefix):]))
+    return sorted(out, key=str)
+
+
+@pytest.mark.parametrize("name", sorted(BAD_SIDECARS))
+@pytest.mark.parametrize("asset", ["Fox.glb", "RiggedFigure.gltf"])
+def test_build_and_validate_agree_on_bad_sidecars(name, asset, tmp_path):
+    side = tmp_path / "side.skellod.yaml"
+    side.write_text(BAD_SIDECARS[name])
+    found = _build_sidecar_problems(sample(asset), side)
+    assert found, "the sidecar is bad: build must refuse it"
+    assert found == _validate_sidecar_problems(sample(asset), side)
+    assert not (tmp_path / "out").exists()
+
+
+# --- Khronos counts ---------------------------------------------------------------------------
+
+
+def _load(path: Path) -> tuple[dict, bytearray]:
+    """The glTF JSON and its one buffer, of a file with a single buffer."""
+    doc = read(path)
+    gltf = json.loads(json.dumps(doc.json))
+    assert len(doc.buffers) == 1
+    gltf["buffers"] = [{"byteLength": len(doc.buffers[0])}]
+    return gltf, bytearray(doc.buffers[0])
+
+
+def _save(gltf: dict, blob: bytearray, path: Path) -> Path:
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    blob = bytes(blob) + b"\0" * (-len(blob) % 4)
+    gltf["buffers"][0]["byteLength"] = len(blob)
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = struct.pack("<II", len(text), 0x4E4F534A) + text + struct.pack("<II", len(blob), 0x004E4942) + blob
+    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks)
+    return path
+
+
+def _values(gltf: dict, blob: bytearray, index: int) -> np.ndarray:
+    """A writable float32 or integer view of a tightly packed accessor's data in `blob`."""
+    acc = gltf["accessors"][index]
+    view = gltf["bufferViews"][acc["bufferView"]]
+    dtype = {5126: np.float32, 5121: np.uint8, 5123: np.uint16}[acc["componentType"]]
+    width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc["type"]]
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    assert view.get("byteStride") in (None, width * np.dtype(dtype).itemsize)
+    return np.frombuffer(memoryview(blob)[start:start + acc["count"] * width * np.dtype(dtype).itemsize],
+                         dtype).reshape(acc["count"], width)
+
+
+def _strided(gltf, blob):
+    sizes = {}
+    for i, acc in enumerate(gltf["accessors"]):
+        size = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}.get(acc["type"], 0) * 4
+        sizes.setdefault(acc.get("bufferView"), set()).add(size)
+    used = [s["input"] for a in gltf.get("animations", []) for s in a["samplers"]]
+    used += [s["output"] for a in gltf.get("animations", []) for s in a["samplers"]]
+    used += [s["inverseBindMatrices"] for s in gltf["skins"] if "inverseBindMatrices" in s]
+    for i in used:
+        acc = gltf["accessors"][i]
+        view = acc["bufferView"]
+        if acc["componentType"] == 5126 and len(sizes[view]) == 1:
+            gltf["bufferViews"][view]["byteStride"] = sizes[view].pop() or 4
+            sizes[view] = {gltf["bufferViews"][view]["byteStride"]}
+
+
+def _first_weights(gltf):
+    prim = next(p for m in gltf["meshes"] for p in m["primitives"] if "WEIGHTS_0" in p["attributes"])
+    return prim["attributes"]["JOINTS_0"], prim["attributes"]["WEIGHTS_0"]
+
+
+def _unnormalized(gltf, blob):
+    w = _values(gltf, blob, _first_weights(gltf)[1])
+    w[:40] *= 0.9 if w.dtype.kind == "f" else 1
+
+
+def _negative_and_duplicate(gltf, blob):
+    j = _values(gltf, blob, _first_weights(gltf)[0])
+    w = _values(gltf, blob, _first_weights(gltf)[1])
+    w[:5, 3] = -0.25
+    j[5:9, 1] = j[5:9, 0]
+    w[5:9, :2] = 0.5
+
+
+def _joint_past_the_skin(gltf, blob):
+    j = _values(gltf, blob, _first_weights(gltf)[0])
+    j[:7, 2] = min(np.iinfo(j.dtype).max, 250)
+
+
+def _ibm_last_row(gltf, blob):
+    ibm = _values(gltf, blob, gltf["skins"][0]["inverseBindMatrices"])
+    ibm[:3, 3] = 1e-4
+    ibm[1, 15] = 0.5
+
+
+def _bad_keys(gltf, blob):
+    anim = gltf["animations"][0]
+    t = _values(gltf, blob, anim["samplers"][0]["input"])
+    t[2] = t[1]
+    t[0] = -1.0
+    rot = next(c["sampler"] for c in anim["channels"] if c["target"]["path"] == "rotation")
+    q = _values(gltf, blob, anim["samplers"][rot]["output"])
+    q[:4] *= 1.1
+
+
+BROKEN = {"strided": _strided, "unnormalized": _unnormalized,
+          "negative-duplicate": _negative_and_duplicate, "joint-past-skin": _joint_past_the_skin,
+          "ibm-last-row": _ibm_last_row, "bad-keys": _bad_keys}
+
+
+def _counts(messages) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for code, n in messages:
+        if code in COUNTED:
+            out[code] = out.get(code, 0) + n
+    return out
+
+
+def test_strict_finds_every_skeleton_error_khronos_finds(tmp_path):
+    files = list(ALL_SAMPLES)
+    for base in ("RiggedSimple.glb", "CesiumMan.glb", "Fox.glb"):
+        for name, breaks in BROKEN.items():
+            gltf, blob = _load(sample(base))
+            breaks(gltf, blob)
+            files.append(_save(gltf, blob, tmp_path / f"{Path(base).stem}-{name}.glb"))
+    reports = {Path(r["file"]).name: r for r in validate_files(files)}
+    for path in files:
+        report = V.run([path], V.ValidateOptions(strict=True))
+        assert report.summary["unreadable"] == 0, path.name
+        ours = _counts((f.khronos, f.count) for f in report.findings if f.severity == "error")
+        theirs = _counts((m["code"], 1) for m in reports[path.name]["messages"]
+                         if m["severity"] == 0)
+        assert ours == theirs, path.name
+    # the variants do break what they say
+    names = {p.name for p in files}
+    assert "RiggedSimple-strided.glb" in names
+    strided = _counts((m["code"], 1) for m in reports["RiggedSimple-strided.glb"]["messages"])
+    assert strided.get("ANIMATION_SAMPLER_ACCESSOR_WITH_BYTESTRIDE") and \
+        strided.get("SKIN_IBM_ACCESSOR_WITH_BYTESTRIDE")

@@ -158,8 +158,6 @@ def _load(path: Path) -> tuple[dict, bytearray]:
 
 
 def _save(gltf: dict, blob: bytearray, path: Path) -> Path:
-    text = json.dumps(gltf).encode()
-    text += b" " * (-len(text) % 4)
     blob = bytes(blob) + b"\0" * (-len(blob) % 4)
     gltf["buffers"][0]["byteLength"] = len(blob)
     text = json.dumps(gltf).encode()
@@ -182,8 +180,9 @@ def _values(gltf: dict, blob: bytearray, index: int) -> np.ndarray:
 
 
 def _strided(gltf, blob):
+    # a byteStride equal to the element size keeps the data where it is
     sizes = {}
-    for i, acc in enumerate(gltf["accessors"]):
+    for acc in gltf["accessors"]:
         size = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}.get(acc["type"], 0) * 4
         sizes.setdefault(acc.get("bufferView"), set()).add(size)
     used = [s["input"] for a in gltf.get("animations", []) for s in a["samplers"]]

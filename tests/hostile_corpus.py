@@ -293,7 +293,7 @@ def glb_container() -> list[Case]:
                     MALFORMED, ("not an object",)))
     no_bin = glb(gltf, None)
     out.append(Case("glb-bin-chunk-missing", "glb", {"a.glb": no_bin}, "a.glb", MALFORMED,
-                    ("no GLB binary chunk",)))
+                    ("no uri and there is no GLB binary chunk",)))
     short = copy.deepcopy(gltf)
     short["buffers"][0]["byteLength"] = len(binary) + 400
     out.append(_glb_case("glb-bin-chunk-shorter-than-byteLength", "glb", short, binary,
@@ -1054,7 +1054,46 @@ def valid_unusual() -> list[Case]:
                                   g["nodes"][0]["children"].append(5)), SKINNED_OK)
     add("rig-morph-weights", *_morph_rig(), SKINNED_OK)
     add("rig-instancing", *_instanced_rig(), SKINNED_OK)
+    out += buffers_without_data()
     out += compressed()
+    return out
+
+
+def buffers_without_data() -> list[Case]:
+    """Valid files with data no command needs: buffers without a uri that nothing reads, a data
+    URI in a GLB, bytes past the GLB's end and unknown GLB chunks (the glTF-Validator's own
+    test suite has files like these)."""
+    out = []
+    g, b = rig()
+    placeholder = mutated(lambda g: g["buffers"].append({"byteLength": 8}))[0]
+    out.append(_glb_case("valid-glb-placeholder-buffer", "valid", placeholder, b, SKINNED_OK,
+                         valid=True))
+    out.append(_json_case("valid-gltf-unused-buffer-without-uri", "valid", embedded(placeholder, b),
+                          SKINNED_OK, valid=True))
+    view = copy.deepcopy(placeholder)
+    view["bufferViews"].append({"buffer": 1, "byteLength": 8})
+    out.append(_json_case("valid-gltf-unused-view-without-data", "valid", embedded(view, b),
+                          SKINNED_OK, valid=True))
+    out.append(_glb_case("valid-glb-data-uri-buffer", "valid", mutated(lambda g: g["buffers"].append(
+        {"byteLength": 4, "uri": data_uri(b"\0\1\2\3")}))[0], b, SKINNED_OK, valid=True))
+    only_uri = copy.deepcopy(g)
+    only_uri["buffers"][0]["uri"] = data_uri(b)
+    out.append(_glb_case("valid-glb-data-uri-only", "valid", only_uri, None, SKINNED_OK,
+                         valid=True))
+    trailing = glb(g, b) + b"\0" * 12
+    out.append(Case("valid-glb-extra-data", "valid", {"a.glb": trailing}, "a.glb", SKINNED_OK,
+                    valid=True))
+    data = glb(g, b)
+    unknown = data + struct.pack("<II", 4, 0x4E4B4E55) + b"abcd"
+    unknown = struct.pack("<III", GLB_MAGIC, 2, len(unknown)) + unknown[12:]
+    out.append(Case("valid-glb-unknown-chunk", "valid", {"a.glb": unknown}, "a.glb", SKINNED_OK,
+                    valid=True))
+    # used, a buffer without data is an error: refused with its reason
+    used = copy.deepcopy(g)
+    del used["buffers"][0]
+    used["buffers"] = [{"byteLength": len(b)}]
+    out.append(_json_case("gltf-used-buffer-without-uri", "data", json.dumps(used).encode(),
+                          MALFORMED, ("has no uri",)))
     return out
 
 

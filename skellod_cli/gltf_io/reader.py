@@ -102,16 +102,22 @@ class Document:
             layout = self._layout()
             acc = self.json["accessors"][index]
             if index in layout.no_data:
-                raise Unsupported(f"accessor {index} holds compressed data (Draco or meshopt), "
-                                  "which skellod cannot decode", self.name,
-                                  hint="decompress first, e.g. `gltf-transform copy` or "
-                                       "`gltfpack -noq`")
+                raise self._no_data(index)
             self._spend(acc["count"] * COMPONENTS[acc["type"]] * DTYPES[acc["componentType"]].itemsize)
             array = decode_accessor(self.json, self.buffers, index, self.name)
             self._check_values(index, array, layout)
             array.flags.writeable = False
             self._cache[key] = array
         return self._cache[key]
+
+    def _no_data(self, index: int) -> InputError:
+        """Why accessor `index` has no bytes: compressed, or in a buffer declared without data."""
+        missing = _missing_data(self.json, index, self.is_glb)
+        if missing:
+            return InputError(missing, self.name)
+        return Unsupported(f"accessor {index} holds compressed data (Draco or meshopt), which "
+                           "skellod cannot decode", self.name,
+                           hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
 
     def floats(self, index: int) -> np.ndarray:
         """Accessor `index` as float64 (count, components), normalized integers mapped to [0, 1] / [-1, 1]."""
@@ -199,6 +205,11 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
     image_paths = _image_paths(gltf, path, root, name)
     graph, layout = structure.check_all(gltf, buffers, name, strict)
+    # a buffer without data is valid while no accessor reads it
+    for index in sorted(layout.no_data):
+        missing = _missing_data(gltf, index, is_glb)
+        if missing:
+            raise InputError(missing, name)
     return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
                     problems=graph, layout=layout, image_paths=image_paths,
                     buffer_paths=buffer_paths)
@@ -309,6 +320,23 @@ def _refuse_unsupported(gltf: dict, name: str) -> None:
                               hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
 
 
+def _missing_data(gltf: dict, index: int, is_glb: bool) -> str | None:
+    """Why accessor `index` of a checked tree cannot be read, when a buffer it reads was declared
+    without data (no uri, and not the GLB binary chunk); None otherwise."""
+    acc = gltf["accessors"][index]
+    sparse = acc.get("sparse", {})
+    for v in (acc.get("bufferView"), sparse.get("indices", {}).get("bufferView"),
+              sparse.get("values", {}).get("bufferView")):
+        if v is None:
+            continue
+        b = gltf["bufferViews"][v]["buffer"]
+        buf = gltf["buffers"][b]
+        if "uri" not in buf and not _is_fallback(buf):
+            chunk = " and there is no GLB binary chunk" if is_glb else ""
+            return f"accessor {index} reads buffer {b}, which has no uri{chunk}"
+    return None
+
+
 def _is_fallback(buf: dict) -> bool:
     """A meshopt fallback buffer: declared for loaders without the extension, may hold no data."""
     ext = buf.get("extensions")
@@ -326,11 +354,11 @@ def _load_buffers(gltf: dict, bin_chunk: bytes | None, path: Path, root: Path,
         uri = buf.get("uri")
         length = buf.get("byteLength")
         if uri is None:
-            if _is_fallback(buf):
+            if i != 0 or bin_chunk is None:
+                # valid while nothing reads it (a meshopt fallback, a placeholder): decoding
+                # an accessor in it is the error
                 out.append(MissingBuffer())
                 continue
-            if i != 0 or bin_chunk is None:
-                raise InputError(f"{where} has no uri and there is no GLB binary chunk", name)
             data = bin_chunk
         elif resources.is_data_uri(uri):
             data, _ = resources.decode_data_uri(uri, where, name)

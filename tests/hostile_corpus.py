@@ -1088,6 +1088,23 @@ def buffers_without_data() -> list[Case]:
     unknown = struct.pack("<III", GLB_MAGIC, 2, len(unknown)) + unknown[12:]
     out.append(Case("valid-glb-unknown-chunk", "valid", {"a.glb": unknown}, "a.glb", SKINNED_OK,
                     valid=True))
+    unused = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": 74}],
+              "bufferViews": [{"buffer": 0, "byteLength": 48},
+                              {"buffer": 0, "byteOffset": 48, "byteLength": 26}],
+              "accessors": [{"bufferView": 0, "type": "VEC3", "componentType": FLOAT, "count": 4,
+                             "min": [0, 0, 0], "max": [1, 1, 1], "sparse": {
+                                 "count": 2, "indices": {"bufferView": 1, "byteOffset": 24,
+                                                         "componentType": UBYTE},
+                                 "values": {"bufferView": 1}}}]}
+    out.append(_json_case("valid-gltf-unused-accessor-without-data", "valid",
+                          json.dumps(unused).encode(), UNSKINNED_OK, valid=True))
+    # accessors without a buffer view are zeros: all-zero inverse bind matrices are valid glTF,
+    # though they cannot skin anything
+    zeros = {"asset": {"version": "2.0"}, "nodes": [{"children": [1]}, {"children": [2, 3]}, {}, {}],
+             "accessors": [{"type": "MAT4", "componentType": FLOAT, "count": 3}],
+             "skins": [{"inverseBindMatrices": 0, "joints": [1, 2, 3], "skeleton": 0}]}
+    out.append(_json_case("valid-skin-ibm-without-data", "valid", json.dumps(zeros).encode(),
+                          {**SKINNED_OK, "validate": {1}, "verify": {0, 1}}, valid=True))
     # used, a buffer without data is an error: refused with its reason
     used = copy.deepcopy(g)
     del used["buffers"][0]

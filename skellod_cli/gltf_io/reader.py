@@ -205,11 +205,7 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
     image_paths = _image_paths(gltf, path, root, name)
     graph, layout = structure.check_all(gltf, buffers, name, strict)
-    # a buffer without data is valid while no accessor reads it
-    for index in sorted(layout.no_data):
-        missing = _missing_data(gltf, index, is_glb)
-        if missing:
-            raise InputError(missing, name)
+    _refuse_used_missing_data(gltf, layout, is_glb, name)
     return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
                     problems=graph, layout=layout, image_paths=image_paths,
                     buffer_paths=buffer_paths)
@@ -318,6 +314,19 @@ def _refuse_unsupported(gltf: dict, name: str) -> None:
         if isinstance(ext, str) and ext in UNSUPPORTED_EXTENSIONS:
             raise Unsupported(f"{UNSUPPORTED_EXTENSIONS[ext]} ({ext}) is not supported", name,
                               hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
+
+
+def _refuse_used_missing_data(gltf: dict, layout: Layout, is_glb: bool, name: str) -> None:
+    """A buffer without data is valid while nothing uses an accessor that reads it."""
+    if not layout.no_data:
+        return
+    from skellod_cli.gltf_io.writer import accessor_refs
+
+    used = {holder[key] for holder, key in accessor_refs(gltf)}
+    for index in sorted(layout.no_data & used):
+        missing = _missing_data(gltf, index, is_glb)
+        if missing:
+            raise InputError(missing, name)
 
 
 def _missing_data(gltf: dict, index: int, is_glb: bool) -> str | None:

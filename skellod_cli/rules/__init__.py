@@ -35,3 +35,10 @@ class Problem:
 def pointer(*parts) -> str:
     """RFC 6901 JSON pointer from path parts."""
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def stored(gltf: dict, accessor: int) -> bool:
+    """Whether an accessor stores values: one without a buffer view or sparse part is all zeros,
+    and the glTF-Validator checks no data rule on it."""
+    acc = gltf["accessors"][accessor]
+    return "bufferView" in acc or "sparse" in acc

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skellod_cli.ops.weights import influence_sets
-from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer
+from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer, stored
 from skellod_cli.rules.names import prim_text, skin_text
 
 
@@ -84,7 +84,8 @@ def check(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> Influenc
 def skinned(gltf: dict) -> list[tuple[int, int, int, int]]:
     """(mesh, primitive, sets, skin) for each primitive with influences of each mesh a skinned
     node uses, once per primitive; `skin` is the one with the fewest joints among the skins
-    that deform the mesh, which is what its JOINTS indices must stay below."""
+    that deform the mesh, which is what its JOINTS indices must stay below. Influences that
+    store no values (all zeros) are left out, as the validator leaves them."""
     fewest: dict[int, int] = {}
     skins = gltf.get("skins", [])
     for node in gltf.get("nodes", []):
@@ -95,8 +96,10 @@ def skinned(gltf: dict) -> list[tuple[int, int, int, int]]:
     out = []
     for m in sorted(fewest):
         for p, prim in enumerate(gltf["meshes"][m]["primitives"]):
-            sets = influence_sets(prim.get("attributes", {}))
-            if sets:
+            attrs = prim.get("attributes", {})
+            sets = influence_sets(attrs)
+            if sets and all(stored(gltf, attrs[f"{kind}_{i}"]) for i in range(sets)
+                            for kind in ("JOINTS", "WEIGHTS")):
                 out.append((m, p, sets, fewest[m]))
     return out
 

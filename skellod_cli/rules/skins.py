@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.rules import Problem, pointer
+from skellod_cli.rules import Problem, pointer, stored
 from skellod_cli.rules import matrices as matrices_rules
 from skellod_cli.rules.animation import strided_ibm
 from skellod_cli.rules.names import chain_of, list_nodes, node_text, skin_text
@@ -38,6 +38,8 @@ def ibm_values(gltf: dict, s: int, ibm: np.ndarray) -> list[Problem]:
     at = pointer("skins", s, "inverseBindMatrices")
     out = []
     off = matrices_rules.last_row_off(ibm)
+    if not stored(gltf, gltf["skins"][s]["inverseBindMatrices"]):
+        off[:] = False  # zeros by definition; only their singularity is worth saying
     bad = np.flatnonzero(off.any(axis=1))
     if len(bad):
         row = ", ".join(f"{x:g}" for x in ibm[bad[0]][matrices_rules.LAST_ROW])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.rules import animation as animation_rules
+from skellod_cli.rules import stored
 from skellod_cli.rules.names import LISTED, anim_text, node_text, ptr
 
 
@@ -25,6 +26,8 @@ def animations(fc) -> None:
         for s, sampler in enumerate(anim.get("samplers", [])):
             where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
             at = ptr("animations", a, "samplers", s, "input")
+            if not stored(gltf, sampler["input"]):
+                continue  # zeros by definition, as the validator reads them: nothing to check
             times = fc.decoded(sampler["input"], "anim-times-not-increasing", where, at)
             if times is None:
                 continue
@@ -40,7 +43,7 @@ def animations(fc) -> None:
                 fc.add("anim-times-not-increasing", f"{where}: key times do not strictly "
                        f"increase at key {i} ({step}); {int(not_increasing.sum())} bad key(s)", at,
                        count=int(not_increasing.sum()))
-            if s in rotations:
+            if s in rotations and stored(gltf, sampler["output"]):
                 rotation_keys(fc, a, s, sampler, where, rotations[s])
 
 

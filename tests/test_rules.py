@@ -7,13 +7,15 @@ import json
 import struct
 from pathlib import Path
 
+import hostile_corpus as hc
 import numpy as np
 import pytest
 from conftest import SAMPLE_FILES, SAMPLES, sample, validate_files
 
+from skellod_cli import config as config_mod
 from skellod_cli import pipeline
 from skellod_cli import validate as V
-from skellod_cli.errors import ConfigError
+from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig
 from skellod_cli.gltf_io import read
 from skellod_cli.rules import animation, influences, matrices, repairs
 from skellod_cli.validate.codes import BUILD_WARNS
@@ -22,7 +24,9 @@ ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
 # Khronos codes whose counts validate reproduces; the graph and reference codes it names too,
 # but the validator counts them per node or per reference where skellod reports per loop.
 COUNTED = {kh for _, kh, _ in V.RULES.values() if kh} - {
-    "NODE_LOOP", "NODE_PARENT_OVERRIDE", "DUPLICATE_ELEMENTS", "UNRESOLVED_REFERENCE"}
+    "NODE_LOOP", "NODE_PARENT_OVERRIDE", "DUPLICATE_ELEMENTS", "UNRESOLVED_REFERENCE",
+    # validate checks these on mesh data only; the validator on every accessor
+    "ACCESSOR_INVALID_FLOAT", "ACCESSOR_INDEX_OOB"}
 
 
 # --- the rules on arrays ------------------------------------------------------------------------
@@ -269,3 +273,36 @@ def test_strict_finds_every_skeleton_error_khronos_finds(tmp_path):
     strided = _counts((m["code"], 1) for m in reports["RiggedSimple-strided.glb"]["messages"])
     assert strided.get("ANIMATION_SAMPLER_ACCESSOR_WITH_BYTESTRIDE") and \
         strided.get("SKIN_IBM_ACCESSOR_WITH_BYTESTRIDE")
+
+
+# --- the hostile corpus -------------------------------------------------------------------------
+
+HOSTILE = [c for c in hc.cases() if "build" in c.expect and "validate" in c.expect
+           and not any(isinstance(v, (hc.Fifo, hc.Link)) for v in c.files.values())]
+
+
+@pytest.mark.parametrize("case", HOSTILE, ids=lambda c: c.name)
+def test_build_and_validate_agree_on_the_hostile_corpus(case, tmp_path):
+    from test_hostile import materialize
+
+    path = materialize(case, tmp_path) / case.input
+    if not path.is_file():
+        pytest.skip("not a file")
+    report = V.run([path])
+    try:
+        result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out"))
+    except UnreadableConfig:
+        assert report.exit_code == 2
+        return
+    except ConfigError as exc:
+        side = config_mod.sidecar_for(path)
+        assert sorted(exc.problems, key=str) == _validate_sidecar_problems(path, side)
+        return
+    except SkellodError as exc:
+        if "has no skins" in exc.message:  # nothing for build to do; validate says so
+            assert "no-skins" in {f.code for f in report.findings}
+        else:
+            assert report.exit_code >= 1, f"build refuses what validate passes: {exc.message}"
+        return
+    found = sorted((f.code, f.message, f.count) for f in report.findings if f.code in BUILD_WARNS)
+    assert sorted((p.code, p.message, p.count) for p in result.problems) == found

@@ -86,6 +86,10 @@ class Document:
                                               raise_problems=False)[1]
         return self.layout
 
+    def index_limit(self, index: int) -> int | None:
+        """The vertex count accessor `index` indexes into, when it is used as indices."""
+        return self._layout().index_limit.get(index)
+
     def has_data(self, index: int) -> bool:
         """Whether accessor `index` can be decoded (False for compressed or fallback data)."""
         return index not in self._layout().no_data

@@ -40,5 +40,7 @@ def pointer(*parts) -> str:
 def stored(gltf: dict, accessor: int) -> bool:
     """Whether an accessor stores values: one without a buffer view or sparse part is all zeros,
     and the glTF-Validator checks no data rule on it."""
-    acc = gltf["accessors"][accessor]
-    return "bufferView" in acc or "sparse" in acc
+    accessors = gltf.get("accessors", [])
+    if not isinstance(accessor, int) or not 0 <= accessor < len(accessors):
+        return True  # a dangling reference is another rule's finding
+    return "bufferView" in accessors[accessor] or "sparse" in accessors[accessor]

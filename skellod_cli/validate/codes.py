@@ -56,6 +56,10 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                 "joint in two slots with weight (build merges them)"),
     "joint-unweighted": (WARNING, None, "a joint with no weight, no weighted descendant joint and "
                                         "no rigid mesh under it"),
+    "data-not-finite": (ERROR, "ACCESSOR_INVALID_FLOAT", "mesh data holds NaN or infinite "
+                                                        "values"),
+    "indices-out-of-range": (ERROR, "ACCESSOR_INDEX_OOB", "mesh indices point past the vertices "
+                                                          "they index"),
     "bones-over-target": (ERROR, None, "a skin has more joints than the max_bones target"),
     "influences-over-target": (ERROR, None, "vertices with more influences than the "
                                             "max_influences target"),
@@ -96,6 +100,7 @@ SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-strided", "ibm-not-affine
                   "joint-name-duplicate", "joint-unnamed", "skin-attributes-invalid",
                   "joints-out-of-range", "weights-negative", "weights-not-normalized",
                   "weights-duplicate-joint", "joint-unweighted")
+DATA_RULES = ("data-not-finite", "indices-out-of-range")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-negative",
                    "anim-times-not-increasing", "anim-rotation-not-unit", "anim-target-missing")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,

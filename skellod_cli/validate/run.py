@@ -7,16 +7,17 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import config as config_mod
 from skellod_cli.config import Config, ValidateTargets
-from skellod_cli.errors import InputError, SkellodError, UnreadableConfig, Unsupported, UsageError
+from skellod_cli.errors import InputError, SkellodError, Unsupported, UsageError
 from skellod_cli.gltf_io.reader import SUFFIXES
 from skellod_cli.rules import Problem
+from skellod_cli.rules import data as data_rules
 from skellod_cli.rules import sidecar as sidecar_rules
 from skellod_cli.rules.names import did_you_mean
 from skellod_cli.validate import animations, graph, influences, reading, sidecar
 from skellod_cli.validate.codes import (
     ANIMATION_RULES,
+    DATA_RULES,
     ERROR,
     HIERARCHY_RULES,
     PROFILES,
@@ -180,26 +181,23 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     else:
         fc.mark("no-skins")
         fc.add("no-skins", "has no skins; the skeleton rules do not apply")
+    fc.mark(*DATA_RULES)
+    fc.report(data_rules.mesh_problems(fc.doc))
     fc.mark(*ANIMATION_RULES)
     animations.animations(fc)
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:
-    """The sidecar's Config (DEFAULT when there is none); its problems of content are reported."""
-    path = fc.options.importance
-    if path is None:
-        candidate = config_mod.sidecar_for(fc.path)
-        path = candidate if candidate.is_file() else None
-    if path is None:
-        return config_mod.DEFAULT, None
-    path = Path(path)
+    """The sidecar's Config, found as build finds it (DEFAULT when there is none); its problems
+    of content are reported."""
+    from skellod_cli.character import load_config
+
+    config = load_config(fc.path, fc.options.importance, strict=False)  # UnreadableConfig: exit 2
+    if config.path is None:
+        return config, None
     fc.mark("sidecar-invalid")
-    try:
-        config = config_mod.load(path, strict=False)
-    except UnreadableConfig:
-        raise  # a sidecar refused as a whole makes the file unreadable (exit 2)
-    sidecar.report(fc, sidecar_rules.content_problems(config), path)
-    return config, path
+    sidecar.report(fc, sidecar_rules.content_problems(config), config.path)
+    return config, config.path
 
 
 def _targets(fc: FileCheck, config: Config | None, side: Path | None) -> dict[str, tuple[int, str]]:

@@ -8,10 +8,10 @@ import shutil
 
 import pytest
 from clitools import assert_clean_failure, digest, skellod
-from conftest import ROOT, sample
+from conftest import SAMPLES, sample
 
 FOX = sample("Fox.glb")
-HUMANOID = ROOT / "sample_assets" / "humanoid" / "humanoid.glb"
+HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
 
 
 def test_help_lists_commands_with_examples(capsys):
@@ -44,7 +44,7 @@ def test_build_json_goes_to_stdout(capsys, tmp_path):
 def test_committed_example_is_what_make_run_reproduces(capsys, tmp_path):
     run = skellod(capsys, "build", HUMANOID, "-o", tmp_path)
     assert run.code == 0
-    example = ROOT / "sample_assets" / "humanoid" / "out"
+    example = SAMPLES / "humanoid" / "out"
     for path in tmp_path.iterdir():
         assert path.read_bytes() == (example / path.name).read_bytes(), path.name
 

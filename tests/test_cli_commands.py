@@ -7,10 +7,10 @@ import shutil
 import xml.etree.ElementTree as ET
 
 from clitools import assert_clean_failure, skellod
-from conftest import ROOT, sample
+from conftest import SAMPLES, sample
 
-HUMANOID = ROOT / "sample_assets" / "humanoid" / "humanoid.glb"
-MANIFEST = ROOT / "sample_assets" / "humanoid" / "out" / "humanoid.skellod.json"
+HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
+MANIFEST = SAMPLES / "humanoid" / "out" / "humanoid.skellod.json"
 
 
 def test_verify_passes_on_the_committed_example(capsys):
@@ -60,7 +60,9 @@ def test_validate_formats_and_exit_codes(capsys, tmp_path):
     assert all({"file", "code", "severity", "message"} <= set(f) for f in data["findings"])
     junit = skellod(capsys, "validate", sample("skin-multiple-sets.gltf"), "--format", "junit")
     assert junit.code == 1
-    assert ET.fromstring(junit.out).iter("failure") is not None
+    failures = ET.fromstring(junit.out).findall(".//failure")
+    assert {f.get("type") for f in failures} == {"ibm-not-affine", "no-common-root"}
+    assert all("[Khronos " in f.text for f in failures)
     strict = skellod(capsys, "validate", sample("CesiumMan.glb"), "--strict")
     assert strict.code == 1 and "weights-not-normalized" in strict.out
     truncated = tmp_path / "cut.glb"

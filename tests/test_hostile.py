@@ -29,7 +29,7 @@ KNOWN_BUGS: dict[tuple[str, str], str] = {}
 
 
 def _help_commands() -> set[str]:
-    """Commands `skellod --help` lists: a command not wired yet is skipped, not failed."""
+    """Commands `skellod --help` lists."""
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
         main(["--help"])
@@ -37,7 +37,10 @@ def _help_commands() -> set[str]:
     return {c for c in hc.COMMANDS if f"  {c} " in text or f"  {c}\n" in text}
 
 
-AVAILABLE = _help_commands()
+def test_every_command_of_the_matrix_is_a_command():
+    # the matrix runs each of these on every case: a command missing here would go untested
+    assert _help_commands() == set(hc.COMMANDS)
+
 
 # --- materializing a case ----------------------------------------------------------------------
 
@@ -92,8 +95,6 @@ PARAMS = [pytest.param(case, command, id=f"{case.name}-{command}",
 
 @pytest.mark.parametrize("case, command", PARAMS)
 def test_command_on_hostile_input(case: hc.Case, command: str, tmp_path: Path, capsys):
-    if command not in AVAILABLE:
-        pytest.skip(f"`skellod {command}` is not listed by `skellod --help` yet")
     asset = materialize(case, tmp_path)
     input_path = asset / case.input
     out = tmp_path / "out"

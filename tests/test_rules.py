@@ -277,7 +277,9 @@ def test_strict_finds_every_skeleton_error_khronos_finds(tmp_path):
 
 # --- the hostile corpus -------------------------------------------------------------------------
 
+# every case whose input is a plain file (pipes and links have tests of their own)
 HOSTILE = [c for c in hc.cases() if "build" in c.expect and "validate" in c.expect
+           and isinstance(c.files.get(c.input), bytes)
            and not any(isinstance(v, (hc.Fifo, hc.Link)) for v in c.files.values())]
 
 
@@ -286,8 +288,6 @@ def test_build_and_validate_agree_on_the_hostile_corpus(case, tmp_path):
     from test_hostile import materialize
 
     path = materialize(case, tmp_path) / case.input
-    if not path.is_file():
-        pytest.skip("not a file")
     report = V.run([path])
     try:
         result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out"))

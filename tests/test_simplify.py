@@ -5,16 +5,16 @@ from __future__ import annotations
 import ctypes
 import warnings
 from itertools import pairwise
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import sample
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skellod_cli.ops import simplify as S
 
-FOX = Path(__file__).resolve().parent.parent / "sample_assets" / "Khronos_Fox_glb" / "Fox.glb"
+FOX = sample("Fox.glb")
 BACKENDS = ["meshoptimizer", "fast-simplification"]
 FRACTIONS = [1.0, 0.5, 0.25, 0.1]
 
@@ -87,9 +87,8 @@ def grid(size: int = 20):
 
 def fox():
     """POSITION of the Khronos Fox (unindexed: every corner its own vertex) and its indices."""
-    pygltflib = pytest.importorskip("pygltflib")
-    if not FOX.exists():
-        pytest.skip("Fox sample asset not available")
+    import pygltflib  # a dependency: its absence is a failure, not a skip
+
     gltf = pygltflib.GLTF2().load(str(FOX))
     prim = gltf.meshes[0].primitives[0]
     acc = gltf.accessors[prim.attributes.POSITION]

@@ -12,18 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rig as R
+from conftest import ROOT, SAMPLE_FILES, error_codes, sample, validate_files
 
 from skellod_cli import validate as V
 from skellod_cli.errors import UsageError
 
-ASSETS = Path(__file__).resolve().parent.parent / "sample_assets"
-CESIUM = ASSETS / "Khronos_CesiumMan_glb/CesiumMan.glb"
-CESIUM_SEP = ASSETS / "Khronos_CesiumMan_gltf_sep/CesiumMan.gltf"
-FOX = ASSETS / "Khronos_Fox_glb/Fox.glb"
-MAGNUM = ASSETS / "Magnum_SkinMultipleSets/skin-multiple-sets.gltf"
-ROBOT = ASSETS / "ThreeJS_RobotExpressive/RobotExpressive.glb"
-GREENMAN = ASSETS / "Greenman_raylib/greenman.glb"
-DOCS = Path(__file__).resolve().parents[1] / "README.md"
+CESIUM = sample("CesiumMan.glb")
+CESIUM_SEP = sample("CesiumMan.gltf")
+FOX = sample("Fox.glb")
+MAGNUM = sample("skin-multiple-sets.gltf")
+ROBOT = sample("RobotExpressive.glb")
+GREENMAN = sample("greenman.glb")
+DOCS = ROOT / "README.md"
 
 # The base rig, clean under every rule:
 #
@@ -823,7 +823,7 @@ def _glb(gltf: dict, binary: bytes, path: Path) -> Path:
 
 
 def test_real_assets_as_exported():
-    report = V.run(sorted(d for d in ASSETS.iterdir() if d.is_dir() and d.name != "humanoid"))
+    report = V.run(sorted({p.parent for p in SAMPLE_FILES}))
     by_file: dict[str, dict[str, int]] = {}
     for f in report.findings:
         counts = by_file.setdefault(Path(f.file).name, {})
@@ -922,25 +922,9 @@ def test_truncated_external_buffer(tmp_path):
 
 # -- agreement with the Khronos glTF-Validator -------------------------------------------------
 
-VALIDATOR = Path(__file__).resolve().parents[1] / "tools/gltf_validate.js"
-
-
 def _khronos(paths: list[Path]) -> dict[str, set[str]]:
-    """Khronos error codes per file name, via the repo's validator wrapper."""
-    import subprocess
-
-    if (shutil.which("node") is None or not VALIDATOR.exists()
-            or not (VALIDATOR.parents[1] / "node_modules").is_dir()):
-        pytest.skip("node, tools/gltf_validate.js or its node_modules not available")
-    result = subprocess.run(["node", str(VALIDATOR), *map(str, paths)], capture_output=True,
-                            text=True, timeout=300, cwd=VALIDATOR.parents[1])
-    assert result.returncode == 0, result.stderr
-    out = {}
-    for line in result.stdout.splitlines():
-        rep = json.loads(line)
-        out[Path(rep["file"]).name] = {m["code"] for m in rep.get("messages", [])
-                                       if m["severity"] == 0}
-    return out
+    """Khronos error codes per file name."""
+    return {Path(r["file"]).name: set(error_codes(r)) for r in validate_files(paths)}
 
 
 def test_rules_agree_with_khronos_validator(tmp_path):

@@ -239,7 +239,19 @@ def _bad_keys(gltf, blob):
     q[:4] *= 1.1
 
 
-BROKEN = {"strided": _strided, "unnormalized": _unnormalized,
+def _channels(gltf, blob):
+    anim = gltf["animations"][0]
+    anim["channels"] += [dict(anim["channels"][0]), dict(anim["channels"][0])]
+    node = anim["channels"][-1]["target"]["node"]
+    for key in ("translation", "rotation", "scale"):
+        gltf["nodes"][node].pop(key, None)
+    gltf["nodes"][node]["matrix"] = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    keys = gltf["accessors"][anim["samplers"][-1]["input"]]
+    keys["count"] -= 1
+    keys.pop("min"), keys.pop("max")
+
+
+BROKEN = {"channels": _channels, "strided": _strided, "unnormalized": _unnormalized,
           "negative-duplicate": _negative_and_duplicate, "joint-past-skin": _joint_past_the_skin,
           "ibm-last-row": _ibm_last_row, "bad-keys": _bad_keys}
 

@@ -103,3 +103,63 @@ def layout_problems(gltf: dict) -> list[Problem]:
                            f"{samplers[0]})", pointer("animations", a, "samplers", samplers[0],
                                                       "input"), count=len(samplers)))
     return out
+
+
+def channel_problems(gltf: dict) -> list[Problem]:
+    """Per animation: channels that target the same node and path as an earlier channel, TRS
+    channels on a node that has a matrix, and samplers with more values than their key times
+    call for (glTF requires exactly one per key, three for CUBICSPLINE)."""
+    nodes, accessors = gltf.get("nodes", []), gltf.get("accessors", [])
+    out = []
+    for a, anim in enumerate(gltf.get("animations", [])):
+        channels, samplers = anim.get("channels", []), anim.get("samplers", [])
+        seen: dict[tuple[int, str], int] = {}
+        duplicates, matrix, counts = [], [], []
+        for c, channel in enumerate(channels):
+            target = channel["target"]
+            if "node" not in target or not _index(target["node"], len(nodes)):
+                continue
+            key = (target["node"], target.get("path"))
+            if key in seen:
+                duplicates.append(c)
+            seen.setdefault(key, c)
+            if target.get("path") in ("translation", "rotation", "scale") and \
+                    "matrix" in nodes[target["node"]]:
+                matrix.append(c)
+            sampler = samplers[channel["sampler"]]
+            expected = accessors[sampler["input"]]["count"]
+            expected *= 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
+            if target.get("path") == "weights":
+                mesh = nodes[target["node"]].get("mesh")
+                prims = gltf["meshes"][mesh]["primitives"] if mesh is not None else []
+                expected *= len(prims[0].get("targets", [])) if prims else 0
+            if expected and accessors[sampler["output"]]["count"] != expected:
+                counts.append(c)
+        name = anim_text(gltf, a)
+        # the validator reports each later channel once per earlier one with the same target
+        pairs = sum(sum(1 for d in channels[:c] if _same_target(d, channels[c]))
+                    for c in duplicates)
+        if duplicates:
+            out.append(Problem("anim-duplicate-target", f"{name}: {len(duplicates)} channel(s) "
+                               f"target the same node and path as an earlier channel (first: "
+                               f"channel {duplicates[0]})",
+                               pointer("animations", a, "channels", duplicates[0], "target"),
+                               count=pairs))
+        if matrix:
+            out.append(Problem("anim-target-matrix", f"{name}: {len(matrix)} channel(s) animate "
+                               "translation, rotation or scale of a node defined by a matrix "
+                               f"(first: channel {matrix[0]})",
+                               pointer("animations", a, "channels", matrix[0], "target"),
+                               count=len(matrix)))
+        if counts:
+            out.append(Problem("anim-output-count", f"{name}: {len(counts)} channel(s) use "
+                               "samplers with more values than their key times call for (first: "
+                               f"channel {counts[0]})",
+                               pointer("animations", a, "channels", counts[0], "sampler"),
+                               count=len(counts)))
+    return out
+
+
+def _same_target(a: dict, b: dict) -> bool:
+    ta, tb = a["target"], b["target"]
+    return "node" in ta and ta.get("node") == tb.get("node") and ta.get("path") == tb.get("path")

@@ -12,6 +12,7 @@ from skellod_cli.rules.names import LISTED, anim_text, node_text, ptr
 def animations(fc) -> None:
     gltf = fc.gltf
     fc.report(animation_rules.layout_problems(gltf))
+    fc.report(animation_rules.channel_problems(gltf))
     for a, anim in enumerate(gltf.get("animations", [])):
         drives: dict[int, list[str]] = {}
         rotations: dict[int, int] = {}  # sampler -> rotation channels it drives

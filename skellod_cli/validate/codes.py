@@ -90,6 +90,12 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                   "finite)"),
     "anim-rotation-not-unit": (ERROR, "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
                                "an animation rotation key is not a unit quaternion"),
+    "anim-duplicate-target": (ERROR, "ANIMATION_DUPLICATE_TARGETS", "two channels of an animation "
+                              "target the same node and path"),
+    "anim-target-matrix": (ERROR, "ANIMATION_CHANNEL_TARGET_NODE_MATRIX", "a channel animates "
+                           "translation, rotation or scale of a node defined by a matrix"),
+    "anim-output-count": (ERROR, "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT", "a sampler "
+                          "has more values than its key times call for"),
     "anim-target-missing": (ERROR, "UNRESOLVED_REFERENCE", "an animation channel targets a node "
                                                            "that does not exist"),
 }
@@ -102,7 +108,8 @@ SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-strided", "ibm-not-affine
                   "weights-duplicate-joint", "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-negative",
-                   "anim-times-not-increasing", "anim-rotation-not-unit", "anim-target-missing")
+                   "anim-times-not-increasing", "anim-rotation-not-unit", "anim-duplicate-target",
+                   "anim-target-matrix", "anim-output-count", "anim-target-missing")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",

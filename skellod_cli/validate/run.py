@@ -121,10 +121,10 @@ class FileCheck:
         self.findings.append(finding(self.label, code, message, pointer, line, sidecar, count,
                                      self.relaxed))
 
-    def report(self, problems: list[Problem], sidecar: str | None = None) -> None:
+    def report(self, problems: list[Problem]) -> None:
+        """Problems the shared rules found in the glTF, as findings."""
         for p in problems:
-            self.add(p.code, p.message, p.pointer, p.line, sidecar if p.line is not None or
-                     p.code.startswith(("sidecar-", "lod-")) else None, p.count)
+            self.add(p.code, p.message, p.pointer, count=p.count)
 
     def mark(self, *codes: str) -> None:
         self.ran.extend(c for c in codes if c not in self.ran)

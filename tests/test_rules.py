@@ -318,3 +318,69 @@ def test_build_and_validate_agree_on_the_hostile_corpus(case, tmp_path):
         return
     found = sorted((f.code, f.message, f.count) for f in report.findings if f.code in BUILD_WARNS)
     assert sorted((p.code, p.message, p.count) for p in result.problems) == found
+
+
+# --- broken variants of a real export, through the command line ---------------------------------
+
+
+def _fox_variant(name: str, tmp_path: Path) -> tuple[Path, list[str]]:
+    """Fox.glb broken one way; returns the file and extra validate arguments."""
+    gltf, blob = _load(sample("Fox.glb"))
+    joints = gltf["skins"][0]["joints"]
+    args: list[str] = []
+    if name == "duplicate-names":
+        gltf["nodes"][joints[3]]["name"] = gltf["nodes"][joints[4]]["name"]
+    elif name == "unused-joint":
+        gltf["nodes"].append({"name": "Socket"})
+        gltf["nodes"][joints[0]].setdefault("children", []).append(len(gltf["nodes"]) - 1)
+        joints.append(len(gltf["nodes"]) - 1)
+        gltf["skins"][0].pop("inverseBindMatrices")  # identity matrices fit any joint count
+    elif name in ("too-many-bones", "too-many-influences"):
+        args = ["--max-bones", "10"] if name == "too-many-bones" else ["--max-influences", "1"]
+    elif name == "missing-joint-in-sidecar":
+        (tmp_path / "fox.skellod.yaml").write_text("skellod: 1\nimportance:\n  NoSuchBone: 3\n")
+    elif name == "unnormalized":
+        _unnormalized(gltf, blob)
+    path = _save(gltf, blob, tmp_path / "fox.glb")
+    if name == "truncated":
+        path.write_bytes(path.read_bytes()[:5000])
+    return path, args
+
+
+VARIANTS = {"duplicate-names": ("joint-name-duplicate", 1),
+            "unused-joint": ("joint-unweighted", 0),
+            "too-many-bones": ("bones-over-target", 1),
+            "too-many-influences": ("influences-over-target", 1),
+            "missing-joint-in-sidecar": ("sidecar-unmatched-name", 1),
+            "truncated": ("unreadable", 2),
+            "unnormalized": ("weights-not-normalized", 1)}
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_broken_exports_give_their_exit_code_and_finding(name, tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    from clitools import skellod
+
+    code, exit_code = VARIANTS[name]
+    path, args = _fox_variant(name, tmp_path)
+    run = skellod(capsys, "validate", path, *args, "--format", "json")
+    assert run.code == exit_code, run.out
+    findings = json.loads(run.out)["findings"]
+    assert code in {f["code"] for f in findings}
+    junit = ET.fromstring(skellod(capsys, "validate", path, *args, "--format", "junit").out)
+    case = junit.find(f".//testcase[@name='{code}']")
+    assert case is not None
+    kind = {0: "system-out", 1: "failure", 2: "error"}[exit_code]
+    assert case.find(kind) is not None and case.find(kind).text
+    if exit_code == 0:  # a warning: --strict makes it fail CI
+        assert skellod(capsys, "validate", path, *args, "--strict").code == 1
+
+
+def test_build_never_imports_the_linter():
+    import subprocess
+    import sys
+
+    probe = "import sys, skellod_cli.pipeline; print(any('validate' in m for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -384,3 +384,22 @@ def test_build_never_imports_the_linter():
     probe = "import sys, skellod_cli.pipeline; print(any('validate' in m for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_build_and_validate_agree_on_broken_exports(name, tmp_path):
+    gltf, blob = _load(sample("RiggedSimple.glb"))
+    BROKEN[name](gltf, blob)
+    path = _save(gltf, blob, tmp_path / "broken.glb")
+    assert _build_warnings(path) == _validate_findings(path)
+
+
+def test_one_ibm_tolerance_for_build_and_validate(tmp_path):
+    # off by 5e-6: an error for the glTF-Validator, so for validate, and repaired by build
+    gltf, blob = _load(sample("RiggedSimple.glb"))
+    _values(gltf, blob, gltf["skins"][0]["inverseBindMatrices"])[0, 3] = 5e-6
+    path = _save(gltf, blob, tmp_path / "off.glb")
+    assert [c for c, _, _ in _validate_findings(path)] == ["ibm-not-affine"]
+    result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out"))
+    assert [p.code for p in result.problems] == ["ibm-not-affine"]
+    assert validate_files([tmp_path / "out" / "off.lod0.glb"])[0]["errors"] == 0

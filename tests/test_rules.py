@@ -246,6 +246,11 @@ def _channels(gltf, blob):
     for key in ("translation", "rotation", "scale"):
         gltf["nodes"][node].pop(key, None)
     gltf["nodes"][node]["matrix"] = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    # a skinned node whose mesh has no influences
+    position = gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+    gltf["meshes"].append({"primitives": [{"attributes": {"POSITION": position}}]})
+    gltf["nodes"].append({"mesh": len(gltf["meshes"]) - 1, "skin": 0})
+    gltf["scenes"][0]["nodes"].append(len(gltf["nodes"]) - 1)
     keys = gltf["accessors"][anim["samplers"][-1]["input"]]
     keys["count"] -= 1
     keys.pop("min"), keys.pop("max")

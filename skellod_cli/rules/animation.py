@@ -151,6 +151,13 @@ def channel_problems(gltf: dict) -> list[Problem]:
                                f"(first: channel {matrix[0]})",
                                pointer("animations", a, "channels", matrix[0], "target"),
                                count=len(matrix)))
+        few = [s for s, sampler in enumerate(samplers) if sampler.get("interpolation") ==
+               "CUBICSPLINE" and accessors[sampler["input"]]["count"] < 2]
+        if few:
+            out.append(Problem("anim-cubic-one-key", f"{name}: {len(few)} CUBICSPLINE sampler(s) "
+                               f"have fewer than 2 keys (first: sampler {few[0]})",
+                               pointer("animations", a, "samplers", few[0], "input"),
+                               count=len(few)))
         if counts:
             out.append(Problem("anim-output-count", f"{name}: {len(counts)} channel(s) use "
                                "samplers with more values than their key times call for (first: "

@@ -77,3 +77,16 @@ def roots(gltf: dict, s: int, joints: list[int], parents: np.ndarray) -> list[Pr
                                f"its joints: {list_nodes(gltf, outside)}",
                                pointer("skins", s, "skeleton")))
     return out
+
+
+def meshes_without_joints(gltf: dict) -> list[Problem]:
+    """Nodes with a skin whose mesh has no JOINTS_n in any primitive: the skin moves nothing."""
+    nodes = [n for n, node in enumerate(gltf.get("nodes", [])) if "skin" in node and "mesh" in node
+             and not any(any(a.startswith("JOINTS_") for a in p.get("attributes", {}))
+                         for p in gltf["meshes"][node["mesh"]]["primitives"])]
+    if not nodes:
+        return []
+    return [Problem("skin-mesh-not-skinned", f"{len(nodes)} node(s) have a skin but a mesh "
+                    f"without JOINTS_n: {list_nodes(gltf, nodes)}", pointer("nodes", nodes[0],
+                                                                           "skin"),
+                    count=len(nodes))]

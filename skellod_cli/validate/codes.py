@@ -39,6 +39,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                      "node"),
     "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
                                      "ancestor (or self) of every joint of the skin"),
+    "skin-mesh-not-skinned": (ERROR, "NODE_SKIN_WITH_NON_SKINNED_MESH", "a node has a skin but "
+                              "its mesh has no JOINTS_n"),
     "joint-name-duplicate": (ERROR, None, "two joints have the same name, which breaks "
                                           "retargeting and sidecar rules by name"),
     "joint-unnamed": (WARNING, None, "joints without a name (sidecars must use `#<node>`; "
@@ -96,6 +98,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                            "translation, rotation or scale of a node defined by a matrix"),
     "anim-output-count": (ERROR, "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT", "a sampler "
                           "has more values than its key times call for"),
+    "anim-cubic-one-key": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS", "a "
+                           "CUBICSPLINE sampler has fewer than 2 keys"),
     "anim-target-missing": (ERROR, "UNRESOLVED_REFERENCE", "an animation channel targets a node "
                                                            "that does not exist"),
 }
@@ -103,13 +107,14 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents")
 SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-strided", "ibm-not-affine",
                   "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
-                  "joint-name-duplicate", "joint-unnamed", "skin-attributes-invalid",
+                  "skin-mesh-not-skinned", "joint-name-duplicate", "joint-unnamed", "skin-attributes-invalid",
                   "joints-out-of-range", "weights-negative", "weights-not-normalized",
                   "weights-duplicate-joint", "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-negative",
                    "anim-times-not-increasing", "anim-rotation-not-unit", "anim-duplicate-target",
-                   "anim-target-matrix", "anim-output-count", "anim-target-missing")
+                   "anim-target-matrix", "anim-output-count", "anim-cubic-one-key",
+                   "anim-target-missing")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",

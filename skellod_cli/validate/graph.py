@@ -70,6 +70,7 @@ def skins(fc, fixed: dict) -> dict:
             inverse_bind_matrices(fc, s, skin)
         fc.report(skin_rules.roots(gltf, s, list(first), parents))
     fc.report(skin_rules.ibm_strided(gltf))
+    fc.report(skin_rules.meshes_without_joints(gltf))
     return dict(fixed, skins=deduped)
 
 

@@ -275,7 +275,7 @@ def verify(input_path, manifest, clips, fps, times, max_error, curve, resource_r
 @click.option("--max-depth", type=click.IntRange(min=1), default=None,
               help="Joints on the longest chain from a root.")
 @click.option("--profile", default=None, metavar="NAME",
-              help="Named limits: mobile, webgl, desktop (see the README).")
+              help="Named limits: mobile, webgl, desktop, renormalizing (see the README).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]),
               default=None, help="Report format (default text).")
 @click.option("--strict", is_flag=True, help="Treat warnings as errors.")

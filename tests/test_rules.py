@@ -21,10 +21,9 @@ from skellod_cli.rules import animation, influences, matrices, repairs
 from skellod_cli.validate.codes import BUILD_WARNS
 
 ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
-# Khronos codes whose counts validate reproduces; the graph and reference codes it names too,
-# but the validator counts them per node or per reference where skellod reports per loop.
+# Khronos codes whose counts validate reproduces.
 COUNTED = {kh for _, kh, _ in V.RULES.values() if kh} - {
-    "NODE_LOOP", "NODE_PARENT_OVERRIDE", "DUPLICATE_ELEMENTS", "UNRESOLVED_REFERENCE",
+    "NODE_LOOP",  # the validator counts the nodes of a loop its own way
     # validate checks these on mesh data only; the validator on every accessor
     "ACCESSOR_INVALID_FLOAT", "ACCESSOR_INDEX_OOB"}
 
@@ -256,7 +255,17 @@ def _channels(gltf, blob):
     keys.pop("min"), keys.pop("max")
 
 
-BROKEN = {"channels": _channels, "strided": _strided, "unnormalized": _unnormalized,
+def _references(gltf, blob):
+    skin = gltf["skins"][0]
+    skin["joints"] = skin["joints"] + skin["joints"][1:3]
+    gltf["animations"][0]["channels"][0]["target"]["node"] = len(gltf["nodes"]) + 5
+
+
+def _two_parents(gltf, blob):
+    gltf["nodes"].append({"name": "SecondParent", "children": [gltf["skins"][0]["joints"][-1]]})
+
+
+BROKEN = {"two-parents": _two_parents, "references": _references, "channels": _channels, "strided": _strided, "unnormalized": _unnormalized,
           "negative-duplicate": _negative_and_duplicate, "joint-past-skin": _joint_past_the_skin,
           "ibm-last-row": _ibm_last_row, "bad-keys": _bad_keys}
 
@@ -396,7 +405,12 @@ def test_build_and_validate_agree_on_broken_exports(name, tmp_path):
     gltf, blob = _load(sample("RiggedSimple.glb"))
     BROKEN[name](gltf, blob)
     path = _save(gltf, blob, tmp_path / "broken.glb")
-    assert _build_warnings(path) == _validate_findings(path)
+    try:
+        found = _build_warnings(path)
+    except SkellodError:  # a problem build cannot repair: validate reports it as an error
+        assert V.run([path]).exit_code == 1
+        return
+    assert found == _validate_findings(path)
 
 
 def test_one_ibm_tolerance_for_build_and_validate(tmp_path):

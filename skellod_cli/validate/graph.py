@@ -13,6 +13,7 @@ def hierarchy(fc) -> dict:
     nodes = fc.gltf.get("nodes", [])
     parent = [-1] * len(nodes)
     dropped: set[tuple[int, int]] = set()  # (node, slot in its children) left out of the copy
+    kept: dict[int, tuple[int, int]] = {}  # child -> the (node, slot) that is its parent
     for i, node in enumerate(nodes):
         for k, c in enumerate(node.get("children", [])):
             if c == i:
@@ -28,9 +29,10 @@ def hierarchy(fc) -> dict:
                 fc.add("hierarchy-two-parents", f"{node_text(fc.gltf, c)} is a child of both "
                        f"{node_text(fc.gltf, parent[c])} and {node_text(fc.gltf, i)}",
                        ptr("nodes", i, "children", k))
-                dropped.add((i, k))
+                dropped.add(kept[c])  # the last parent listed wins, as in the glTF-Validator
+                parent[c], kept[c] = i, (i, k)
             else:
-                parent[c] = i
+                parent[c], kept[c] = i, (i, k)
     for loop in structure.cycles(parent):
         n = loop[0]  # the parent of loop[-1]: its `children` entry closes the loop
         shown = " -> ".join(node_text(fc.gltf, x) for x in [*reversed(loop), loop[-1]])

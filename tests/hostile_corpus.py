@@ -45,7 +45,7 @@ SKINNED_OK = {"inspect": {0}, "validate": {0, 1}, "build": {0}, "init": {0}, "ve
               "batch": {0}}
 UNSKINNED_OK = {"inspect": {0}, "validate": {0, 1, 2}, "build": {2}, "init": {2}, "verify": {2},
                 "batch": {1}}
-COMPRESSED_OK = {"inspect": {0}, "validate": {0, 1, 2}, "build": {2}, "init": {0, 2},
+COMPRESSED_OK = {"inspect": {0}, "validate": {0, 1}, "build": {2}, "init": {0, 2},
                  "verify": {2}, "batch": {1}}
 # A bad sidecar beside a good character: `init` refuses because the sidecar exists.
 BAD_SIDECAR = {"inspect": {2}, "validate": {1, 2}, "build": {2}, "init": {2}, "verify": {2},

@@ -15,7 +15,7 @@ from conftest import SAMPLE_FILES, SAMPLES, sample, validate_files
 from skellod_cli import config as config_mod
 from skellod_cli import pipeline
 from skellod_cli import validate as V
-from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig
+from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig, Unsupported
 from skellod_cli.gltf_io import read
 from skellod_cli.rules import animation, influences, matrices, repairs
 from skellod_cli.validate.codes import BUILD_WARNS
@@ -325,8 +325,11 @@ def test_build_and_validate_agree_on_the_hostile_corpus(case, tmp_path):
         assert sorted(exc.problems, key=str) == _validate_sidecar_problems(path, side)
         return
     except SkellodError as exc:
+        codes = {f.code for f in report.findings}
         if "has no skins" in exc.message:  # nothing for build to do; validate says so
-            assert "no-skins" in {f.code for f in report.findings}
+            assert "no-skins" in codes
+        elif isinstance(exc, Unsupported):  # build cannot decode it; validate checks the rest
+            assert "data-compressed" in codes or report.exit_code >= 1
         else:
             assert report.exit_code >= 1, f"build refuses what validate passes: {exc.message}"
         return

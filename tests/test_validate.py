@@ -109,7 +109,7 @@ def test_base_rig_is_clean(tmp_path):
     assert report.exit_code == 0
     assert report.files == [str(tmp_path / "rig.gltf")]
     ran = report.results[0].rules
-    assert set(ran) == set(V.RULES) - {"no-files", "no-skins"}
+    assert set(ran) == set(V.RULES) - {"no-files", "no-skins", "data-compressed"}
 
 
 def test_json_shape(tmp_path):

@@ -21,6 +21,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "no-files": (ERROR, None, "a folder given on the command line holds no .gltf, .glb or .vrm "
                               "file"),
     "no-skins": (INFO, None, "the file has no skins, so the skeleton rules do not apply"),
+    "data-compressed": (INFO, None, "accessors hold compressed data, so the rules that need "
+                                    "their values did not run on them"),
     "hierarchy-cycle": (ERROR, "NODE_LOOP", "nodes form a cycle (a node is its own ancestor or "
                                             "its own child)"),
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "

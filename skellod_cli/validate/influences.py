@@ -35,6 +35,10 @@ def vertices(fc, sk) -> dict:
         if not skin_attributes(fc, m, p, attrs, sets, (m, p) in reported):
             complete = False
             continue
+        sets_data = [attrs[f"{kind}_{i}"] for i in range(sets) for kind in ("JOINTS", "WEIGHTS")]
+        if not all(doc.has_data(a) for a in sets_data):
+            complete = False  # compressed: reported once for the file
+            continue
         readable.add((m, p))
         joints, w = weights_mod.influences(doc, m, p, sets)
         found = influence_rules.check(joints, w, len(gltf["skins"][s]["joints"]))

@@ -23,7 +23,7 @@ def read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[P
     reader's own error.
     """
     try:
-        doc = read_document(path, resource_root, strict=False)
+        doc = read_document(path, resource_root, strict=False, allow_compressed=True)
         return doc, doc.json, []
     except InputError as exc:
         first = exc
@@ -60,7 +60,6 @@ def _read_patched(path: Path, resource_root: Path | None):
     checked = copy.deepcopy(gltf)
     if not _patch_for_checks(checked) and not patches:
         return None
-    reader._refuse_unsupported(checked, name)
     structure.check_top(checked, name)
     root = Path(resource_root) if resource_root else path.parent
     buffers = reader._load_buffers(checked, bin_chunk, path, root, name)

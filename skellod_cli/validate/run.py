@@ -115,6 +115,7 @@ class FileCheck:
         self.doc = None
         self.gltf: dict = {}
         self.relaxed: tuple[str, ...] = ()  # codes the profile makes warnings
+        self.compressed: set[int] = set()  # accessors whose values could not be checked
 
     def add(self, code: str, message: str, pointer: str | None = None, line: int | None = None,
             sidecar: str | None = None, count: int = 1) -> None:
@@ -135,7 +136,8 @@ class FileCheck:
         try:
             return self.doc.floats(index)
         except Unsupported:
-            raise
+            self.compressed.add(index)
+            return None
         except InputError as exc:
             self.add(code, f"{where}: {exc.message}", pointer)
             return None
@@ -185,6 +187,12 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     fc.report(data_rules.mesh_problems(fc.doc))
     fc.mark(*ANIMATION_RULES)
     animations.animations(fc)
+    fc.compressed |= {i for i in range(len(fc.gltf.get("accessors", []))) if not fc.doc.has_data(i)}
+    if fc.compressed:
+        fc.mark("data-compressed")
+        fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold compressed data (Draco "
+               "or meshopt), which skellod cannot decode: the rules that need their values did "
+               "not run on them", count=len(fc.compressed))
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from skellod_cli.errors import ConfigError, UnreadableConfig
+from skellod_cli.errors import ConfigError, UnreadableConfig, did_you_mean
 from skellod_cli.rules.profiles import PROFILES
 
 FORMAT_VERSION = 1
@@ -300,7 +300,7 @@ class _Reader:
             elif key == "validate":
                 targets = self.validate(vnode)
             else:
-                self.add(knode, f"unknown key '{key}'{_did_you_mean(key, TOP_KEYS)}")
+                self.add(knode, f"unknown key '{key}'{did_you_mean(key, TOP_KEYS)}")
         return Config(path=path, default_importance=default, rules=rules, lods=lods,
                       validate=targets)
 
@@ -362,7 +362,7 @@ class _Reader:
                     elif value is not None:
                         fields["screen_coverage"] = float(value)
                 else:
-                    self.add(knode, f"unknown LOD key '{key}'{_did_you_mean(key, LOD_KEYS)}")
+                    self.add(knode, f"unknown LOD key '{key}'{did_you_mean(key, LOD_KEYS)}")
             out.append(LodSpec(**{k: v for k, v in fields.items() if v is not None}))
         return tuple(out)
 
@@ -385,7 +385,7 @@ class _Reader:
                     fields["profile"] = vnode.value
                     if vnode.value not in PROFILES:
                         self.add(vnode, f"unknown profile '{vnode.value}'; choose one of "
-                                        f"{', '.join(PROFILES)}{_did_you_mean(vnode.value, PROFILES)}")
+                                        f"{', '.join(PROFILES)}{did_you_mean(vnode.value, PROFILES)}")
                 else:
                     self.add(vnode, "profile must be a name")
             elif key in VALIDATE_KEYS:
@@ -393,7 +393,7 @@ class _Reader:
                 if value is not None:
                     fields[key] = value
             else:
-                self.add(knode, f"unknown validate key '{key}'{_did_you_mean(key, VALIDATE_KEYS)}")
+                self.add(knode, f"unknown validate key '{key}'{did_you_mean(key, VALIDATE_KEYS)}")
         return ValidateTargets(**fields)
 
 
@@ -413,10 +413,3 @@ _dummy = _Dummy()
 
 def _line(node) -> int | None:
     return node.start_mark.line + 1 if node is not None and node.start_mark else None
-
-
-def _did_you_mean(word: str, choices) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(word, sorted(choices), n=1)
-    return f"; did you mean '{close[0]}'?" if close else ""

@@ -11,16 +11,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from skellod_cli.components import BYTE, DTYPES, FLOAT, SHORT
+from skellod_cli.components import UNSIGNED_BYTE as UBYTE
+from skellod_cli.components import UNSIGNED_INT as UINT
+from skellod_cli.components import UNSIGNED_SHORT as USHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, FLOAT, element_size
+from skellod_cli.gltf_io.accessors import COMPONENTS, element_size
 
 ARRAYS = ("accessors", "animations", "bufferViews", "buffers", "cameras", "images", "materials",
           "meshes", "nodes", "samplers", "scenes", "skins", "textures")
 MAX_INDEX = 2**31 - 1
 MAX_BYTES = 2**53  # beyond any file; keeps every offset sum an exact integer
 
-UBYTE, USHORT, UINT = 5121, 5123, 5125
-BYTE, SHORT = 5120, 5122
 # Component types a vertex attribute may have (KHR_mesh_quantization widens POSITION etc.).
 QUANTIZED = (FLOAT, BYTE, UBYTE, SHORT, USHORT)
 # (allowed types, allowed component types, must the integers be normalized)
@@ -721,3 +723,28 @@ def _joints_outside_scenes(gltf: dict, parent: list[int]) -> list[str]:
             listed = ", ".join(map(str, outside[:5])) + (" ..." if len(outside) > 5 else "")
             notes.append(f"skin {s}: {len(outside)} joint(s) are in no scene (node {listed})")
     return notes
+
+
+def accessor_refs(gltf: dict):
+    """Every place that names an accessor, as (container, key) pairs, so one remap reaches all."""
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            attrs = prim.get("attributes", {})
+            for name in attrs:
+                yield attrs, name
+            if "indices" in prim:
+                yield prim, "indices"
+            for target in prim.get("targets", []):
+                for name in target:
+                    yield target, name
+    for skin in gltf.get("skins", []):
+        if "inverseBindMatrices" in skin:
+            yield skin, "inverseBindMatrices"
+    for anim in gltf.get("animations", []):
+        for sampler in anim.get("samplers", []):
+            yield sampler, "input"
+            yield sampler, "output"
+    for node in gltf.get("nodes", []):
+        inst = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {}).get("attributes", {})
+        for name in inst:
+            yield inst, name

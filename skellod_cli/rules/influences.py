@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli.ops.weights import influence_sets
+from skellod_cli.gltf_io.influences import influence_sets
 from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer, stored
 from skellod_cli.rules.names import prim_text, skin_text
 

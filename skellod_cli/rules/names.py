@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from pathlib import Path
 
 import numpy as np
@@ -55,11 +54,6 @@ def chain_of(n: int, parents: np.ndarray) -> list[int]:
 
 def at_line(sidecar: Path, line: int | None) -> str:
     return f"{sidecar.name} line {line}" if line is not None else sidecar.name
-
-
-def did_you_mean(word: str, choices) -> str:
-    close = difflib.get_close_matches(word, sorted(choices), n=1)
-    return f"; did you mean '{close[0]}'?" if close else ""
 
 
 def is_index(value, count: int) -> bool:

@@ -7,7 +7,7 @@ problems, found by the same rules, as findings of the same codes.
 from __future__ import annotations
 
 from skellod_cli.gltf_io import Document
-from skellod_cli.ops import weights as weights_mod
+from skellod_cli.gltf_io.influences import read_joints, read_weights
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
@@ -40,8 +40,9 @@ def input_problems(doc: Document) -> list[Problem]:
         out += skin_rules.roots(gltf, s, list(dict.fromkeys(skin["joints"])), parents)
     out += skin_rules.ibm_strided(gltf)
     for m, p, sets, s in influence_rules.skinned(gltf):
-        joints, weights = weights_mod.influences(doc, m, p, sets)
-        found = influence_rules.check(joints, weights, len(gltf["skins"][s]["joints"]))
+        attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
+        found = influence_rules.check(read_joints(doc, attrs, sets), read_weights(doc, attrs, sets),
+                                      len(gltf["skins"][s]["joints"]))
         out += influence_rules.problems(gltf, m, p, s, found)
     out += animation_rules.layout_problems(gltf)
     return [p for p in out if p.code in REPAIRS]

@@ -9,7 +9,21 @@ from skellod_cli.errors import ConfigError
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
 from skellod_cli.rules import Problem
+from skellod_cli.sidecar import bones_problem, resolve_importance
 from skellod_cli.skeleton import Skeleton
+
+
+def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:
+    """Per-joint importance; raises ConfigError listing every problem of the sidecar, on its own
+    and against this skeleton, at once."""
+    values, problems = skeleton_problems(config, skeleton)
+    problems = content_problems(config) + problems
+    if problems:
+        hint = ("run `skellod init` for a sidecar that lists every joint"
+                if any(p.code.startswith("sidecar-u") for p in problems) else None)
+        raise ConfigError(sorted(((p.line, p.message) for p in problems), key=lambda p: p[0] or 0),
+                          config.file, hint)
+    return values
 
 
 def content_problems(config: Config) -> list[Problem]:
@@ -23,7 +37,7 @@ def skeleton_problems(config: Config, skeleton: Skeleton) -> tuple[np.ndarray | 
     count or importance threshold cannot be cut from it."""
     problems = []
     try:
-        values = importance_mod.resolve(config, skeleton)
+        values = resolve_importance(config, skeleton)
     except ConfigError as exc:
         values = None
         for line, text in exc.problems:
@@ -42,7 +56,7 @@ def skeleton_problems(config: Config, skeleton: Skeleton) -> tuple[np.ndarray | 
 
 def lod_problem(spec, joints: int, order: order_mod.Order | None) -> str | None:
     """Why LOD `spec` cannot be cut from a skeleton of `joints` joints in `order`, or None."""
-    bones = order_mod.bones_problem(spec, joints)
+    bones = bones_problem(spec, joints)
     if bones is not None:
         return bones[1]
     if spec.threshold is not None and order is not None and \

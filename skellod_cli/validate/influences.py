@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.ops import weights as weights_mod
+from skellod_cli.gltf_io.influences import (
+    influence_sets,
+    read_joints,
+    read_weights,
+    skinned_primitives,
+)
+from skellod_cli.ops.weights import subtree_totals
 from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
 from skellod_cli.validate.reading import INFLUENCE_FORMATS
@@ -24,7 +30,7 @@ def vertices(fc, sk) -> dict:
     for m, mesh in enumerate(gltf.get("meshes", [])):
         for p, prim in enumerate(mesh["primitives"]):
             attrs = prim.get("attributes", {})
-            if weights_mod.influence_sets(attrs) == 0 and any(
+            if influence_sets(attrs) == 0 and any(
                     k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
                 skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
                 reported.add((m, p))
@@ -40,14 +46,15 @@ def vertices(fc, sk) -> dict:
             complete = False  # compressed: reported once for the file
             continue
         readable.add((m, p))
-        joints, w = weights_mod.influences(doc, m, p, sets)
+        joints, w = read_joints(doc, attrs, sets), read_weights(doc, attrs, sets)
         found = influence_rules.check(joints, w, len(gltf["skins"][s]["joints"]))
         fc.report(influence_rules.problems(gltf, m, p, s, found))
         influence.append((m, p, found.influences))
     # each skin's joints carry the weights of the primitives it deforms
-    for m, p, s, sets in weights_mod.skinned_primitives(gltf):
+    for m, p, s, sets in skinned_primitives(gltf):
         if (m, p) in readable:
-            joints, w = weights_mod.influences(doc, m, p, sets)
+            attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
+            joints, w = read_joints(doc, attrs, sets), read_weights(doc, attrs, sets)
             ok = (joints < len(entry_joint[s])) & (w > 0)
             totals += np.bincount(entry_joint[s][joints[ok]], w[ok], minlength=len(sk))
     return {"totals": totals, "influence": influence, "complete": complete}
@@ -98,7 +105,7 @@ def unweighted(fc, sk, totals: np.ndarray) -> None:
             while x != -1 and not carries[x] and steps <= len(carries):
                 carries[x] = True
                 x, steps = int(sk.node_parents[x]), steps + 1
-    dead = (weights_mod.subtree_totals(totals, sk.parents) <= 0) & ~carries[sk.nodes]
+    dead = (subtree_totals(totals, sk.parents) <= 0) & ~carries[sk.nodes]
     top = np.full(len(sk), -1, np.int64)
     below: dict[int, list[int]] = {}
     for j in range(len(sk)):  # parents-first: a dead joint's top is known before it

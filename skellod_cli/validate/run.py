@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli.config import Config, ValidateTargets
-from skellod_cli.errors import InputError, SkellodError, Unsupported, UsageError
+from skellod_cli.errors import InputError, SkellodError, Unsupported, UsageError, did_you_mean
 from skellod_cli.gltf_io.reader import SUFFIXES
 from skellod_cli.rules import Problem
 from skellod_cli.rules import data as data_rules
 from skellod_cli.rules import sidecar as sidecar_rules
-from skellod_cli.rules.names import did_you_mean
+from skellod_cli.sidecar import load_config
 from skellod_cli.validate import animations, graph, influences, reading, sidecar
 from skellod_cli.validate.codes import (
     ANIMATION_RULES,
@@ -198,8 +198,6 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:
     """The sidecar's Config, found as build finds it (DEFAULT when there is none); its problems
     of content are reported."""
-    from skellod_cli.character import load_config
-
     config = load_config(fc.path, fc.options.importance, strict=False)  # UnreadableConfig: exit 2
     if config.path is None:
         return config, None

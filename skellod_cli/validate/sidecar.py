@@ -14,6 +14,7 @@ from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
 from skellod_cli.rules import sidecar as sidecar_rules
 from skellod_cli.rules.names import at_line, node_text, ptr
+from skellod_cli.sidecar import resolve_importance
 
 
 def report(fc, problems, sidecar: Path) -> None:
@@ -34,8 +35,8 @@ def importance(fc, config: Config, sidecar: Path, sk) -> None:
         rules = tuple(r for r in config.rules if (
             any(fnmatch.fnmatchcase(n, r.key) for n in sk.names) if r.is_pattern else r.key in tokens))
         default = config.default_importance if config.default_importance is not None else math.nan
-        values = importance_mod.resolve(dataclasses.replace(config, rules=rules,
-                                                            default_importance=default), sk)
+        values = resolve_importance(dataclasses.replace(config, rules=rules,
+                                                        default_importance=default), sk)
     missing = np.isnan(values)
     complete = not missing.any()
     order = None

@@ -1,0 +1,136 @@
+"""The animation stage of `build`: each LOD file keeps only the channels its skins need.
+
+A joint that no LOD skin holds, with no kept joint and no mesh, camera or light below it, moves
+nothing the LOD draws (see `ops/prune.py`). Its channels are dropped (the writer then drops
+their samplers' data), and its node is set to the rest transform the runtime loop gives it
+(`rest_relative`), so the file plays exactly as the loop does. Node indices never change. Every animation keeps at least
+one channel and its time span: where pruning would empty or shorten a clip, one constant
+two-key channel on a dropped joint holds it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skellod_cli import anim, transform
+from skellod_cli.character import Character
+from skellod_cli.gltf_io.writer import Output
+from skellod_cli.ops import prune, runtime
+
+LIGHTS = "KHR_lights_punctual"
+
+
+def prune_animations(out: Output, ch: Character) -> None:
+    """Drop the channels of `out` (a LOD whose skins are already rebound) that it does not need."""
+    gltf = out.json
+    nodes = gltf.get("nodes", [])
+    animations = gltf.get("animations", [])
+    if not animations:
+        return
+    # (1) Mark what the LOD draws with, close over ancestors.
+    seeds = np.zeros(len(nodes), bool)
+    for skin in gltf.get("skins", []):
+        seeds[skin["joints"]] = True
+    seeds[[i for i, n in enumerate(nodes) if _attached(n)]] = True
+    needed = prune.needed_nodes(ch.skeleton.node_parents, seeds)
+    is_joint = np.zeros(len(nodes), bool)
+    is_joint[ch.skeleton.nodes] = True
+    droppable = prune.droppable_nodes(ch.skeleton.node_parents, is_joint, needed)
+    dropped = np.flatnonzero(is_joint & droppable)
+    if not len(dropped):
+        return
+    # (2) Dropped joints rest where the runtime loop puts them.
+    _rest_dropped(out, ch, dropped)
+    keeper = next((int(n) for n in dropped if "matrix" not in nodes[n]), None)
+    # (3) Keep the needed channels of each clip, and its time span.
+    for animation in animations:
+        channels = animation.get("channels", [])
+        targets = np.array([c.get("target", {}).get("node", -1) for c in channels], np.int64)
+        keep = prune.kept_channels(targets, droppable)
+        kept = [c for c, k in zip(channels, keep) if k]
+        span = _span(ch, animation, channels)
+        if len(kept) < len(channels) and (not kept or span != _span(ch, animation, kept)):
+            if keeper is None or span is None:  # nothing can hold the span: keep the clip whole
+                continue
+            kept.append(_constant_channel(out, animation, keeper, span))
+        _keep_channels(animation, kept)
+
+
+def _attached(node: dict) -> bool:
+    return "mesh" in node or "camera" in node or LIGHTS in node.get("extensions", {})
+
+
+def _rest_dropped(out: Output, ch: Character, dropped: np.ndarray) -> None:
+    """Give each dropped joint's node its runtime rest transform relative to its parent joint.
+
+    Non-joint nodes between a joint and its parent joint keep their own rest transforms, which
+    are divided out. Nodes already at that transform are left as they are.
+    """
+    doc, sk, order = ch.doc, ch.skeleton, ch.order
+    rest = anim.rest_matrices(doc)
+    relative = transform.column_major(runtime.rest_relative(anim.first_skin_ibms(doc, sk), order))
+    joint_of = {int(n): j for j, n in enumerate(sk.nodes)}
+    nodes = out.json["nodes"]
+    for n in dropped:
+        j = joint_of[int(n)]
+        parent = sk.parents[j]
+        if parent < 0:
+            continue
+        between = np.eye(4)
+        up = sk.node_parents[n]
+        while up != sk.nodes[parent]:
+            between = rest[up] @ between
+            up = sk.node_parents[up]
+        local = transform.affine_inverse(between) @ relative[order.old_to_new[j]]
+        if _same(local, rest[n]):
+            continue
+        node = nodes[n]
+        t, r, s = transform.decompose(local[None])
+        if "matrix" not in node and np.allclose(transform.trs_matrices(t, r, s)[0], local, atol=1e-6):
+            node["translation"], node["rotation"], node["scale"] = _floats(t[0]), _floats(r[0]), \
+                _floats(s[0])
+        else:  # a shear only a matrix can hold; no channel targets this node any more
+            for key in ("translation", "rotation", "scale"):
+                node.pop(key, None)
+            node["matrix"] = _floats(np.swapaxes(local, 0, 1).reshape(16))
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal up to the float32 noise of inverting bind matrices (translations relative to size)."""
+    size = max(1.0, float(np.abs(b[:3, 3]).max()))
+    return bool(np.allclose(a[:3, :3], b[:3, :3], rtol=0, atol=1e-5)
+                and np.allclose(a[:3, 3], b[:3, 3], rtol=0, atol=1e-5 * size))
+
+
+def _floats(values: np.ndarray) -> list[float]:
+    return [float(x) for x in values]
+
+
+def _span(ch: Character, animation: dict, channels: list[dict]) -> tuple[float, float] | None:
+    """(first, last) key time over the samplers `channels` use, None without channels."""
+    samplers = animation.get("samplers", [])
+    times = np.concatenate([ch.doc.floats(samplers[s]["input"]).reshape(-1)
+                            for s in {c["sampler"] for c in channels}] or [np.zeros(0)])
+    times = times[np.isfinite(times)]
+    return (float(times.min()), float(times.max())) if len(times) else None
+
+
+def _constant_channel(out: Output, animation: dict, node: int, span: tuple[float, float]) -> dict:
+    """A channel holding `node`'s rest rotation over `span`: the clip's length, nothing moving."""
+    times = np.unique(np.asarray(span, np.float32))
+    rotation = np.tile(np.asarray(out.json["nodes"][node].get("rotation", [0, 0, 0, 1]),
+                                  np.float32), (len(times), 1))
+    samplers = animation.setdefault("samplers", [])
+    samplers.append({"input": out.add_accessor(times[:, None], 5126, "SCALAR"),
+                     "output": out.add_accessor(rotation, 5126, "VEC4"),
+                     "interpolation": "LINEAR"})
+    return {"sampler": len(samplers) - 1, "target": {"node": node, "path": "rotation"}}
+
+
+def _keep_channels(animation: dict, kept: list[dict]) -> None:
+    """Leave only `kept` channels and the samplers they use, renumbered in their order."""
+    samplers = animation.get("samplers", [])
+    used = sorted({c["sampler"] for c in kept})
+    new_index = {old: new for new, old in enumerate(used)}
+    animation["samplers"] = [samplers[s] for s in used]
+    animation["channels"] = [{**c, "sampler": new_index[c["sampler"]]} for c in kept]

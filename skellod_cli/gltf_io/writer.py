@@ -18,6 +18,7 @@ from skellod_cli.components import COMPONENT_TYPES, DTYPES, FLOAT
 from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import TYPE_OF_WIDTH, layout
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document, guess_mime
+from skellod_cli.gltf_io.structure import accessor_refs
 
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 ALIGN = 4
@@ -87,31 +88,6 @@ class Output:
         self.data[index] = self.values(base)[:count]
         self.prefix_of[index] = base
         return index
-
-
-def accessor_refs(gltf: dict):
-    """Every place that names an accessor, as (container, key) pairs, so one remap reaches all."""
-    for mesh in gltf.get("meshes", []):
-        for prim in mesh.get("primitives", []):
-            attrs = prim.get("attributes", {})
-            for name in attrs:
-                yield attrs, name
-            if "indices" in prim:
-                yield prim, "indices"
-            for target in prim.get("targets", []):
-                for name in target:
-                    yield target, name
-    for skin in gltf.get("skins", []):
-        if "inverseBindMatrices" in skin:
-            yield skin, "inverseBindMatrices"
-    for anim in gltf.get("animations", []):
-        for sampler in anim.get("samplers", []):
-            yield sampler, "input"
-            yield sampler, "output"
-    for node in gltf.get("nodes", []):
-        inst = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {}).get("attributes", {})
-        for name in inst:
-            yield inst, name
 
 
 def to_glb(out: Output, image_uris: dict[int, str] | None = None) -> bytearray:

@@ -12,7 +12,7 @@ EXAMPLE := sample_assets/humanoid/out
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[meshopt,plot,dev]'
+	$(BIN)/pip install --quiet -e '.[meshopt,plot,dask,dev]'
 	touch $(STAMP)
 
 $(NODE_STAMP): package.json package-lock.json

@@ -1,91 +1,388 @@
-"""`batch`: build every character under some folders, in parallel, one report at the end."""
+"""`batch`: build a whole character library, in parallel, incrementally, over shards or a cluster.
+
+Each character is built exactly as `build` would build it (the same BuildOptions), into the same
+relative folder below the output folder. A character whose manifest shows it was built from the
+same files with the same tool and options, and whose outputs are still the files recorded, is
+skipped. The library can be split into shards by path, and the per-character builds can run in
+local worker processes or on a Dask distributed cluster; either way a worker builds one
+character at a time, and results, failures and progress come back the same way.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from skellod_cli import config as config_mod
 from skellod_cli.errors import SkellodError, UsageError
 from skellod_cli.gltf_io.reader import SUFFIXES
+from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions, recorded_options
+from skellod_cli.progress import SILENT, Progress
+
+REPORT_VERSION = 1
 
 
 @dataclass(frozen=True)
 class BatchOptions:
-    out_dir: Path = Path("out")         # outputs go to OUT/<path of the input below its folder>/
-    jobs: int = 0                       # worker processes; 0 = one per CPU
-    format: str = "glb"
-    chain: bool = False
-    verify: bool = False
-    simplifier: str = "auto"
+    build: BuildOptions = BUILD_DEFAULTS  # every character's build; out_dir is the library's root
+    jobs: int = 0                         # local worker processes; 0 = one per CPU
+    force: bool = False                   # rebuild characters that are up to date
+    fail_fast: bool = False               # stop at the first failure; the rest are cancelled
+    shard: tuple[int, int] | None = None  # (i, n): only the i-th of n shards (1-based), by path
+    scheduler: str | None = None          # Dask scheduler address; None: local processes
+    report: Path | None = None            # also write the JSON report to this file
 
 
 BATCH_DEFAULTS = BatchOptions()
 
+OK, FAILED, SKIPPED, CANCELLED = "ok", "failed", "skipped", "cancelled"
 
-def find_inputs(paths: list[Path]) -> list[tuple[Path, Path]]:
-    """(asset, folder it was found under) for every .gltf/.glb/.vrm, sorted, each once."""
-    found: dict[Path, Path] = {}
-    for root in paths:
-        root = Path(root)
-        if root.is_file():
-            found.setdefault(root.resolve(), root.parent)
-        elif root.is_dir():
-            for p in sorted(root.rglob("*")):
-                if p.suffix.lower() in SUFFIXES and p.is_file() and ".lod" not in p.stem:
-                    found.setdefault(p.resolve(), root)
+
+@dataclass(frozen=True)
+class Task:
+    """One character to build: where it is, its path below the folder it was found in, and
+    where its outputs go."""
+
+    asset: Path
+    root: Path
+    rel: str        # forward slashes: names the character in the report and picks its shard
+    out_dir: Path
+    shown: str      # the path as the user would type it
+
+
+@dataclass
+class CharacterResult:
+    file: str
+    status: str                      # ok, failed, skipped (up to date), cancelled (--fail-fast)
+    out_dir: str
+    exit_code: int = 0
+    error: str | None = None
+    hint: str | None = None
+    outputs: list[str] = field(default_factory=list)
+    lods: list[dict] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)  # seconds: check, build
+
+
+@dataclass
+class BatchResult:
+    files: list[CharacterResult]
+    seconds: float
+    workers: int
+    shard: tuple[int, int] | None = None
+    scheduler: str | None = None
+
+    def count(self, status: str) -> int:
+        return sum(1 for f in self.files if f.status == status)
+
+    @property
+    def failed(self) -> int:
+        return self.count(FAILED)
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.failed else 0
+
+    def summary(self) -> dict:
+        return {"files": len(self.files), "ok": self.count(OK), "failed": self.failed,
+                "skipped": self.count(SKIPPED), "cancelled": self.count(CANCELLED),
+                "lods": sum(len(f.lods) for f in self.files if f.status == OK),
+                "seconds": round(self.seconds, 3)}
+
+    def to_json(self) -> dict:
+        from skellod_cli import __version__
+
+        return {
+            "skellod_batch": REPORT_VERSION,
+            "tool": f"skellod {__version__}",
+            "shard": f"{self.shard[0]}/{self.shard[1]}" if self.shard else None,
+            "scheduler": self.scheduler,
+            "workers": self.workers,
+            "summary": self.summary(),
+            "files": [dataclasses.asdict(f) for f in self.files],
+        }
+
+
+# --- what to build ---------------------------------------------------------------------------
+
+
+def find_tasks(paths: list[Path], out_dir: Path) -> list[Task]:
+    """Every .gltf/.glb/.vrm under `paths` (files or folders), each once, sorted by path.
+
+    A character found in folder F at F/a/b/x.glb writes to OUT/a/b/; a file given by name
+    writes to OUT/. LOD files (`*.lod<N>.*`, `*.lods.*`) are never inputs.
+    """
+    found: dict[Path, Task] = {}
+    for given in paths:
+        given = Path(given)
+        if given.is_file():
+            candidates = [(given, given.parent)]
+        elif given.is_dir():
+            candidates = [(p, given) for p in sorted(given.rglob("*"))
+                          if p.suffix.lower() in SUFFIXES and ".lod" not in p.stem and p.is_file()]
         else:
-            raise UsageError(f"{root}: no such file or folder")
-    return sorted(((p, r) for p, r in found.items()), key=lambda x: str(x[0]))
+            raise UsageError(f"{given}: no such file or folder")
+        for path, root in candidates:
+            rel = path.relative_to(root).as_posix()
+            asset = Path(os.path.abspath(path))
+            found.setdefault(asset, Task(asset=asset, root=Path(os.path.abspath(root)), rel=rel,
+                                         out_dir=Path(out_dir) / Path(rel).parent,
+                                         shown=str(path)))
+    return sorted(found.values(), key=lambda t: (t.rel, str(t.asset)))
 
 
-def _one(asset: Path, out_dir: Path, options: BatchOptions) -> dict:
-    from skellod_cli.pipeline import BuildOptions, build
+def parse_shard(text: str) -> tuple[int, int]:
+    """'I/N' -> (I, N) with 1 <= I <= N."""
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise UsageError(f"--shard takes I/N, such as 1/4, not '{text}'") from None
+    if not 1 <= i <= n:
+        raise UsageError(f"--shard {text}: I must be from 1 to N")
+    return i, n
+
+
+def in_shard(rel: str, shard: tuple[int, int]) -> bool:
+    """Whether the character at `rel` belongs to shard (i, n).
+
+    A hash of the path alone decides, so a character keeps its shard when others are added
+    or removed, and every machine of a build farm agrees without talking to the others.
+    """
+    i, n = shard
+    digest = hashlib.sha256(rel.encode("utf-8")).digest()
+    return int.from_bytes(digest[:8], "big") % n == i - 1
+
+
+def options_for(task: Task, build: BuildOptions) -> BuildOptions:
+    """The build options of one character: its own output folder, profiles searched up to the
+    folder it was found in."""
+    return dataclasses.replace(build, out_dir=task.out_dir, profile_root=task.root)
+
+
+# --- incremental -----------------------------------------------------------------------------
+
+
+def up_to_date(task: Task, options: BuildOptions) -> dict | None:
+    """The character's manifest when it records this input, sidecar and folder profile, this
+    tool and these options, and every output it lists is still the file it wrote; else None."""
+    from skellod_cli import __version__
+    from skellod_cli.manifest import relative, sha256_file
 
     try:
-        result = build(asset, BuildOptions(out_dir=out_dir, format=options.format,
-                                           chain=options.chain, verify=options.verify,
-                                           simplifier=options.simplifier))
+        manifest = json.loads((task.out_dir / f"{task.asset.stem}.skellod.json").read_text())
+        record = manifest["build"]
+        if (record["tool"] != f"skellod {__version__}"
+                or record["options"] != recorded_options(options)
+                or manifest["input"]["sha256"] != sha256_file(task.asset)):
+            return None
+        folder = task.asset.parent
+        sources = {s["file"]: s["sha256"] for s in record["sources"]}
+        # a sidecar or profile that appeared since the build must be read
+        configs = [options.importance] if options.importance is not None else [
+            config_mod.sidecar_for(task.asset), config_mod.find_profile(task.asset, task.root)]
+        if any(p is not None and Path(p).exists() and relative(Path(p), folder) not in sources
+               for p in configs):
+            return None
+        for name, digest in sources.items():
+            path = folder / name
+            if (sha256_file(path) if path.is_file() else None) != digest:
+                return None
+        if all(sha256_file(task.out_dir / o["file"]) == o["sha256"] for o in record["outputs"]):
+            return manifest
+    except (OSError, ValueError, KeyError, TypeError):
+        pass  # no manifest, one from an older version, or outputs gone: build
+    return None
+
+
+# --- one character ---------------------------------------------------------------------------
+
+
+def build_one(task: Task, options: BuildOptions) -> CharacterResult:
+    """Build one character; every failure becomes a result, never an exception."""
+    from skellod_cli.pipeline import build
+
+    result = CharacterResult(file=task.shown, status=OK, out_dir=str(task.out_dir))
+    started = time.perf_counter()
+    try:
+        built = build(task.asset, options)
     except SkellodError as exc:
-        return {"file": str(asset), "ok": False, "exit_code": exc.exit_code, "error": exc.line(),
-                "hint": exc.hint}
-    except Exception as exc:  # a bug on one file must not lose the rest of the batch
-        return {"file": str(asset), "ok": False, "exit_code": 70,
-                "error": f"skellod: internal error: {type(exc).__name__}: {exc}", "hint": None}
-    return {"file": str(asset), "ok": True, "exit_code": 0, "out_dir": str(out_dir),
-            "lods": [{k: lod[k] for k in ("level", "file", "bones", "triangles")}
-                     for lod in result.manifest["lods"]],
-            "warnings": result.warnings}
-
-
-def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS, progress=None) -> dict:
-    """Build every input found; returns {"files": [...], "summary": {...}} in input order."""
-    inputs = find_inputs(paths)
-    if not inputs:
-        raise UsageError("no .gltf, .glb or .vrm files found")
-    jobs = options.jobs or os.cpu_count() or 1
-    targets = []
-    for asset, root in inputs:
-        try:
-            rel = asset.parent.relative_to(Path(root).resolve())
-        except ValueError:
-            rel = Path()
-        targets.append((asset, options.out_dir / rel))
-    results: dict[Path, dict] = {}
-    if jobs == 1 or len(targets) == 1:
-        for i, (asset, out) in enumerate(targets, 1):
-            results[asset] = _one(asset, out, options)
-            if progress:
-                progress(i, len(targets), results[asset])
+        result.status, result.exit_code, result.error, result.hint = (
+            FAILED, exc.exit_code, exc.line(), exc.hint)
+    except Exception as exc:  # a bug on one file must not lose the rest of the library
+        result.status, result.exit_code = FAILED, 70
+        result.error = f"skellod: internal error: {task.asset.name}: {type(exc).__name__}: {exc}"
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(targets))) as pool:
-            futures = {pool.submit(_one, a, o, options): a for a, o in targets}
-            for i, future in enumerate(as_completed(futures), 1):
-                results[futures[future]] = future.result()
-                if progress:
-                    progress(i, len(targets), results[futures[future]])
-    files = [results[a] for a, _ in targets]
-    failed = sum(1 for f in files if not f["ok"])
-    return {"files": files, "summary": {"files": len(files), "ok": len(files) - failed,
-                                        "failed": failed}}
+        result.outputs = [str(p) for p in built.files]
+        result.lods = [_lod_stats(lod) for lod in built.manifest["lods"]]
+        result.warnings = built.warnings
+    result.timings["build"] = round(time.perf_counter() - started, 3)
+    return result
+
+
+def _lod_stats(lod: dict) -> dict:
+    keys = ("level", "file", "bones", "triangles", "vertices", "max_influences", "max_error",
+            "max_error_rel")
+    return {k: lod[k] for k in keys if k in lod}
+
+
+# --- the library -----------------------------------------------------------------------------
+
+
+def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
+        progress: Progress = SILENT) -> BatchResult:
+    """Build every character found under `paths` that is in the shard and not up to date.
+
+    Results come in the order of the characters' paths, whatever order they finished in.
+    """
+    started = time.perf_counter()
+    if options.jobs < 0:
+        raise UsageError(f"jobs must be 0 (one per CPU) or more, not {options.jobs}")
+    tasks = find_tasks(paths, options.build.out_dir)
+    if not tasks:
+        raise UsageError("no .gltf, .glb or .vrm files found")
+    if options.shard is not None:
+        tasks = [t for t in tasks if in_shard(t.rel, options.shard)]
+    results: dict[Task, CharacterResult] = {}
+    todo: list[Task] = []
+    checks: dict[Task, float] = {}
+    progress.task("building", len(tasks))
+    for task in tasks:
+        checked = time.perf_counter()
+        current = None if options.force else up_to_date(task, options_for(task, options.build))
+        checks[task] = round(time.perf_counter() - checked, 3)
+        if current is not None:
+            results[task] = CharacterResult(
+                file=task.shown, status=SKIPPED, out_dir=str(task.out_dir),
+                outputs=[str(task.out_dir / o["file"]) for o in current["build"]["outputs"]]
+                + [str(task.out_dir / f"{task.asset.stem}.skellod.json")],
+                lods=[_lod_stats(lod) for lod in current["lods"]])
+            progress.advance(1, task.rel)
+        else:
+            todo.append(task)
+    workers = 1 if options.scheduler else min(len(todo), _cpus(options.jobs)) or 1
+    if options.scheduler:
+        runner = _on_cluster
+    elif workers > 1:
+        runner = _in_processes
+    else:
+        runner = _in_order
+    failed = 0
+    for task, result in runner(todo, options, workers):
+        results[task] = result
+        failed += result.status == FAILED
+        progress.advance(1 if result.status != CANCELLED else 0,
+                         f"{failed} failed  {task.rel}" if failed else task.rel)
+    progress.done()
+    for task in todo:  # not reached after --fail-fast
+        results.setdefault(task, CharacterResult(file=task.shown, status=CANCELLED,
+                                                 out_dir=str(task.out_dir)))
+    for task, seconds in checks.items():
+        results[task].timings = {"check": seconds, **results[task].timings}
+    result = BatchResult(files=[results[t] for t in tasks], seconds=time.perf_counter() - started,
+                         workers=workers, shard=options.shard, scheduler=options.scheduler)
+    if options.report is not None:
+        write_report(result, Path(options.report))
+    return result
+
+
+def write_report(result: BatchResult, path: Path) -> None:
+    from skellod_cli.gltf_io.atomic import write_files
+
+    write_files([(path, (json.dumps(result.to_json(), indent=2) + "\n").encode())])
+
+
+def _cpus(jobs: int) -> int:
+    if jobs:
+        return jobs
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _in_order(todo: list[Task], options: BatchOptions, workers: int):
+    for task in todo:
+        result = build_one(task, options_for(task, options.build))
+        yield task, result
+        if result.status == FAILED and options.fail_fast:
+            return
+
+
+def _in_processes(todo: list[Task], options: BatchOptions, workers: int):
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # each worker process builds one character at a time, so memory is one build's per worker
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(build_one, t, options_for(t, options.build)): t for t in todo}
+        stopping = False
+        for future in as_completed(futures):
+            if future.cancelled():
+                continue
+            result = future.result()
+            yield futures[future], result
+            if result.status == FAILED and options.fail_fast and not stopping:
+                stopping = True
+                for f in futures:
+                    f.cancel()  # those already running finish; their outputs are complete
+
+
+def _on_cluster(todo: list[Task], options: BatchOptions, workers: int):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise UsageError("--scheduler needs Dask distributed",
+                         hint="pip install 'skellod[dask]'") from None
+    try:
+        client = Client(options.scheduler, timeout=30, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise UsageError(f"cannot reach the Dask scheduler at {options.scheduler}: {exc}",
+                         hint="start one with `dask scheduler` and workers with "
+                              "`dask worker ADDRESS --nthreads 1`") from None
+    with client:
+        futures = {client.submit(build_one, t, options_for(t, options.build), pure=False,
+                                 key=f"skellod-build-{i}-{t.rel}"): t
+                   for i, t in enumerate(todo)}
+        stopping = False
+        for future in as_completed(list(futures)):
+            task = futures[future]
+            if future.cancelled():
+                continue
+            try:
+                result = future.result()
+            except Exception as exc:  # the worker died or the task could not run
+                result = CharacterResult(file=task.shown, status=FAILED,
+                                         out_dir=str(task.out_dir), exit_code=70,
+                                         error=f"skellod: error: {task.asset.name}: the cluster "
+                                               f"could not build it: {type(exc).__name__}: {exc}")
+            yield task, result
+            if result.status == FAILED and options.fail_fast and not stopping:
+                stopping = True
+                client.cancel([f for f in futures if not f.done()])
+
+
+# --- the summary -----------------------------------------------------------------------------
+
+
+def render(result: BatchResult, out_dir: Path) -> str:
+    """The summary table: characters, LODs and time per status, then one line."""
+    rows = [("built", OK), ("up to date", SKIPPED), ("failed", FAILED), ("cancelled", CANCELLED)]
+    lines = [f"{'':<12}{'characters':>12}{'LODs':>8}{'time':>10}"]
+    for label, status in rows:
+        files = [f for f in result.files if f.status == status]
+        if not files and status == CANCELLED:
+            continue
+        lods = sum(len(f.lods) for f in files)
+        seconds = sum(f.timings.get("build", 0.0) + f.timings.get("check", 0.0) for f in files)
+        lines.append(f"{label:<12}{len(files):>12}{lods:>8}{seconds:>9.1f}s")
+    s = result.summary()
+    where = f" (shard {result.shard[0]}/{result.shard[1]})" if result.shard else ""
+    workers = f"on {result.scheduler}" if result.scheduler else f"{result.workers} worker(s)"
+    lines.append(f"{s['ok']} of {s['files']} character(s) built into {out_dir}{where}, "
+                 f"{s['skipped']} up to date, {s['failed']} failed; {s['seconds']:.1f}s with "
+                 f"{workers}")
+    return "\n".join(lines) + "\n"

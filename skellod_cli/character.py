@@ -37,27 +37,27 @@ class LodPlan:
     spec: LodSpec | None             # None for LOD0
 
 
-def load_config(input_path: Path, importance: Path | None, strict: bool = True) -> Config:
-    """The sidecar given, or `<stem>.skellod.yaml` beside the input, or the built-in default."""
-    if importance is not None:
-        return config_mod.load(Path(importance), strict)
-    candidate = config_mod.sidecar_for(Path(input_path))
-    return config_mod.load(candidate, strict) if candidate.exists() else config_mod.DEFAULT
+def load_config(input_path: Path, importance: Path | None, strict: bool = True,
+                root: Path | None = None) -> Config:
+    """The sidecar given, or `<stem>.skellod.yaml` beside the input over the nearest folder
+    profile (`skellod.yaml`, searched up to `root`), or the built-in default."""
+    return config_mod.for_asset(Path(input_path), importance, strict, root)
 
 
 def load_character(input_path: Path, importance: Path | None = None,
-                   resource_root: Path | None = None, config: Config | None = None) -> Character:
+                   resource_root: Path | None = None, config: Config | None = None,
+                   profile_root: Path | None = None) -> Character:
     """Read the asset and the sidecar, resolve importances, sort the joints."""
     doc = read(input_path, resource_root)
-    config = config or load_config(Path(input_path), importance, strict=False)
+    config = config or load_config(Path(input_path), importance, strict=False, root=profile_root)
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
     values = resolve_sidecar(config, skeleton)
     effective = importance_mod.effective(values, skeleton.parents)
     order = order_mod.sort(effective, skeleton.parents)
     notes = []
     if config.path is None:
-        notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) found: every "
-                     "joint has importance 1, so the order is the input's parents-first order; "
+        notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) or folder "
+                     f"profile ({config_mod.PROFILE}) found: every joint has importance 1, so the order is the input's parents-first order; "
                      "`skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
                      effective=effective, order=order, notes=notes)

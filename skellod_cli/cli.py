@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import signal
 import sys
@@ -58,7 +60,8 @@ def resource_root_option(func):
 
 def importance_option(func):
     return click.option("-i", "--importance", type=click.Path(dir_okay=False, path_type=Path),
-                        help="Sidecar YAML (default: <stem>.skellod.yaml beside the input).")(func)
+                        help="Sidecar YAML, used alone (default: <stem>.skellod.yaml beside the "
+                             "input over the nearest folder profile skellod.yaml).")(func)
 
 
 INPUT = click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
@@ -82,32 +85,58 @@ def cli():
     """
 
 
+# build's options, declared once: `build` and `batch` both take them, as one BuildOptions
+BUILD_OPTIONS = {
+    "importance": importance_option,
+    "format": click.option(
+        "--format", "format", type=click.Choice(["glb", "gltf"]), default=None,
+        help="glb (default), or gltf for .gltf + .bin."),
+    "chain": click.option(
+        "--chain", is_flag=True, default=None,
+        help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex buffer, "
+             "linked with MSFT_lod."),
+    "verify": click.option(
+        "--verify", is_flag=True, default=None,
+        help="Play every clip on the written LODs and record each LOD's error in the manifest."),
+    "simplifier": click.option(
+        "--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
+        default=None,
+        help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
+             "meshoptimizer when installed. fast-simplification needs no compiler but ignores "
+             "normals and skinning, so limbs deform worse and errors are larger."),
+    "lock_borders": click.option(
+        "--lock-borders", is_flag=True, default=None,
+        help="Keep open mesh borders exactly, so separate pieces that meet at a border cannot "
+             "crack; coarse LODs may then stay above their triangle target."),
+    "resource_root": resource_root_option,
+}
+
+
+def build_options(func):
+    """Adds build's options to a command, which receives them as `build_options`."""
+
+    @functools.wraps(func)
+    def command(*args, **kwargs):
+        from skellod_cli.pipeline import BuildOptions
+
+        given = {name: kwargs.pop(name) for name in BUILD_OPTIONS}
+        kwargs["build_options"] = BuildOptions(**{k: v for k, v in given.items()
+                                                  if v is not None})
+        return func(*args, **kwargs)
+
+    for option in reversed(BUILD_OPTIONS.values()):
+        command = option(command)
+    return command
+
+
 @cli.command()
 @INPUT
-@importance_option
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: the current folder).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb (default), or gltf for .gltf + .bin.")
-@click.option("--chain", is_flag=True,
-              help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex "
-                   "buffer, linked with MSFT_lod.")
-@click.option("--verify", "run_verify", is_flag=True,
-              help="Play every clip on the written LODs and record each LOD's error in the "
-                   "manifest.")
-@click.option("--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
-              default=None,
-              help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
-                   "meshoptimizer when installed. fast-simplification needs no compiler but "
-                   "ignores normals and skinning, so limbs deform worse and errors are larger.")
-@click.option("--lock-borders", is_flag=True,
-              help="Keep open mesh borders exactly, so separate pieces that meet at a border "
-                   "cannot crack; coarse LODs may then stay above their triangle target.")
-@resource_root_option
+@build_options
 @json_option
 @common
-def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
-          resource_root, as_json):
+def build(input_path, build_options, out_dir, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -119,19 +148,10 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
       skellod build Fox.glb -o out/ --chain --verify
       skellod build Fox.glb -o out/ --format gltf --json
     """
-    from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions
+    from skellod_cli.pipeline import BUILD_DEFAULTS
     from skellod_cli.pipeline import build as run_build
 
-    options = BuildOptions(
-        out_dir=out_dir or BUILD_DEFAULTS.out_dir,
-        importance=importance,
-        format=fmt or BUILD_DEFAULTS.format,
-        resource_root=resource_root,
-        chain=chain,
-        verify=run_verify,
-        simplifier=simplifier or BUILD_DEFAULTS.simplifier,
-        lock_borders=lock_borders,
-    )
+    options = dataclasses.replace(build_options, out_dir=out_dir or BUILD_DEFAULTS.out_dir)
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
     result = run_build(input_path, options, log=progress)
     for w in result.warnings:
@@ -316,48 +336,66 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
 @cli.command()
 @click.argument("paths", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              required=True, help="Output folder; each input's outputs go to the same relative "
-                                  "folder below it.")
-@click.option("-j", "--jobs", type=click.IntRange(min=0), default=0,
-              help="Worker processes (default: one per CPU).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None)
-@click.option("--chain", is_flag=True, help="Also write each character's LOD chain file.")
-@click.option("--verify", "run_verify", is_flag=True, help="Verify every LOD written.")
+              required=True, help="Output folder; a character found at FOLDER/a/b.glb writes "
+                                  "its outputs to OUT/a/.")
+@build_options
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=None,
+              help="Local worker processes, each building one character at a time; 0 (default) "
+                   "starts one per CPU.")
+@click.option("--force", is_flag=True,
+              help="Rebuild every character, also those whose outputs are up to date.")
+@click.option("--fail-fast", is_flag=True,
+              help="Stop at the first failure: characters not started yet are cancelled.")
+@click.option("--shard", default=None, metavar="I/N",
+              help="Build only shard I of N (1-based), picked by a hash of each character's "
+                   "path, so N machines can share one library and one output folder.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the builds on a Dask distributed cluster (tcp://host:8786) instead of "
+                   "local processes; needs skellod[dask] and the same paths on every worker.")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write the JSON report (per character: status, error, "
+                                 "outputs, timings, LODs) to this file.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary table.")
 @json_option
 @common
-def batch(paths, out_dir, jobs, fmt, chain, run_verify, as_json):
-    """Build every character in the given folders (recursively), in parallel.
+def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, scheduler, report_path,
+          quiet, as_json):
+    """Build every character in the given folders (recursively) and files.
 
-    Each character uses its own sidecar (<stem>.skellod.yaml beside it). Exit 0 when every
-    character built, 1 when some failed; a failed character leaves no output.
+    Each character is built as `build` would, with its sidecar (<stem>.skellod.yaml) over the
+    nearest folder profile (skellod.yaml) up to the folder given. Characters whose outputs are
+    up to date are skipped. Exit 0 when every character built or was up to date, 1 when any
+    failed; a failed character leaves no output and does not stop the others.
 
     \b
     Example:
-      skellod batch characters/ -o build/lods
-      skellod batch a.glb b.glb props/ -o out/ -j 4 --json > report.json
+      skellod batch characters/ -o build/lods --report build/report.json
+      skellod batch characters/ -o build/lods --shard 2/4
+      skellod batch characters/ -o build/lods --scheduler tcp://10.0.0.5:8786
     """
     from skellod_cli import batch as batch_mod
+    from skellod_cli import progress as progress_mod
 
-    options = batch_mod.BatchOptions(out_dir=out_dir, jobs=jobs,
-                                     format=fmt or batch_mod.BATCH_DEFAULTS.format,
-                                     chain=chain, verify=run_verify)
-
-    def progress(done, total, result):
-        if not as_json:
-            state = "ok" if result["ok"] else "FAILED"
-            click.echo(f"[{done}/{total}] {state}  {result['file']}", err=True)
-
-    report = batch_mod.run(list(paths), options, progress)
+    options = batch_mod.BatchOptions(
+        build=dataclasses.replace(build_options, out_dir=out_dir),
+        jobs=batch_mod.BATCH_DEFAULTS.jobs if jobs is None else jobs,
+        force=force,
+        fail_fast=fail_fast,
+        shard=batch_mod.parse_shard(shard) if shard else None,
+        scheduler=scheduler,
+        report=report_path,
+    )
+    show = sys.stderr.isatty() and not (quiet or as_json)
+    result = batch_mod.run(list(paths), options,
+                           progress_mod.StderrProgress() if show else progress_mod.SILENT)
+    for f in result.files:
+        if f.error:
+            click.echo(f.error, err=True)
     if as_json:
-        _emit_json(report)
-    else:
-        for f in report["files"]:
-            if not f["ok"]:
-                click.echo(f["error"], err=True)
-        s = report["summary"]
-        click.echo(f"{s['ok']} of {s['files']} character(s) built into {out_dir}"
-                   + (f"; {s['failed']} failed" if s["failed"] else ""))
-    sys.exit(1 if report["summary"]["failed"] else 0)
+        _emit_json(result.to_json())
+    elif not quiet:
+        click.echo(batch_mod.render(result, out_dir), nl=False)
+    sys.exit(result.exit_code)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -28,6 +28,7 @@ MAX_NUMBER = 1e300  # larger numbers overflow on the way to float64 arithmetic
 MAX_INFLUENCES = 8
 MAX_LODS = 64  # each LOD is a file; real chains have a handful
 SUFFIX = ".skellod.yaml"
+PROFILE = "skellod.yaml"  # a folder profile: applies to every character in its folder and below
 
 _STR = "tag:yaml.org,2002:str"
 _TAG_KIND = {
@@ -48,6 +49,7 @@ class ImportanceRule:
     key: str
     value: float
     line: int
+    inherited: bool = False  # from a folder profile: matching no joint of this character is fine
 
     @property
     def is_pattern(self) -> bool:
@@ -86,10 +88,17 @@ class Config:
     lods: tuple[LodSpec, ...] = ()
     validate: ValidateTargets = field(default_factory=ValidateTargets)
     problems: tuple[tuple[int | None, str], ...] = ()  # kept, not raised, by parse(strict=False)
+    keys: frozenset[str] = frozenset()  # the top-level keys the file gives
+    profile: Path | None = None         # the folder profile combined into it, if any
 
     @property
     def file(self) -> str | None:
         return self.path.name if self.path else None
+
+    @property
+    def sources(self) -> tuple[Path, ...]:
+        """Every file this configuration was read from: the sidecar, then the profile."""
+        return tuple(dict.fromkeys(p for p in (self.path, self.profile) if p is not None))
 
 
 DEFAULT = Config(path=None)
@@ -102,6 +111,73 @@ VALIDATE_KEYS = {"max_bones", "max_influences", "max_depth", "profile"}
 def sidecar_for(asset: Path) -> Path:
     """Where the sidecar of `asset` is looked for: `<stem>.skellod.yaml` beside it."""
     return asset.with_name(asset.stem + SUFFIX)
+
+
+def find_profile(asset: Path, root: Path | None = None) -> Path | None:
+    """The nearest `skellod.yaml` in the folder of `asset` or a parent folder, looking no higher
+    than `root` (a batch's folder) or, without one, up to the filesystem root."""
+    folder = Path(os.path.abspath(asset)).parent
+    top = Path(os.path.abspath(root)) if root is not None else None
+    while True:
+        candidate = folder / PROFILE
+        if candidate.is_file():
+            return candidate
+        if folder == top or folder.parent == folder:
+            return None
+        folder = folder.parent
+
+
+def for_asset(asset: Path, importance: Path | None = None, strict: bool = True,
+              root: Path | None = None) -> Config:
+    """The configuration of `asset`, the same for every command.
+
+    `importance` given: that file alone. Otherwise `<stem>.skellod.yaml` beside the asset
+    combined with the nearest folder profile (see `combine`), either one alone, or DEFAULT.
+    A profile is always checked strictly: its problems raise ConfigError naming its path.
+    """
+    if importance is not None:
+        return load(Path(importance), strict)
+    own_path = sidecar_for(Path(asset))
+    own = load(own_path, strict) if own_path.exists() else None
+    profile_path = find_profile(asset, root)
+    if profile_path is None:
+        return own or DEFAULT
+    try:
+        profile = load(profile_path)
+    except ConfigError as exc:
+        exc.file = str(profile_path)
+        raise
+    return combine(own, profile)
+
+
+def combine(own: Config | None, profile: Config) -> Config:
+    """A character's sidecar over its folder profile: the character's file wins key by key.
+
+    `default_importance` and `lods` come from the sidecar when it gives them, else from the
+    profile; `validate:` targets likewise one by one. `importance` rules are merged: the
+    sidecar's, then the profile's for keys the sidecar does not give. Profile rules that match
+    no joint of a character are not a problem: one profile serves a whole rig family.
+    """
+    own_keys = {r.key for r in own.rules} if own is not None else set()
+    inherited = tuple(dataclasses.replace(r, inherited=True) for r in profile.rules
+                      if r.key not in own_keys)
+    if own is None:
+        return dataclasses.replace(profile, rules=inherited, profile=profile.path)
+    targets = ValidateTargets(**{f.name: _first(getattr(own.validate, f.name),
+                                               getattr(profile.validate, f.name))
+                                 for f in dataclasses.fields(ValidateTargets)})
+    return dataclasses.replace(
+        own,
+        default_importance=_first(own.default_importance, profile.default_importance),
+        rules=own.rules + inherited,
+        lods=own.lods if "lods" in own.keys else profile.lods,
+        validate=targets,
+        profile=profile.path,
+    )
+
+
+def _first(value, fallback):
+    return value if value is not None else fallback
 
 
 def load(path: Path, strict: bool = True) -> Config:
@@ -301,7 +377,7 @@ class _Reader:
             else:
                 self.add(knode, f"unknown key '{key}'{_did_you_mean(key, TOP_KEYS)}")
         return Config(path=path, default_importance=default, rules=rules, lods=lods,
-                      validate=targets)
+                      validate=targets, keys=frozenset(keys))
 
     def importance(self, node) -> tuple[ImportanceRule, ...]:
         if isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:null":

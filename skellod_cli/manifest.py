@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,37 @@ def drawn_counts(out: Output) -> tuple[int, int]:
     return sum(t for t, _ in drawn), sum(v for _, v in drawn)
 
 
+def provenance(input_path: Path, ch, options: dict, files: list[tuple[Path, bytes]]) -> dict:
+    """What a build was made from and what it wrote, so a rerun can tell it is up to date.
+
+    `sources` are the files read beside the input (buffers, images, sidecar, folder profile),
+    relative to the input's folder; `outputs` every file written except the manifest itself.
+    """
+    from skellod_cli import __version__
+
+    folder = Path(input_path).parent
+    read = [p for p in ch.doc.source_paths()[1:]] + list(ch.config.sources)
+    sources = [{"file": relative(p, folder), "sha256": sha256_file(p)}
+               for p in dict.fromkeys(Path(p) for p in read)]
+    outputs = [{"file": path.name, "sha256": hashlib.sha256(data).hexdigest()}
+               for path, data in files]
+    return {"tool": f"skellod {__version__}", "options": options, "sources": sources,
+            "outputs": outputs}
+
+
+def relative(path: Path, folder: Path) -> str:
+    """`path` relative to `folder`, with forward slashes on every system."""
+    return Path(os.path.relpath(os.path.abspath(path), os.path.abspath(folder))).as_posix()
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def manifest(ch, input_path: Path, lods: list[dict]) -> dict:
     """The whole manifest of a build; `ch` is the Character the LODs were made from."""
     from skellod_cli.ops import runtime
@@ -85,7 +117,7 @@ def manifest(ch, input_path: Path, lods: list[dict]) -> dict:
     return {
         "skellod": MANIFEST_VERSION,
         "input": {"file": input_path.name,
-                  "sha256": hashlib.sha256(input_path.read_bytes()).hexdigest()},
+                  "sha256": sha256_file(input_path)},
         "joints": joints,
         "skins": skins,
         "lods": lods,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ class BuildOptions:
     verify: bool = False               # play the written LODs and record their error
     simplifier: str = "auto"           # mesh simplifier: auto, meshoptimizer, fast-simplification
     lock_borders: bool = False         # keep open mesh borders exactly (no cracks between pieces)
+    profile_root: Path | None = None   # highest folder searched for a folder profile (skellod.yaml)
 
 
 BUILD_DEFAULTS = BuildOptions()
@@ -63,7 +65,8 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     input_path = Path(input_path)
     if options.format not in ("glb", "gltf"):
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
-    ch = load_character(input_path, options.importance, options.resource_root)
+    ch = load_character(input_path, options.importance, options.resource_root,
+                        profile_root=options.profile_root)
     warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
     plans = plan_lods(ch)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
@@ -102,13 +105,28 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
         files += _encode(chain, options.out_dir, chain_name, options.format)
         manifest["chain_file"] = chain_name
     manifest_path = options.out_dir / f"{stem}.skellod.json"
+    manifest["build"] = manifest_mod.provenance(input_path, ch, recorded_options(options), files)
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
-    inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
+    inputs = ch.doc.source_paths() + list(ch.config.sources)
     write_files(files, inputs=inputs)
     if options.verify:
         log("verifying")
         _record_errors(input_path, manifest_path, manifest, options, warnings)
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
+
+
+# where outputs go and where inputs are found do not change what is written
+UNRECORDED = ("out_dir", "importance", "resource_root", "profile_root")
+
+
+def recorded_options(options: BuildOptions) -> dict:
+    """The options that shape the outputs and differ from the defaults, as JSON values."""
+    out = {}
+    for f in dataclasses.fields(BuildOptions):
+        value = getattr(options, f.name)
+        if f.name not in UNRECORDED and value != getattr(BUILD_DEFAULTS, f.name):
+            out[f.name] = str(value) if isinstance(value, Path) else value
+    return out
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,

@@ -357,24 +357,30 @@ class _FileCheck:
     # (1) The sidecar and the targets.
 
     def sidecar(self) -> tuple[Config | None, Path | None]:
-        """The sidecar's Config (DEFAULT when there is none), or None when it is invalid."""
-        path = self.options.importance
-        if path is None:
-            candidate = config_mod.sidecar_for(self.path)
-            path = candidate if candidate.is_file() else None
-        if path is None:
-            return config_mod.DEFAULT, None
-        path = Path(path)
-        self.mark("sidecar-invalid")
+        """The sidecar's Config (DEFAULT when there is none), or None when it is invalid.
+
+        Found as every command finds it: the file given, else `<stem>.skellod.yaml` over the
+        nearest folder profile."""
         try:
-            return config_mod.load(path), path
+            config = config_mod.for_asset(self.path, self.options.importance)
         except UnreadableConfig:
             raise  # a sidecar refused as a whole makes the file unreadable (exit 2)
         except ConfigError as exc:
+            path = self._config_file(exc.file)
+            self.mark("sidecar-invalid")
             for line, text in exc.problems:
                 self.add("sidecar-invalid", f"{_at(path, line)}: {text}", line=line,
                          sidecar=str(path))
             return None, path
+        if config.path is not None:
+            self.mark("sidecar-invalid")
+        return config, config.path
+
+    def _config_file(self, name: str | None) -> Path:
+        """The file a ConfigError names: the sidecar given or beside the input, or a profile."""
+        own = Path(self.options.importance) if self.options.importance is not None \
+            else config_mod.sidecar_for(self.path)
+        return own if name in (None, own.name) else Path(name)
 
     def targets(self, config: Config | None, sidecar: Path | None) -> dict[str, tuple[int, str]]:
         """Each target as (value, where it came from): options beat the sidecar beat the profile."""

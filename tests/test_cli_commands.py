@@ -78,10 +78,11 @@ def test_batch_builds_every_character_and_reports_failures(capsys, tmp_path):
     run = skellod(capsys, "batch", src, "-o", out, "-j", "2", "--json")
     assert run.code == 1
     report = json.loads(run.out)
-    assert report["summary"] == {"files": 3, "ok": 2, "failed": 1}
+    summary = {k: report["summary"][k] for k in ("files", "ok", "failed", "skipped")}
+    assert summary == {"files": 3, "ok": 2, "failed": 1, "skipped": 0}
     assert (out / "a" / "Fox.lod0.glb").exists() and (out / "RiggedSimple.skellod.json").exists()
     assert not list(out.glob("broken*"))
-    failed = next(f for f in report["files"] if not f["ok"])
+    failed = next(f for f in report["files"] if f["status"] == "failed")
     assert failed["error"].startswith("skellod: error: broken.glb:")
     ok = skellod(capsys, "batch", src / "a", "-o", out / "again")
     assert ok.code == 0 and "1 of 1" in ok.out

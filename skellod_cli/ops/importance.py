@@ -16,7 +16,8 @@ def resolve(config: Config, skeleton: Skeleton) -> np.ndarray:
     """(J,) float64 importance of each joint.
 
     Exact names and `#<node>` tokens win over patterns; among patterns the first match wins;
-    the rest get `default_importance`. Every rule that matches no joint, and every joint left
+    the rest get `default_importance`. Every rule that matches no joint (unless inherited from a
+    folder profile), and every joint left
     without a value when there is no default, is a problem (ConfigError lists them all).
     """
     names = skeleton.names
@@ -32,6 +33,8 @@ def resolve(config: Config, skeleton: Skeleton) -> np.ndarray:
             continue
         hits = by_name.get(rule.key)
         if not hits:
+            if rule.inherited:
+                continue
             problems.append((rule.line, f"'{rule.key}' matches no joint{_suggest(rule.key, names)}"))
             continue
         value[hits] = rule.value
@@ -43,6 +46,8 @@ def resolve(config: Config, skeleton: Skeleton) -> np.ndarray:
             continue
         matched = np.array([fnmatch.fnmatchcase(n, rule.key) for n in names], bool)
         if not matched.any():
+            if rule.inherited:
+                continue
             problems.append((rule.line, f"pattern '{rule.key}' matches no joint"
                                         f"{_suggest(rule.key.strip('*?'), names)}"))
             continue

@@ -348,7 +348,7 @@ def _on_cluster(todo: list[Task], options: BatchOptions, workers: int):
                                  key=f"skellod-build-{i}-{t.rel}"): t
                    for i, t in enumerate(todo)}
         stopping = False
-        for future in as_completed(list(futures)):
+        for future in as_completed(list(futures), loop=client.loop):
             task = futures[future]
             if future.cancelled():
                 continue

@@ -273,6 +273,9 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
         runner = _in_order
     failed = 0
     for task, result in runner(todo, options, workers):
+        if result is None:  # started: name it while it builds
+            progress.advance(0, f"{failed} failed  {task.rel}" if failed else task.rel)
+            continue
         results[task] = result
         failed += result.status == FAILED
         progress.advance(1 if result.status != CANCELLED else 0,
@@ -306,7 +309,10 @@ def _cpus(jobs: int) -> int:
 
 
 def _in_order(todo: list[Task], options: BatchOptions, workers: int):
+    """Yields (task, None) when a build starts and (task, result) when it ends; the other
+    runners yield only the ends, in the order they come."""
     for task in todo:
+        yield task, None
         result = build_one(task, options_for(task, options.build))
         yield task, result
         if result.status == FAILED and options.fail_fast:

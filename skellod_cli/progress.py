@@ -49,9 +49,10 @@ class StderrProgress(Progress):
 
     def advance(self, units: int = 1, detail: str | None = None) -> None:
         self.count += units
-        if detail is not None:
+        renamed = detail is not None and detail != self.detail
+        if renamed:
             self.detail = detail
-        self._draw()
+        self._draw(force=renamed and not units)  # a new name alone is shown at once
 
     def done(self) -> None:
         if self.shown:

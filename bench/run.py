@@ -6,7 +6,8 @@
 
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
-simplified character from the original, both posed by skellod's player at several times.
+simplified character from the original, both posed by skellod's player at several times,
+batch: `skellod batch` over every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -30,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import anim_bench
+import batch_bench
 import numpy as np
 import surface
 
@@ -631,18 +633,42 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify}
+def run_batch(settings: Settings, tmp: Path, results: dict) -> None:
+    def sidecar(asset: Path, path: Path) -> None:
+        write_sidecar(path, read(asset), BUILD_LODS, distinct=True)
+
+    results["batch"] = batch_bench.bench_batch(sample_characters(), tmp / "batch", sidecar)
+    print_batch(results["batch"])
+
+
+def print_batch(rows: list[dict]) -> None:
+    heading(f"batch (skellod batch over {rows[0]['files']} sample characters, LODs {fmt_lods()}; "
+            "wall seconds of one process each)")
+    first = rows[0]["seconds"]
+    print(table([
+        Column("run", lambda r: r["run"]),
+        Column("built", lambda r: str(r["ok"])),
+        Column("up to date", lambda r: str(r["skipped"])),
+        Column("failed", lambda r: str(r["failed"])),
+        Column("seconds", lambda r: num(r["seconds"], ".2f")),
+        Column("of -j 1", lambda r: num(r["seconds"] / first, ".2f")),
+    ], rows))
+
+
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,
+            "batch": run_batch}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default="1,2,3,4", help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default=",".join(SECTIONS),
+                        help=f"which sections, e.g. 1,4 (of {', '.join(SECTIONS)})")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:
-        parser.error(f"unknown section {', '.join(unknown)}; choose from 1, 2, 3, 4")
+        parser.error(f"unknown section {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")
     settings = QUICK if args.quick else FULL
     started = time.perf_counter()
     env = environment()

@@ -247,11 +247,14 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
         raise UsageError("no .gltf, .glb or .vrm files found")
     if options.shard is not None:
         tasks = [t for t in tasks if in_shard(t.rel, options.shard)]
-    results: dict[Task, CharacterResult] = {}
+    results: dict[Task, CharacterResult] = _clashes(tasks)
     todo: list[Task] = []
     checks: dict[Task, float] = {}
     progress.task("building", len(tasks))
     for task in tasks:
+        if task in results:
+            progress.advance(1, task.rel)
+            continue
         checked = time.perf_counter()
         current = None if options.force else up_to_date(task, options_for(task, options.build))
         checks[task] = round(time.perf_counter() - checked, 3)
@@ -291,6 +294,22 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
     if options.report is not None:
         write_report(result, Path(options.report))
     return result
+
+
+def _clashes(tasks: list[Task]) -> dict[Task, CharacterResult]:
+    """Failures for characters whose outputs would overwrite those of one found before
+    (Fox.glb and Fox.gltf in one folder, or a.glb in two folders given)."""
+    first: dict[tuple[Path, str], Task] = {}
+    out = {}
+    for task in tasks:
+        other = first.setdefault((task.out_dir, task.asset.stem), task)
+        if other is not task:
+            out[task] = CharacterResult(
+                file=task.shown, status=FAILED, out_dir=str(task.out_dir), exit_code=2,
+                error=f"skellod: error: {task.asset.name}: its outputs would replace those of "
+                      f"{other.shown} in {task.out_dir}",
+                hint="give each character its own name or folder")
+    return out
 
 
 def write_report(result: BatchResult, path: Path) -> None:

@@ -184,8 +184,8 @@ def build(input_path, build_options, out_dir, as_json):
 def inspect(input_path, importance, resource_root, as_json):
     """Print the joint tree, skins, influences and animations of a character.
 
-    With a sidecar (given or found beside the input) each joint also shows its importance,
-    effective importance and position in the new order.
+    With a sidecar (given, found beside the input, or a folder profile skellod.yaml above it)
+    each joint also shows its importance, effective importance and position in the new order.
 
     \b
     Example:

@@ -30,9 +30,9 @@ def report(input_path: Path, importance: Path | None = None,
            resource_root: Path | None = None) -> dict:
     """Nodes, meshes, joints (tree order), skins, influence histogram and animations.
 
-    With a sidecar (given, or `<stem>.skellod.yaml` beside the input) each joint also gets its
-    importance, effective importance and position in the new order; a sidecar problem raises
-    ConfigError, as `build` would.
+    With a sidecar (given, or `<stem>.skellod.yaml` beside the input, or a folder profile) each
+    joint also gets its importance, effective importance and position in the new order; a
+    sidecar problem raises ConfigError, as `build` would.
     """
     input_path = Path(input_path)
     doc = read(input_path, resource_root, allow_compressed=True)

@@ -361,3 +361,15 @@ def test_combine_takes_the_sidecar_key_by_key(tmp_path):
     assert both.sources == (tmp_path / "x.skellod.yaml", tmp_path / config.PROFILE)
     no_lods = config.combine(config.parse("skellod: 1\nlods: []\n"), profile)
     assert no_lods.lods == ()
+
+
+def test_characters_that_would_write_the_same_files_fail_without_building(tmp_path):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        shutil.copy(sample("RiggedSimple.glb"), tmp_path / folder)
+    out = tmp_path / "out"
+    result = batch.run([tmp_path / "a", tmp_path / "b"],
+                       batch.BatchOptions(build=BuildOptions(out_dir=out), jobs=1))
+    # both go to OUT/RiggedSimple.*: the first is built, the second refused
+    assert [f.status for f in result.files] == ["ok", "failed"]
+    assert "would replace those of" in result.files[1].error and result.exit_code == 1

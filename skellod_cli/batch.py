@@ -73,7 +73,7 @@ class CharacterResult:
 class BatchResult:
     files: list[CharacterResult]
     seconds: float
-    workers: int
+    workers: int | None             # local processes; None on a Dask cluster
     shard: tuple[int, int] | None = None
     scheduler: str | None = None
 
@@ -267,14 +267,16 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
             progress.advance(1, task.rel)
         else:
             todo.append(task)
-    workers = 1 if options.scheduler else min(len(todo), _cpus(options.jobs)) or 1
+    failed = sum(r.status == FAILED for r in results.values())
+    if failed and options.fail_fast:
+        todo = []  # a clash found before any build is the first failure
+    workers = None if options.scheduler else min(len(todo), _cpus(options.jobs)) or 1
     if options.scheduler:
         runner = _on_cluster
     elif workers > 1:
         runner = _in_processes
     else:
         runner = _in_order
-    failed = 0
     for task, result in runner(todo, options, workers):
         if result is None:  # started: name it while it builds
             progress.advance(0, f"{failed} failed  {task.rel}" if failed else task.rel)
@@ -284,7 +286,7 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
         progress.advance(1 if result.status != CANCELLED else 0,
                          f"{failed} failed  {task.rel}" if failed else task.rel)
     progress.done()
-    for task in todo:  # not reached after --fail-fast
+    for task in tasks:  # not reached after --fail-fast
         results.setdefault(task, CharacterResult(file=task.shown, status=CANCELLED,
                                                  out_dir=str(task.out_dir)))
     for task, seconds in checks.items():
@@ -327,7 +329,7 @@ def _cpus(jobs: int) -> int:
         return os.cpu_count() or 1
 
 
-def _in_order(todo: list[Task], options: BatchOptions, workers: int):
+def _in_order(todo: list[Task], options: BatchOptions, workers: int | None):
     """Yields (task, None) when a build starts and (task, result) when it ends; the other
     runners yield only the ends, in the order they come."""
     for task in todo:
@@ -338,7 +340,7 @@ def _in_order(todo: list[Task], options: BatchOptions, workers: int):
             return
 
 
-def _in_processes(todo: list[Task], options: BatchOptions, workers: int):
+def _in_processes(todo: list[Task], options: BatchOptions, workers: int | None):
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # each worker process builds one character at a time, so memory is one build's per worker
@@ -356,7 +358,7 @@ def _in_processes(todo: list[Task], options: BatchOptions, workers: int):
                     f.cancel()  # those already running finish; their outputs are complete
 
 
-def _on_cluster(todo: list[Task], options: BatchOptions, workers: int):
+def _on_cluster(todo: list[Task], options: BatchOptions, workers: int | None):
     try:
         from distributed import Client, as_completed
     except ImportError:

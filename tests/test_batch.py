@@ -373,3 +373,19 @@ def test_characters_that_would_write_the_same_files_fail_without_building(tmp_pa
     # both go to OUT/RiggedSimple.*: the first is built, the second refused
     assert [f.status for f in result.files] == ["ok", "failed"]
     assert "would replace those of" in result.files[1].error and result.exit_code == 1
+
+
+def test_progress_bar_names_the_character_being_built_and_the_failures(tmp_path):
+    import io
+
+    from skellod_cli.progress import StderrProgress
+
+    lib = make_library(tmp_path)
+    stream = io.StringIO()
+    batch.run([lib / "misc"], batch.BatchOptions(build=BuildOptions(out_dir=tmp_path / "out"),
+                                                 jobs=1), StderrProgress(stream))
+    shown = stream.getvalue()
+    # in path order RiggedSimple, broken, greenman: greenman starts after the failure
+    assert "building" in shown and "0/3  0:00  RiggedSimple.glb" in shown
+    assert "2/3  ETA" in shown and "1 failed  greenman.glb" in shown
+    assert shown.endswith("\r\x1b[K")  # the bar is gone before the summary is printed

@@ -31,22 +31,51 @@ def make_library(characters: list[Path], folder: Path, write_sidecar: Callable[[
     return lib
 
 
-def run_batch(lib: Path, out: Path, *args: str) -> dict:
-    """One `skellod batch` process: wall seconds and the report's summary."""
-    report = out.parent / f"{out.name}-report.json"
+# runs the command line in this process, then reports its own and its workers' peak memory
+PROBE = """
+import json, resource, sys
+from skellod_cli.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+usage = {"self": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+         "workers": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}
+print(json.dumps(usage), file=sys.stderr)
+"""
+
+
+def run_probe(*args: str) -> tuple[float, dict]:
+    """One fresh process running `skellod ARGS`: wall seconds and peak RSS in MB, of the
+    process itself and of its largest worker process (0 without workers)."""
     started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "skellod_cli", "batch", str(lib), "-o", str(out),
-                           "--quiet", "--report", str(report), *args],
-                          capture_output=True, text=True, timeout=1800)
+    proc = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True,
+                          timeout=1800)
     seconds = time.perf_counter() - started
-    if proc.returncode not in (0, 1) or not report.exists():
-        lines = proc.stderr.strip().splitlines()
-        raise RuntimeError(lines[-1] if lines else f"exit code {proc.returncode}")
-    return {**json.loads(report.read_text())["summary"], "seconds": seconds}
+    lines = proc.stderr.strip().splitlines()
+    try:
+        usage = json.loads(lines[-1])
+    except (IndexError, ValueError):
+        raise RuntimeError(lines[-1] if lines else f"exit code {proc.returncode}") from None
+    return seconds, {k: v / 1024 for k, v in usage.items()}  # ru_maxrss is in KiB on Linux
+
+
+def run_batch(lib: Path, out: Path, *args: str) -> dict:
+    """One `skellod batch` process: wall seconds, the report's summary, and the peak memory
+    of whichever process built the characters."""
+    report = out.parent / f"{out.name}-report.json"
+    seconds, rss = run_probe("batch", str(lib), "-o", str(out), "--quiet", "--report",
+                             str(report), *args)
+    if not report.exists():
+        raise RuntimeError("no report written")
+    summary = json.loads(report.read_text())["summary"]
+    return {**summary, "seconds": seconds, "peak_rss_mb": rss["workers"] or rss["self"]}
 
 
 def bench_batch(characters: list[Path], tmp: Path,
-                write_sidecar: Callable[[Path, Path], None]) -> list[dict]:
+                write_sidecar: Callable[[Path, Path], None]) -> tuple[list[dict], float]:
+    """The batch runs, and the largest peak RSS of a single `skellod build` of one character
+    in its own process (the bound a batch worker should stay within)."""
     lib = make_library(characters, tmp, write_sidecar)
     rows = [{"run": "-j 1, first build", **run_batch(lib, tmp / "out1", "-j", "1")},
             {"run": "-j 2, first build", **run_batch(lib, tmp / "out2", "-j", "2")},
@@ -54,4 +83,6 @@ def bench_batch(characters: list[Path], tmp: Path,
     sidecar = next(lib.rglob("*.skellod.yaml"))
     sidecar.write_text(sidecar.read_text() + "# edited\n")
     rows.append({"run": "-j 2, one sidecar edited", **run_batch(lib, tmp / "out2", "-j", "2")})
-    return rows
+    single = max(run_probe("build", str(p), "-o", str(tmp / "single"))[1]["self"]
+                 for p in sorted(lib.rglob("*")) if p.suffix in (".glb", ".gltf"))
+    return rows, single

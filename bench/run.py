@@ -637,11 +637,12 @@ def run_batch(settings: Settings, tmp: Path, results: dict) -> None:
     def sidecar(asset: Path, path: Path) -> None:
         write_sidecar(path, read(asset), BUILD_LODS, distinct=True)
 
-    results["batch"] = batch_bench.bench_batch(sample_characters(), tmp / "batch", sidecar)
-    print_batch(results["batch"])
+    rows, single = batch_bench.bench_batch(sample_characters(), tmp / "batch", sidecar)
+    results["batch"], results["batch_single_build_peak_rss_mb"] = rows, single
+    print_batch(rows, single)
 
 
-def print_batch(rows: list[dict]) -> None:
+def print_batch(rows: list[dict], single: float) -> None:
     heading(f"batch (skellod batch over {rows[0]['files']} sample characters, LODs {fmt_lods()}; "
             "wall seconds of one process each)")
     first = rows[0]["seconds"]
@@ -652,7 +653,11 @@ def print_batch(rows: list[dict]) -> None:
         Column("failed", lambda r: str(r["failed"])),
         Column("seconds", lambda r: num(r["seconds"], ".2f")),
         Column("of -j 1", lambda r: num(r["seconds"] / first, ".2f")),
+        Column("peak RSS MB", lambda r: num(r["peak_rss_mb"], ".0f")),
     ], rows))
+    print(f"  peak RSS MB: of the process that built the characters (with -j 2 the largest "
+          f"worker); the largest\n  single `skellod build` of one of them in its own process "
+          f"peaks at {single:.0f} MB.")
 
 
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,

@@ -345,7 +345,8 @@ def _in_processes(todo: list[Task], options: BatchOptions, workers: int | None):
 
     # each worker process builds one character at a time, so memory is one build's per worker
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(build_one, t, options_for(t, options.build)): t for t in todo}
+        futures = {pool.submit(build_one, t, options_for(t, options.build)): t
+                   for t in largest_first(todo)}
         stopping = False
         for future in as_completed(futures):
             if future.cancelled():
@@ -356,6 +357,21 @@ def _in_processes(todo: list[Task], options: BatchOptions, workers: int | None):
                 stopping = True
                 for f in futures:
                     f.cancel()  # those already running finish; their outputs are complete
+
+
+def largest_first(todo: list[Task]) -> list[Task]:
+    """The tasks by decreasing size on disk (a .gltf with the .bin files beside it), so the
+    longest builds start first and do not leave the other workers idle at the end."""
+    def size(task: Task) -> int:
+        try:
+            total = task.asset.stat().st_size
+            if task.asset.suffix.lower() == ".gltf":
+                total += sum(p.stat().st_size for p in task.asset.parent.glob("*.bin"))
+            return total
+        except OSError:
+            return 0
+
+    return sorted(todo, key=lambda t: (-size(t), t.rel))
 
 
 def _on_cluster(todo: list[Task], options: BatchOptions, workers: int | None):
@@ -372,8 +388,8 @@ def _on_cluster(todo: list[Task], options: BatchOptions, workers: int | None):
                               "`dask worker ADDRESS --nthreads 1`") from None
     with client:
         futures = {client.submit(build_one, t, options_for(t, options.build), pure=False,
-                                 key=f"skellod-build-{i}-{t.rel}"): t
-                   for i, t in enumerate(todo)}
+                                 key=f"skellod-build-{i}-{t.rel}", priority=-i): t
+                   for i, t in enumerate(largest_first(todo))}
         stopping = False
         for future in as_completed(list(futures), loop=client.loop):
             task = futures[future]

@@ -371,7 +371,7 @@ def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, schedule
     Example:
       skellod batch characters/ -o build/lods --report build/report.json
       skellod batch characters/ -o build/lods --shard 2/4
-      skellod batch characters/ -o build/lods --scheduler tcp://10.0.0.5:8786
+      skellod batch characters/ -o build/lods --scheduler tcp://scheduler:8786
     """
     from skellod_cli import batch as batch_mod
     from skellod_cli import progress as progress_mod

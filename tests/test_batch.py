@@ -389,3 +389,17 @@ def test_progress_bar_names_the_character_being_built_and_the_failures(tmp_path)
     assert "building" in shown and "0/3  0:00  RiggedSimple.glb" in shown
     assert "2/3  ETA" in shown and "1 failed  greenman.glb" in shown
     assert shown.endswith("\r\x1b[K")  # the bar is gone before the summary is printed
+
+
+def test_fail_fast_with_workers_keeps_what_finished_and_cancels_the_rest(tmp_path):
+    lib = make_library(tmp_path)
+    out = tmp_path / "out"
+    result = batch.run([lib], batch.BatchOptions(build=BuildOptions(out_dir=out), jobs=2,
+                                                 fail_fast=True))
+    status = {f.file: f.status for f in result.files}
+    assert result.exit_code == 1 and status[str(lib / "misc" / "broken.glb")] == "failed"
+    assert set(status.values()) <= {"ok", "failed", "cancelled"}
+    for f in result.files:
+        stem = Path(f.file).stem
+        written = list(Path(f.out_dir).glob(f"{stem}.*")) if Path(f.out_dir).exists() else []
+        assert bool(written) == (f.status == "ok"), (f.file, f.status)

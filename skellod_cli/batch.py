@@ -4,8 +4,9 @@ Each character is built exactly as `build` would build it (the same BuildOptions
 relative folder below the output folder. A character whose manifest shows it was built from the
 same files with the same tool and options, and whose outputs are still the files recorded, is
 skipped. The library can be split into shards by path, and the per-character builds can run in
-local worker processes or on a Dask distributed cluster; either way a worker builds one
-character at a time, and results, failures and progress come back the same way.
+local processes (a fresh one per character) or on a Dask distributed cluster; either way a
+worker builds one character at a time, and results, failures and progress come back the same
+way.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ REPORT_VERSION = 1
 @dataclass(frozen=True)
 class BatchOptions:
     build: BuildOptions = BUILD_DEFAULTS  # every character's build; out_dir is the library's root
-    jobs: int = 0                         # local worker processes; 0 = one per CPU
+    jobs: int = 0                         # characters built at once, locally; 0 = one per CPU
     force: bool = False                   # rebuild characters that are up to date
     fail_fast: bool = False               # stop at the first failure; the rest are cancelled
     shard: tuple[int, int] | None = None  # (i, n): only the i-th of n shards (1-based), by path
@@ -273,7 +274,7 @@ def run(paths: list[Path], options: BatchOptions = BATCH_DEFAULTS,
     workers = None if options.scheduler else min(len(todo), _cpus(options.jobs)) or 1
     if options.scheduler:
         runner = _on_cluster
-    elif workers > 1:
+    elif len(todo) > 1:
         runner = _in_processes
     else:
         runner = _in_order
@@ -330,8 +331,8 @@ def _cpus(jobs: int) -> int:
 
 
 def _in_order(todo: list[Task], options: BatchOptions, workers: int | None):
-    """Yields (task, None) when a build starts and (task, result) when it ends; the other
-    runners yield only the ends, in the order they come."""
+    """Builds in this process. Yields (task, None) when a build starts and (task, result)
+    when it ends; every runner does, the cluster's without the starts."""
     for task in todo:
         yield task, None
         result = build_one(task, options_for(task, options.build))
@@ -341,22 +342,43 @@ def _in_order(todo: list[Task], options: BatchOptions, workers: int | None):
 
 
 def _in_processes(todo: list[Task], options: BatchOptions, workers: int | None):
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Builds each character in a process of its own, `workers` at a time.
 
-    # each worker process builds one character at a time, so memory is one build's per worker
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(build_one, t, options_for(t, options.build)): t
-                   for t in largest_first(todo)}
-        stopping = False
-        for future in as_completed(futures):
-            if future.cancelled():
-                continue
-            result = future.result()
-            yield futures[future], result
-            if result.status == FAILED and options.fail_fast and not stopping:
-                stopping = True
-                for f in futures:
-                    f.cancel()  # those already running finish; their outputs are complete
+    A fresh process per character starts from this process's small heap (imports done), so a
+    worker peaks at one build's memory however many characters came before, and a crash
+    (out of memory, a fault in native code) fails one character, not the batch.
+    """
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    pending = largest_first(todo) if workers > 1 else list(todo)
+    running: dict = {}
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                task = pending.pop(0)
+                pool = ProcessPoolExecutor(max_workers=1)
+                running[pool.submit(build_one, task, options_for(task, options.build))] = (
+                    task, pool)
+                yield task, None
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                task, pool = running.pop(future)
+                pool.shutdown(wait=True)
+                try:
+                    result = future.result()
+                except Exception as exc:  # the process died: killed, out of memory, a crash
+                    result = _lost(task, f"its build process ended: {type(exc).__name__}: {exc}")
+                yield task, result
+                if result.status == FAILED and options.fail_fast:
+                    pending = []  # those running finish; their outputs are complete
+    finally:
+        for _, pool in running.values():
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _lost(task: Task, why: str) -> CharacterResult:
+    return CharacterResult(file=task.shown, status=FAILED, out_dir=str(task.out_dir),
+                           exit_code=70, error=f"skellod: error: {task.asset.name}: {why}")
 
 
 def largest_first(todo: list[Task]) -> list[Task]:
@@ -398,10 +420,8 @@ def _on_cluster(todo: list[Task], options: BatchOptions, workers: int | None):
             try:
                 result = future.result()
             except Exception as exc:  # the worker died or the task could not run
-                result = CharacterResult(file=task.shown, status=FAILED,
-                                         out_dir=str(task.out_dir), exit_code=70,
-                                         error=f"skellod: error: {task.asset.name}: the cluster "
-                                               f"could not build it: {type(exc).__name__}: {exc}")
+                result = _lost(task, f"the cluster could not build it: {type(exc).__name__}: "
+                                     f"{exc}")
             yield task, result
             if result.status == FAILED and options.fail_fast and not stopping:
                 stopping = True

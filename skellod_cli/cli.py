@@ -340,8 +340,8 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
                                   "its outputs to OUT/a/.")
 @build_options
 @click.option("-j", "--jobs", type=click.IntRange(min=0), default=None,
-              help="Local worker processes, each building one character at a time; 0 (default) "
-                   "starts one per CPU.")
+              help="Characters built at once, each in a process of its own; 0 (default) "
+                   "means one per CPU.")
 @click.option("--force", is_flag=True,
               help="Rebuild every character, also those whose outputs are up to date.")
 @click.option("--fail-fast", is_flag=True,

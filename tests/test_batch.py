@@ -3,6 +3,7 @@ sidecar over the profile, a corrupt file; the report, reruns, shards and a Dask 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -161,52 +162,48 @@ def test_progress_counts_every_character_and_the_failures(library):
     assert any(d and d.startswith("1 failed") for d in progress.details)
 
 
-def test_rerun_skips_everything_up_to_date_and_rebuilds_what_changed(library, tmp_path,
-                                                                      monkeypatch):
+def built(result: batch.BatchResult, lib: Path) -> list[str]:
+    """The characters a run built or tried to build, by path below `lib`."""
+    return sorted(Path(f.file).relative_to(lib).as_posix() for f in result.files
+                  if f.status in ("ok", "failed"))
+
+
+def test_rerun_skips_everything_up_to_date_and_rebuilds_what_changed(library, tmp_path):
     lib, out, _, _, _ = library
     work, dest = tmp_path / "lib", tmp_path / "out"
     shutil.copytree(lib, work)
     shutil.copytree(out, dest)
-    options = batch.BatchOptions(build=BuildOptions(out_dir=dest), jobs=1)
-    built: list[str] = []
-    real = batch.build_one
-
-    def counting(task, opts):
-        built.append(task.rel)
-        return real(task, opts)
-
-    monkeypatch.setattr(batch, "build_one", counting)
-    # outputs copied as they are: everything but the corrupt file is up to date
+    before = {p: p.stat().st_mtime_ns for p in dest.rglob("*")}
+    options = batch.BatchOptions(build=BuildOptions(out_dir=dest), jobs=2)
+    # outputs copied as they are: everything but the corrupt file is up to date, and only
+    # the corrupt file is tried again (a failure is never up to date)
     rerun = batch.run([work], options)
-    assert built == ["misc/broken.glb"] and rerun.count("skipped") == 5
+    assert built(rerun, work) == ["misc/broken.glb"] and rerun.count("skipped") == 5
+    assert {p: p.stat().st_mtime_ns for p in dest.rglob("*")} == before
     skipped = next(f for f in rerun.files if f.file.endswith("Fox.glb"))
-    assert [lod["bones"] for lod in skipped.lods] == [24, 12]
+    assert [lod["bones"] for lod in skipped.lods] == [24, 12] and skipped.timings["check"] >= 0
     assert all(Path(p).is_file() for p in skipped.outputs)
     # a changed profile rebuilds its family only; a damaged output rebuilds its character
     (work / "misc" / "broken.glb").unlink()
-    built.clear()
     profile = work / "cesium" / config.PROFILE
     profile.write_text(profile.read_text().replace('"#12": 40', '"#12": 41'))
     (dest / "misc" / "greenman.lod0.glb").write_bytes(b"damaged")
     changed = batch.run([work], options)
-    assert sorted(built) == ["cesium/glb/CesiumMan.glb", "cesium/gltf/CesiumMan.gltf",
-                             "misc/greenman.glb"]
+    assert built(changed, work) == ["cesium/glb/CesiumMan.glb", "cesium/gltf/CesiumMan.gltf",
+                                    "misc/greenman.glb"]
     assert changed.exit_code == 0 and changed.count("skipped") == 2
-    # a sidecar that appears is read; an edited resource is noticed; other options rebuild
-    built.clear()
+    # a sidecar that appears is read; an edited resource is noticed
     (work / "misc" / "RiggedSimple.skellod.yaml").write_text("skellod: 1\ndefault_importance: 2\n")
     with open(work / "cesium" / "gltf" / "CesiumMan.jpg", "ab") as f:
         f.write(b"\0")
-    batch.run([work], options)
-    assert sorted(built) == ["cesium/gltf/CesiumMan.gltf", "misc/RiggedSimple.glb"]
-    built.clear()
-    batch.run([work], batch.BatchOptions(build=BuildOptions(out_dir=dest, lock_borders=True),
-                                         jobs=1))
-    assert len(built) == 5
-    built.clear()
-    batch.run([work], batch.BatchOptions(build=BuildOptions(out_dir=dest, lock_borders=True),
-                                         jobs=1, force=True))
-    assert len(built) == 5
+    assert built(batch.run([work], options), work) == ["cesium/gltf/CesiumMan.gltf",
+                                                        "misc/RiggedSimple.glb"]
+    # other build options rebuild everything, and so does --force
+    other = batch.BatchOptions(build=BuildOptions(out_dir=dest, lock_borders=True), jobs=2)
+    assert len(built(batch.run([work], other), work)) == 5
+    assert batch.run([work], other).count("skipped") == 5
+    forced = dataclasses.replace(other, force=True)
+    assert len(built(batch.run([work], forced), work)) == 5
 
 
 def test_shards_together_write_exactly_the_files_of_one_run(library, tmp_path):
@@ -403,3 +400,26 @@ def test_fail_fast_with_workers_keeps_what_finished_and_cancels_the_rest(tmp_pat
         stem = Path(f.file).stem
         written = list(Path(f.out_dir).glob(f"{stem}.*")) if Path(f.out_dir).exists() else []
         assert bool(written) == (f.status == "ok"), (f.file, f.status)
+
+
+def test_a_build_process_that_dies_fails_its_character_only(tmp_path, monkeypatch):
+    import multiprocessing
+    import os
+
+    from skellod_cli import pipeline
+
+    if multiprocessing.get_start_method() != "fork":
+        pytest.skip("the patched build reaches the build processes only when they are forked")
+    real = pipeline.build
+
+    def crashing(path, options):
+        if Path(path).name == "greenman.glb":
+            os._exit(9)  # as a fault in native code or the out-of-memory killer would
+        return real(path, options)
+
+    monkeypatch.setattr(pipeline, "build", crashing)  # forked build processes inherit it
+    lib = make_library(tmp_path)
+    result = batch.run([lib / "misc"], batch.BatchOptions(
+        build=BuildOptions(out_dir=tmp_path / "out"), jobs=2))
+    assert [f.status for f in result.files] == ["ok", "failed", "failed"]
+    assert "its build process ended" in result.files[2].error

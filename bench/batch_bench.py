@@ -62,7 +62,7 @@ def run_probe(*args: str) -> tuple[float, dict]:
 
 def run_batch(lib: Path, out: Path, *args: str) -> dict:
     """One `skellod batch` process: wall seconds, the report's summary, and the peak memory
-    of whichever process built the characters."""
+    of the largest build process (the batch process's own when it built in-process)."""
     report = out.parent / f"{out.name}-report.json"
     seconds, rss = run_probe("batch", str(lib), "-o", str(out), "--quiet", "--report",
                              str(report), *args)

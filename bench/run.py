@@ -655,9 +655,9 @@ def print_batch(rows: list[dict], single: float) -> None:
         Column("of -j 1", lambda r: num(r["seconds"] / first, ".2f")),
         Column("peak RSS MB", lambda r: num(r["peak_rss_mb"], ".0f")),
     ], rows))
-    print(f"  peak RSS MB: of the process that built the characters (with -j 2 the largest "
-          f"worker); the largest\n  single `skellod build` of one of them in its own process "
-          f"peaks at {single:.0f} MB.")
+    print(f"  peak RSS MB: of the largest build process (of the batch process itself when it "
+          f"had one character or none\n  to build); the largest single `skellod build` of one "
+          f"of them in its own process peaks at {single:.0f} MB.")
 
 
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,

@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -408,9 +409,10 @@ def _on_cluster(todo: list[Task], options: BatchOptions, workers: int | None):
         raise UsageError(f"cannot reach the Dask scheduler at {options.scheduler}: {exc}",
                          hint="start one with `dask scheduler` and workers with "
                               "`dask worker ADDRESS --nthreads 1`") from None
+    run_id = uuid.uuid4().hex[:12]  # keys unique per run: a cluster may serve several
     with client:
         futures = {client.submit(build_one, t, options_for(t, options.build), pure=False,
-                                 key=f"skellod-build-{i}-{t.rel}", priority=-i): t
+                                 key=f"skellod-build-{run_id}-{i}-{t.rel}", priority=-i): t
                    for i, t in enumerate(largest_first(todo))}
         stopping = False
         for future in as_completed(list(futures), loop=client.loop):

@@ -57,8 +57,8 @@ def load_character(input_path: Path, importance: Path | None = None,
     notes = []
     if config.path is None:
         notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) or folder "
-                     f"profile ({config_mod.PROFILE}) found: every joint has importance 1, so the order is the input's parents-first order; "
-                     "`skellod init` writes one")
+                     f"profile ({config_mod.PROFILE}) found: every joint has importance 1, so "
+                     "the order is the input's parents-first order; `skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
                      effective=effective, order=order, notes=notes)
 

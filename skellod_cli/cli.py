@@ -113,7 +113,8 @@ BUILD_OPTIONS = {
 
 
 def build_options(func):
-    """Adds build's options to a command, which receives them as `build_options`."""
+    """Adds BUILD_OPTIONS to a command, which receives them as one BuildOptions named
+    `build_options`: `build` and `batch` share them, so the two cannot drift apart."""
 
     @functools.wraps(func)
     def command(*args, **kwargs):

@@ -73,7 +73,7 @@ def provenance(input_path: Path, ch, options: dict, files: list[tuple[Path, byte
     from skellod_cli import __version__
 
     folder = Path(input_path).parent
-    read = [p for p in ch.doc.source_paths()[1:]] + list(ch.config.sources)
+    read = ch.doc.source_paths()[1:] + list(ch.config.sources)
     # a missing image is left out of the outputs, not an error: record it as missing
     sources = [{"file": relative(p, folder), "sha256": sha256_file(p) if p.is_file() else None}
                for p in dict.fromkeys(Path(p) for p in read)]

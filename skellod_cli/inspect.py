@@ -54,6 +54,7 @@ def report(input_path: Path, importance: Path | None = None,
     return {
         "file": doc.name,
         "sidecar": str(config.path) if config.path is not None else None,
+        "profile": str(config.profile) if config.profile is not None else None,
         "joints": joints,
         "roots": int(np.count_nonzero(sk.parents < 0)) if sk is not None else 0,
         "skins": _skins(doc),
@@ -189,7 +190,8 @@ def render(rep: dict) -> str:
         lines = [f"{rep['file']}: no skins, {rep.get('nodes', 0)} node(s), "
                  f"{len(rep.get('meshes', []))} mesh(es), {n_anims} animation(s)"]
     if rep["sidecar"]:
-        lines.append(f"sidecar: {rep['sidecar']}")
+        over = rep.get("profile") if rep.get("profile") not in (None, rep["sidecar"]) else None
+        lines.append(f"sidecar: {rep['sidecar']}" + (f" over folder profile {over}" if over else ""))
     if rep.get("compression"):
         lines.append(f"compressed with {', '.join(rep['compression'])}: geometry not decoded")
     if rep["skins"]:

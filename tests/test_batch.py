@@ -317,13 +317,16 @@ def test_inspect_and_validate_find_the_folder_profile(capsys, tmp_path):
     rep = json.loads(skellod(capsys, "inspect", asset, "--json").out)
     assert Path(rep["sidecar"]).name == config.PROFILE
     assert {j["node"]: j["importance"] for j in rep["joints"]}[20] == 50
+    own = lib / "cesium" / "gltf" / "CesiumMan.gltf"
+    text = skellod(capsys, "inspect", own).out
+    assert "sidecar: " in text and f"over folder profile {lib / 'cesium' / config.PROFILE}" in text
     # the profile's target (10 bones) holds for the family
     found = json.loads(skellod(capsys, "validate", asset, "--json").out)
     assert "bones-over-target" in {f["code"] for f in found["findings"]}
     # -i replaces both
-    own = tmp_path / "own.yaml"
-    own.write_text("skellod: 1\ndefault_importance: 1\n")
-    found = json.loads(skellod(capsys, "validate", asset, "-i", own, "--json").out)
+    given = tmp_path / "own.yaml"
+    given.write_text("skellod: 1\ndefault_importance: 1\n")
+    found = json.loads(skellod(capsys, "validate", asset, "-i", given, "--json").out)
     assert "bones-over-target" not in {f["code"] for f in found["findings"]}
 
 

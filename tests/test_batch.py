@@ -245,7 +245,8 @@ def test_scheduler_run_writes_the_files_of_a_local_run(library, tmp_path):
     dest = tmp_path / "out"
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   protocol="tcp", host="127.0.0.1", scheduler_port=0,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=None,
+                                  local_directory=str(tmp_path / "dask")) as cluster:
         progress = Recorder()
         result = batch.run([lib], batch.BatchOptions(build=BuildOptions(out_dir=dest),
                                                      scheduler=cluster.scheduler_address),

@@ -51,10 +51,10 @@ class Task:
     where its outputs go."""
 
     asset: Path
-    root: Path
-    rel: str        # forward slashes: names the character in the report and picks its shard
+    root: Path | None  # the folder given, searched no higher for a profile; None: a file given
+    rel: str           # forward slashes: names the character in the report and picks its shard
     out_dir: Path
-    shown: str      # the path as the user would type it
+    shown: str         # the path as the user would type it
 
 
 @dataclass
@@ -116,23 +116,25 @@ class BatchResult:
 def find_tasks(paths: list[Path], out_dir: Path) -> list[Task]:
     """Every .gltf/.glb/.vrm under `paths` (files or folders), each once, sorted by path.
 
-    A character found in folder F at F/a/b/x.glb writes to OUT/a/b/; a file given by name
-    writes to OUT/. LOD files (`*.lod<N>.*`, `*.lods.*`) are never inputs.
+    A character found in folder F at F/a/b/x.glb writes to OUT/a/b/ and looks for a folder
+    profile up to F; a file given by name writes to OUT/ and looks for one as `build` does.
+    LOD files (`*.lod<N>.*`, `*.lods.*`) are never inputs.
     """
     found: dict[Path, Task] = {}
     for given in paths:
         given = Path(given)
         if given.is_file():
-            candidates = [(given, given.parent)]
+            candidates, root = [given], None
         elif given.is_dir():
-            candidates = [(p, given) for p in sorted(given.rglob("*"))
+            candidates = [p for p in sorted(given.rglob("*"))
                           if p.suffix.lower() in SUFFIXES and ".lod" not in p.stem and p.is_file()]
+            root = Path(os.path.abspath(given))
         else:
             raise UsageError(f"{given}: no such file or folder")
-        for path, root in candidates:
-            rel = path.relative_to(root).as_posix()
+        for path in candidates:
+            rel = path.relative_to(given).as_posix() if root is not None else path.name
             asset = Path(os.path.abspath(path))
-            found.setdefault(asset, Task(asset=asset, root=Path(os.path.abspath(root)), rel=rel,
+            found.setdefault(asset, Task(asset=asset, root=root, rel=rel,
                                          out_dir=Path(out_dir) / Path(rel).parent,
                                          shown=str(path)))
     return sorted(found.values(), key=lambda t: (t.rel, str(t.asset)))
@@ -162,7 +164,7 @@ def in_shard(rel: str, shard: tuple[int, int]) -> bool:
 
 def options_for(task: Task, build: BuildOptions) -> BuildOptions:
     """The build options of one character: its own output folder, profiles searched up to the
-    folder it was found in."""
+    folder it was found in (for a file given by name, up to the filesystem root)."""
     return dataclasses.replace(build, out_dir=task.out_dir, profile_root=task.root)
 
 

@@ -427,3 +427,15 @@ def test_a_build_process_that_dies_fails_its_character_only(tmp_path, monkeypatc
         build=BuildOptions(out_dir=tmp_path / "out"), jobs=2))
     assert [f.status for f in result.files] == ["ok", "failed", "failed"]
     assert "its build process ended" in result.files[2].error
+
+
+def test_a_file_given_by_name_finds_its_profile_as_build_does(tmp_path):
+    lib = make_library(tmp_path)
+    asset = lib / "cesium" / "glb" / "CesiumMan.glb"
+    (task,) = batch.find_tasks([asset], tmp_path / "out")
+    assert task.root is None and task.rel == "CesiumMan.glb" and task.out_dir == tmp_path / "out"
+    from_folder = batch.find_tasks([lib / "cesium" / "glb"], tmp_path / "out")[0]
+    assert from_folder.root == lib / "cesium" / "glb"
+    # the folder given bounds the search: the family's profile is above it
+    assert config.find_profile(asset, from_folder.root) is None
+    assert config.find_profile(asset, task.root) == lib / "cesium" / config.PROFILE

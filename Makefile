@@ -11,7 +11,7 @@ EXAMPLE := sample_assets/humanoid/out
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --upgrade pip "setuptools>=77"
 	$(BIN)/pip install --quiet -e '.[meshopt,plot,dask,dev]'
 	touch $(STAMP)
 
@@ -36,7 +36,7 @@ fuzz: $(STAMP)
 	$(BIN)/python fuzz/fuzz_read.py -max_total_time=600 -timeout=20 -rss_limit_mb=4096
 
 lint: $(STAMP)
-	$(BIN)/ruff check skellod_cli tests scripts bench fuzz
+	$(BIN)/ruff check skellod skellod_cli tests scripts bench fuzz
 
 clean:
 	rm -rf $(VENV) node_modules build *.egg-info .pytest_cache .ruff_cache .hypothesis

@@ -68,7 +68,7 @@ class CharacterResult:
     outputs: list[str] = field(default_factory=list)
     lods: list[dict] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    timings: dict[str, float] = field(default_factory=dict)  # seconds: check, build
+    timings: dict[str, float] = field(default_factory=dict)  # seconds: check, build, its stages
 
 
 @dataclass
@@ -224,6 +224,7 @@ def build_one(task: Task, options: BuildOptions) -> CharacterResult:
         result.outputs = [str(p) for p in built.files]
         result.lods = [_lod_stats(lod) for lod in built.manifest["lods"]]
         result.warnings = built.warnings
+        result.timings.update({stage: round(s, 3) for stage, s in built.timings.items()})
     result.timings["build"] = round(time.perf_counter() - started, 3)
     return result
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import click
 
-from skellod_cli import __version__
-from skellod_cli.errors import ConfigError, SkellodError
+from skellod_cli import __version__, progress
+from skellod_cli.errors import ConfigError, SkellodError, UsageError
 
 EXIT_INTERNAL = 70
 
@@ -64,6 +64,34 @@ def importance_option(func):
                              "input over the nearest folder profile skellod.yaml).")(func)
 
 
+def verbosity(verbose_help: str):
+    """-q/--quiet and -v/--verbose; the command checks them with `_check_verbosity`."""
+    def decorate(func):
+        func = click.option("-v", "--verbose", is_flag=True, help=verbose_help)(func)
+        return click.option("-q", "--quiet", is_flag=True,
+                            help="Print nothing but errors (and --json output): no progress, "
+                                 "warnings or summary.")(func)
+    return decorate
+
+
+def _check_verbosity(quiet: bool, verbose: bool) -> None:
+    if quiet and verbose:
+        raise UsageError("--quiet and --verbose contradict each other; give one")
+
+
+def _progress(quiet: bool, as_json: bool) -> progress.Progress:
+    """A progress line on stderr when it is a terminal, unless output must stay quiet or clean."""
+    return progress.StderrProgress() if sys.stderr.isatty() and not (quiet or as_json) \
+        else progress.SILENT
+
+
+def _timings(timings: dict[str, float]) -> None:
+    """One stderr line per stage, then the total."""
+    width = max(map(len, timings))
+    for stage, seconds in [*timings.items(), ("total", sum(timings.values()))]:
+        _note(f"{stage:<{width}}  {seconds:8.3f} s")
+
+
 INPUT = click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
 
 
@@ -90,7 +118,7 @@ BUILD_OPTIONS = {
     "importance": importance_option,
     "format": click.option(
         "--format", "format", type=click.Choice(["glb", "gltf"]), default=None,
-        help="glb (default), or gltf for .gltf + .bin."),
+        help="glb (default; a .vrm input keeps .vrm), or gltf for .gltf + .bin."),
     "chain": click.option(
         "--chain", is_flag=True, default=None,
         help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex buffer, "
@@ -108,6 +136,14 @@ BUILD_OPTIONS = {
         "--lock-borders", is_flag=True, default=None,
         help="Keep open mesh borders exactly, so separate pieces that meet at a border cannot "
              "crack; coarse LODs may then stay above their triangle target."),
+    "keep_animations": click.option(
+        "--keep-animations", is_flag=True, default=None,
+        help="Keep every animation channel in every LOD. By default LOD files drop the "
+             "channels of joints that move nothing the LOD draws."),
+    "textures": click.option(
+        "--textures", type=click.Choice(["embed", "reference"]), default=None,
+        help="embed (default): every output holds its images. reference: write each image "
+             "once beside the outputs, as <stem>.image<i>.<ext>, and refer to it."),
     "resource_root": resource_root_option,
 }
 
@@ -135,9 +171,11 @@ def build_options(func):
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: the current folder).")
 @build_options
+@verbosity("Also print the seconds each stage took (read, order, rebind, reduce, simplify, "
+           "write, verify) on stderr.")
 @json_option
 @common
-def build(input_path, build_options, out_dir, as_json):
+def build(input_path, build_options, out_dir, quiet, verbose, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -148,19 +186,24 @@ def build(input_path, build_options, out_dir, as_json):
       skellod build CesiumMan.glb -i CesiumMan.skellod.yaml -o out/
       skellod build Fox.glb -o out/ --chain --verify
       skellod build Fox.glb -o out/ --format gltf --json
+      skellod build Fox.glb -o out/ -v    # per-stage timings on stderr
     """
     from skellod_cli.pipeline import BUILD_DEFAULTS
     from skellod_cli.pipeline import build as run_build
 
+    _check_verbosity(quiet, verbose)
+
     options = dataclasses.replace(build_options, out_dir=out_dir or BUILD_DEFAULTS.out_dir)
-    progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
-    result = run_build(input_path, options, log=progress)
-    for w in result.warnings:
-        _warn(w)
+    result = run_build(input_path, options, _progress(quiet, as_json))
+    if not quiet:
+        for w in result.warnings:
+            _warn(w)
+    if verbose:
+        _timings(result.timings)
     if as_json:
-        _emit_json({"manifest": str(Path(options.out_dir) / (input_path.stem + ".skellod.json")),
-                    "files": [str(p) for p in result.files],
-                    "warnings": result.warnings, **result.manifest})
+        _emit_json(result.to_json())
+        return
+    if quiet:
         return
     m = result.manifest
     click.echo(f"{input_path.name}: {len(m['joints'])} joints in {len(m['skins'])} skin(s)")
@@ -170,10 +213,14 @@ def build(input_path, build_options, out_dir, as_json):
             exact += f"  error {100 * lod['max_error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
-                   f"{exact}  -> {Path(options.out_dir) / lod['file']}")
+                   f"{exact}  {_size(lod['bytes'])}  -> {Path(options.out_dir) / lod['file']}")
     if "chain_file" in m:
-        click.echo(f"  chain    -> {Path(options.out_dir) / m['chain_file']}")
-    click.echo(f"  manifest -> {Path(options.out_dir) / (input_path.stem + '.skellod.json')}")
+        click.echo(f"  chain    {_size(m['chain_bytes'])}  -> {Path(options.out_dir) / m['chain_file']}")
+    click.echo(f"  manifest -> {result.manifest_path}")
+
+
+def _size(n: int) -> str:
+    return f"{n / 1024:.1f} KB" if n < 1024 * 1024 else f"{n / 1024 / 1024:.2f} MB"
 
 
 @cli.command()
@@ -195,11 +242,12 @@ def inspect(input_path, importance, resource_root, as_json):
     """
     from skellod_cli import inspect as inspect_mod
 
-    report = inspect_mod.report(input_path, importance, resource_root)
+    result = inspect_mod.inspect(input_path, inspect_mod.InspectOptions(
+        importance=importance, resource_root=resource_root))
     if as_json:
-        _emit_json(report)
+        _emit_json(result.to_json())
     else:
-        click.echo(inspect_mod.render(report), nl=False)
+        click.echo(result.text(), nl=False)
 
 
 @cli.command()
@@ -223,11 +271,12 @@ def init(input_path, out_path, force, resource_root, as_json):
     """
     from skellod_cli import init as init_mod
 
-    path, text = init_mod.write_sidecar(input_path, out_path, force, resource_root)
+    result = init_mod.init(input_path, init_mod.InitOptions(out=out_path, force=force,
+                                                            resource_root=resource_root))
     if as_json:
-        _emit_json({"file": str(path)})
+        _emit_json(result.to_json())
     else:
-        click.echo(f"wrote {path} ({text.count(chr(10))} lines)")
+        click.echo(f"wrote {result.path} ({result.lines} lines)")
 
 
 @cli.command()
@@ -356,7 +405,8 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
 @click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also write the JSON report (per character: status, error, "
                                  "outputs, timings, LODs) to this file.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary table.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print nothing but errors (and --json output): no progress bar or summary.")
 @json_option
 @common
 def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, scheduler, report_path,
@@ -375,7 +425,6 @@ def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, schedule
       skellod batch characters/ -o build/lods --scheduler tcp://scheduler:8786
     """
     from skellod_cli import batch as batch_mod
-    from skellod_cli import progress as progress_mod
 
     options = batch_mod.BatchOptions(
         build=dataclasses.replace(build_options, out_dir=out_dir),
@@ -386,9 +435,7 @@ def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, schedule
         scheduler=scheduler,
         report=report_path,
     )
-    show = sys.stderr.isatty() and not (quiet or as_json)
-    result = batch_mod.run(list(paths), options,
-                           progress_mod.StderrProgress() if show else progress_mod.SILENT)
+    result = batch_mod.run(list(paths), options, _progress(quiet, as_json))
     for f in result.files:
         if f.error:
             click.echo(f.error, err=True)

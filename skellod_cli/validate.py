@@ -38,6 +38,12 @@ from skellod_cli.errors import (
     UsageError,
 )
 from skellod_cli.gltf_io import Document, read, structure
+from skellod_cli.gltf_io.influences import (
+    influence_sets,
+    read_joints,
+    read_weights,
+    skinned_primitives,
+)
 from skellod_cli.gltf_io.reader import SUFFIXES
 
 ERROR, WARNING, INFO = "error", "warning", "info"
@@ -540,7 +546,6 @@ class _FileCheck:
     def vertices(self, sk) -> dict:
         """Weight checks; returns per-joint weight totals (J,) and influence counts per primitive."""
         from skellod_cli.ops import reduce as reduce_mod
-        from skellod_cli.ops import weights as weights_mod
 
         gltf, doc = self.gltf, self.doc
         position = {int(n): i for i, n in enumerate(sk.nodes)}
@@ -553,17 +558,17 @@ class _FileCheck:
         for m, mesh in enumerate(gltf.get("meshes", [])):
             for p, prim in enumerate(mesh["primitives"]):
                 attrs = prim.get("attributes", {})
-                if weights_mod.influence_sets(attrs) == 0 and any(
+                if influence_sets(attrs) == 0 and any(
                         k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
                     self.skin_attributes(m, p, attrs, 0, False)  # reports the unpaired set
                     seen.add((m, p))
-        for m, p, s, sets in weights_mod.skinned_primitives(gltf):
+        for m, p, s, sets in skinned_primitives(gltf):
             attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
             if not self.skin_attributes(m, p, attrs, sets, (m, p) in seen):
                 seen.add((m, p))
                 complete = False
                 continue
-            joints, w = weights_mod.influences(doc, m, p, sets)
+            joints, w = read_joints(doc, attrs, sets), read_weights(doc, attrs, sets)
             where = _prim(gltf, m, p)
             count = len(entry_joint[s])
             # (a) Indices past the skin's joints: a GPU reads garbage (NaN * 0 is still NaN).
@@ -595,7 +600,7 @@ class _FileCheck:
             # (c) Sums, with the stored type's own tolerance (exact for normalized integers).
             ctypes = {gltf["accessors"][attrs[f"WEIGHTS_{i}"]]["componentType"] for i in range(sets)}
             if len(ctypes) == 1 and next(iter(ctypes)) in reduce_mod.UNITS:
-                raw = np.concatenate([doc.accessor(attrs[f"WEIGHTS_{i}"]) for i in range(sets)], axis=1)
+                raw = read_weights(doc, attrs, sets, stored=True)
                 off_count = reduce_mod.not_normalized(raw, next(iter(ctypes)))
             else:
                 off_count = reduce_mod.not_normalized(w, 5126)
@@ -732,11 +737,12 @@ class _FileCheck:
     def importance(self, config: Config, sidecar: Path, sk) -> None:
         from skellod_cli.ops import importance as importance_mod
         from skellod_cli.ops import order as order_mod
+        from skellod_cli.sidecar import resolve_importance
 
         self.mark("sidecar-unmatched-name", "sidecar-uncovered-joint", "importance-inversion")
         gltf, side = self.gltf, str(sidecar)
         try:
-            values = importance_mod.resolve(config, sk)
+            values = resolve_importance(config, sk)
         except ConfigError as exc:
             for line, text in exc.problems:
                 if line is not None:  # lineless problems are the uncovered joints, listed below
@@ -746,8 +752,8 @@ class _FileCheck:
             rules = tuple(r for r in config.rules if (
                 any(fnmatch.fnmatchcase(n, r.key) for n in sk.names) if r.is_pattern else r.key in tokens))
             default = config.default_importance if config.default_importance is not None else math.nan
-            values = importance_mod.resolve(dataclasses.replace(config, rules=rules,
-                                                                default_importance=default), sk)
+            values = resolve_importance(dataclasses.replace(config, rules=rules,
+                                                            default_importance=default), sk)
         missing = np.isnan(values)
         for j in np.flatnonzero(missing):
             self.add("sidecar-uncovered-joint", f"joint {_node(gltf, int(sk.nodes[j]))} gets no "
@@ -876,7 +882,7 @@ class _FileCheck:
                     self.rotation_keys(a, s, sampler, f"{name} sampler {s} (drives {driven})")
 
     def rotation_keys(self, a: int, s: int, sampler: dict, where: str) -> None:
-        from skellod_cli.gltf_io.accessors import NORM_MAX
+        from skellod_cli.components import NORM_MAX
 
         acc = self.gltf["accessors"][sampler["output"]]
         q = self.decoded(sampler["output"], "anim-rotation-not-unit", where,
@@ -1108,7 +1114,7 @@ def _did_you_mean(word: str, choices) -> str:
 def _rule_lines(config: Config, sk) -> list[int | None]:
     """Sidecar line of the rule that gives each joint its importance (None for the default).
 
-    Mirrors ops.importance.resolve: exact names and `#<node>` first, then the first pattern.
+    Mirrors sidecar.resolve_importance: exact names and `#<node>` first, then the first pattern.
     """
     exact = {r.key: r.line for r in config.rules if not r.is_pattern}
     patterns = [r for r in config.rules if r.is_pattern]

@@ -289,9 +289,10 @@ def test_cli_batch_summary_report_and_exit_codes(capsys, tmp_path):
 
 def test_batch_takes_every_build_option_and_every_option_has_help():
     commands = cli.commands
-    build_names = {p.name for p in commands["build"].params if isinstance(p, click.Option)}
-    batch_names = {p.name for p in commands["batch"].params}
-    assert build_names <= batch_names
+    # every field of BuildOptions is an option of both commands (the output folder as -o)
+    fields = {f.name for f in dataclasses.fields(BuildOptions)} - {"profile_root"}
+    for name in ("build", "batch"):
+        assert fields <= {p.name for p in commands[name].params}, name
     for name, command in commands.items():
         for p in command.params:
             if isinstance(p, click.Option):

@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli.components import DTYPES
 from skellod_cli.errors import InputError, Unsupported
-from skellod_cli.gltf_io import resources
-from skellod_cli.gltf_io.accessors import COMPONENTS, DTYPES, decode_accessor, to_float
-from skellod_cli.gltf_io.structure import MESHOPT, Layout, MissingBuffer
+from skellod_cli.gltf_io import resources, structure
+from skellod_cli.gltf_io.accessors import COMPONENTS, decode_accessor, to_float
+from skellod_cli.gltf_io.structure import MAX_DEPTH, MESHOPT, Layout, MissingBuffer
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
@@ -80,8 +81,6 @@ class Document:
 
     def _layout(self) -> Layout:
         if self.layout is None:
-            from skellod_cli.gltf_io import structure
-
             self.layout = structure.check_all(self.json, self.buffers, self.name, strict=False,
                                               raise_problems=False)[1]
         return self.layout
@@ -134,12 +133,12 @@ class Document:
         where = f"image {index}"
         if resources.is_data_uri(uri):
             data, mime = resources.decode_data_uri(uri, where, self.name)
-            return data, image.get("mimeType") or mime or _guess_mime(data)
+            return data, image.get("mimeType") or mime or guess_mime(data)
         path = self.image_paths.get(index)
         if path is None:
             path = resources.resolve_uri(uri, self.path.parent, self.root, where, self.name)
         data = resources.read_resource(path, where, self.name)
-        return data, image.get("mimeType") or _guess_mime(data)
+        return data, image.get("mimeType") or guess_mime(data)
 
     def source_paths(self) -> list[Path]:
         """Every file this document was read from or refers to: the asset, buffers, images.
@@ -173,8 +172,6 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     With `allow_compressed` a Draco or meshopt file is read (for reports); its compressed
     accessors then cannot be decoded (`Document.has_data`).
     """
-    from skellod_cli.gltf_io import structure
-
     path = Path(path)
     name = path.name
     if path.suffix.lower() not in SUFFIXES:
@@ -279,8 +276,6 @@ def _parse_json(data: bytes, name: str) -> dict:
 
 def _refuse_lone_surrogates(gltf: dict, name: str) -> None:
     """Strings must be valid Unicode: a lone UTF-16 surrogate cannot be printed or written."""
-    from skellod_cli.gltf_io.structure import MAX_DEPTH
-
     stack = [(gltf, 0)]
     while stack:
         value, depth = stack.pop()
@@ -355,7 +350,7 @@ def _image_paths(gltf: dict, path: Path, root: Path, name: str) -> dict[int, Pat
     return out
 
 
-def _guess_mime(data: bytes) -> str:
+def guess_mime(data: bytes) -> str:
     if data[:8] == b"\x89PNG\r\n\x1a\n":
         return "image/png"
     if data[:3] == b"\xff\xd8\xff":

@@ -332,13 +332,19 @@ def test_inspect_and_validate_find_the_folder_profile(capsys, tmp_path):
     assert "bones-over-target" not in {f["code"] for f in found["findings"]}
 
 
-def test_a_broken_profile_fails_its_family_with_its_path(tmp_path):
+def test_a_broken_profile_fails_its_family_with_its_path(tmp_path, capsys):
     lib = make_library(tmp_path)
-    (lib / "cesium" / config.PROFILE).write_text("skellod: 1\nimportanse: {}\n")
+    profile = lib / "cesium" / config.PROFILE
+    profile.write_text("skellod: 1\nimportanse: {}\n")
     result = batch.run([lib / "cesium"], batch.BatchOptions(
         build=BuildOptions(out_dir=tmp_path / "out"), jobs=1))
     assert [f.status for f in result.files] == ["failed", "failed"]
     assert all("skellod.yaml: line 2: unknown key 'importanse'" in f.error for f in result.files)
+    # validate reports it as a finding on the profile, with its line
+    run = skellod(capsys, "validate", lib / "cesium" / "glb" / "CesiumMan.glb", "--json")
+    found = [f for f in json.loads(run.out)["findings"] if f["code"] == "sidecar-invalid"]
+    assert run.code == 1 and found and "importanse" in found[0]["message"]
+    assert found[0]["message"].startswith("skellod.yaml line 2")
 
 
 def test_profile_search_stops_at_the_given_root(tmp_path):

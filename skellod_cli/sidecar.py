@@ -17,20 +17,20 @@ from skellod_cli.ops import order as order_mod
 from skellod_cli.skeleton import Skeleton
 
 
-def load_config(input_path: Path, importance: Path | None, strict: bool = True) -> Config:
-    """The sidecar given, or `<stem>.skellod.yaml` beside the input, or the built-in default."""
-    if importance is not None:
-        return config_mod.load(Path(importance), strict)
-    candidate = config_mod.sidecar_for(Path(input_path))
-    return config_mod.load(candidate, strict) if candidate.exists() else config_mod.DEFAULT
+def load_config(input_path: Path, importance: Path | None, strict: bool = True,
+                root: Path | None = None) -> Config:
+    """The sidecar given, or `<stem>.skellod.yaml` beside the input over the nearest folder
+    profile (`skellod.yaml`, searched up to `root`), or the built-in default."""
+    return config_mod.for_asset(Path(input_path), importance, strict, root)
 
 
 def resolve_importance(config: Config, skeleton: Skeleton) -> np.ndarray:
     """(J,) float64 importance of each joint.
 
     Exact names and `#<node>` tokens win over patterns; among patterns the first match wins;
-    the rest get `default_importance`. Every rule that matches no joint, and every joint left
-    without a value when there is no default, is a problem (ConfigError lists them all).
+    the rest get `default_importance`. Every rule that matches no joint (unless inherited from a
+    folder profile), and every joint left without a value when there is no default, is a
+    problem (ConfigError lists them all).
     """
     names = skeleton.names
     value = np.full(len(skeleton), np.nan)
@@ -45,6 +45,8 @@ def resolve_importance(config: Config, skeleton: Skeleton) -> np.ndarray:
             continue
         hits = by_name.get(rule.key)
         if not hits:
+            if rule.inherited:
+                continue
             close = did_you_mean(rule.key, names, n=3, cutoff=0.5)
             problems.append((rule.line, f"'{rule.key}' matches no joint{close}"))
             continue
@@ -57,6 +59,8 @@ def resolve_importance(config: Config, skeleton: Skeleton) -> np.ndarray:
             continue
         matched = np.array([fnmatch.fnmatchcase(n, rule.key) for n in names], bool)
         if not matched.any():
+            if rule.inherited:
+                continue
             close = did_you_mean(rule.key.strip("*?"), names, n=3, cutoff=0.5)
             problems.append((rule.line, f"pattern '{rule.key}' matches no joint{close}"))
             continue

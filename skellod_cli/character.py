@@ -13,6 +13,7 @@ from skellod_cli.config import Config, LodSpec
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
+from skellod_cli.ops import mirror
 from skellod_cli.ops import order as order_mod
 from skellod_cli.skeleton import Skeleton
 
@@ -28,6 +29,7 @@ class Character:
     effective: np.ndarray           # (J,) float64 per input joint
     order: order_mod.Order
     notes: list[str] = field(default_factory=list)
+    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))  # (P, 2) input joints
 
 
 @dataclass(frozen=True)
@@ -53,14 +55,28 @@ def load_character(input_path: Path, importance: Path | None = None,
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
     values = resolve_sidecar(config, skeleton)
     effective = importance_mod.effective(values, skeleton.parents)
-    order = order_mod.sort(effective, skeleton.parents)
+    pairs = mirror_pairs(doc, skeleton)
+    order = order_mod.sort(effective, skeleton.parents, pairs)
     notes = []
     if config.path is None:
         notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) found: every "
                      "joint has importance 1, so the order is the input's parents-first order; "
                      "`skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
-                     effective=effective, order=order, notes=notes)
+                     effective=effective, order=order, notes=notes, pairs=pairs)
+
+
+def bind_positions(doc: Document, skeleton: Skeleton) -> np.ndarray:
+    """(J, 3) float64 bind-pose position of each joint, from its first skin's inverse bind matrix."""
+    from skellod_cli import anim
+    from skellod_cli.ops import runtime
+
+    return anim.affine_inverse(runtime.first_skin_ibms(doc, skeleton))[:, :3, 3]
+
+
+def mirror_pairs(doc: Document, skeleton: Skeleton) -> np.ndarray:
+    """(P, 2) int64 (left, right) mirror pairs of input joints, confirmed by bind positions."""
+    return mirror.pairs(skeleton.names, skeleton.parents, bind_positions(doc, skeleton))
 
 
 def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:

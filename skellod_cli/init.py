@@ -11,7 +11,8 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
 from skellod_cli.gltf_io.atomic import write_files
-from skellod_cli.inspect import influence_summary, tree_order
+from skellod_cli.inspect import influence_summary, pairs_of, tree_order
+from skellod_cli.ops import mirror
 from skellod_cli.ops import weights as weights_mod
 
 MAX_DRAWN_DEPTH = 24  # beyond this the comment shows the depth as a number
@@ -40,7 +41,8 @@ def _sidecar(input_path: Path, resource_root: Path | None):
     carried = summary["totals"]
     subtree = weights_mod.subtree_totals(carried, sk.parents)
     total = carried.sum() or 1.0
-    values = suggest(subtree / total)
+    # both sides of a mirror pair alike, so a cut keeps or drops them together
+    values = mirror.equalize(suggest(subtree / total), pairs_of(doc, sk))
     depth = sk.depth
     lines = [
         f"# skellod sidecar for {_comment(doc.name)}: {len(sk)} joints.",

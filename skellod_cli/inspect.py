@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli import skeleton as skeleton_mod
-from skellod_cli.character import load_config, resolve_sidecar
+from skellod_cli.character import load_config, mirror_pairs, resolve_sidecar
 from skellod_cli.config import Config
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io import Document, read
@@ -40,7 +40,8 @@ def report(input_path: Path, importance: Path | None = None,
     warnings = list(doc.warnings)
     skinned = bool(doc.json.get("skins"))
     sk = skeleton_mod.from_gltf(doc.json, doc.name) if skinned else None
-    ranks = _sidecar_ranks(config, sk) if config.path is not None and sk is not None else None
+    pairs = pairs_of(doc, sk)
+    ranks = _sidecar_ranks(config, sk, pairs) if config.path is not None and sk is not None else None
     if config.path is not None and sk is None:
         if config.problems:
             raise ConfigError(list(config.problems), config.file)
@@ -56,6 +57,7 @@ def report(input_path: Path, importance: Path | None = None,
         "sidecar": str(config.path) if config.path is not None else None,
         "joints": joints,
         "roots": int(np.count_nonzero(sk.parents < 0)) if sk is not None else 0,
+        "mirror_pairs": [{"left": sk.names[a], "right": sk.names[b]} for a, b in pairs],
         "skins": _skins(doc),
         "influences": {str(k): v for k, v in summary["histogram"].items()},
         "animations": _animations(doc, sk),
@@ -72,11 +74,21 @@ def gltf_extensions(gltf: dict) -> set[str]:
     return {e for key in ("extensionsUsed", "extensionsRequired") for e in gltf.get(key, [])}
 
 
-def _sidecar_ranks(config: Config, sk: Skeleton) -> dict:
+def pairs_of(doc: Document, sk: Skeleton | None) -> np.ndarray:
+    """(P, 2) mirror pairs; none when there is no skeleton or its inverse bind matrices are
+    compressed (their positions confirm the pairs)."""
+    skins = doc.json.get("skins", [])
+    if sk is None or not all(doc.has_data(s["inverseBindMatrices"]) for s in skins
+                             if "inverseBindMatrices" in s):
+        return np.zeros((0, 2), np.int64)
+    return mirror_pairs(doc, sk)
+
+
+def _sidecar_ranks(config: Config, sk: Skeleton, pairs: np.ndarray) -> dict:
     """Importance, effective importance and new position of each joint."""
     values = resolve_sidecar(config, sk)
     effective = importance_mod.effective(values, sk.parents)
-    order = order_mod.sort(effective, sk.parents)
+    order = order_mod.sort(effective, sk.parents, pairs)
     return {"importance": values, "effective": effective, "position": order.old_to_new}
 
 
@@ -201,6 +213,12 @@ def render(rep: dict) -> str:
             if "importance" in j:
                 extra += f", {j['importance']} / {j['effective_importance']}, #{j['position']}"
             lines.append(label + extra)
+    if rep.get("mirror_pairs"):
+        lines.append("")
+        lines.append(f"mirror pairs ({len(rep['mirror_pairs'])})")
+        width = max(len(p["left"]) for p in rep["mirror_pairs"])
+        for p in rep["mirror_pairs"]:
+            lines.append(f"  {p['left']:<{width}}  <->  {p['right']}")
     lines.append("")
     lines.append("skins")
     for s in rep["skins"]:

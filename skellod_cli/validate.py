@@ -82,6 +82,8 @@ RULES: dict[str, tuple[str, str]] = {
                                        "default_importance"),
     "importance-inversion": (WARNING, "a joint is more important than its parent, which pulls "
                                       "the parent (and maybe more) into LODs"),
+    "mirror-split": (WARNING, "the sidecar gives the two sides of a mirror pair different "
+                              "importance, so a cut can keep one side only"),
     "lod-bones-out-of-range": (ERROR, "a LOD's bone count exceeds the skeleton, or its importance "
                                       "threshold selects no joint"),
     "lod-not-decreasing": (WARNING, "a LOD keeps as many bones as the LOD before it, or more"),
@@ -750,7 +752,9 @@ class _FileCheck:
         complete = not missing.any()
         order = None
         if complete:
-            order = order_mod.sort(importance_mod.effective(values, sk.parents), sk.parents)
+            effective = importance_mod.effective(values, sk.parents)
+            pairs = self.mirror_split(effective, sk, sidecar)
+            order = order_mod.sort(effective, sk.parents, pairs)
         lods = self.lods(config, sidecar, sk, order) if config.lods else []
         rule_lines = _rule_lines(config, sk)
         for c in range(len(sk)):
@@ -774,6 +778,24 @@ class _FileCheck:
                      f"importance keeps the parent, and every ancestor below {values[c]:g}, as long "
                      f"as the child{lod_text}",
                      _ptr("nodes", child), line=rule_lines[c], sidecar=side)
+
+    def mirror_split(self, effective: np.ndarray, sk, sidecar: Path) -> np.ndarray:
+        """Warns for each mirror pair whose sides differ in effective importance; the pairs."""
+        from skellod_cli.character import mirror_pairs
+        from skellod_cli.ops import mirror
+
+        self.mark("mirror-split")
+        try:
+            pairs = mirror_pairs(self.doc, sk)
+        except SkellodError:  # unreadable inverse bind matrices are reported by their own rule
+            return np.zeros((0, 2), np.int64)
+        for a, b in mirror.split_pairs(pairs, effective):
+            self.add("mirror-split", f"{sidecar.name}: mirror pair {_node(self.gltf, int(sk.nodes[a]))} "
+                     f"and {_node(self.gltf, int(sk.nodes[b]))} have effective importance "
+                     f"{effective[a]:g} and {effective[b]:g}; a bone-count cut between them "
+                     "rounds down past both, so give them the same value",
+                     _ptr("nodes", int(sk.nodes[a])), sidecar=str(sidecar))
+        return pairs
 
     def lods(self, config: Config, sidecar: Path, sk, order) -> list[tuple[str, float]]:
         """LOD checks; returns (label, importance threshold) per LOD whose threshold is known."""

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skellod_cli.ops.importance import effective
-from skellod_cli.ops.order import sort, threshold_exact
+from skellod_cli.ops.order import depths, sort, threshold_exact
 
 
 @st.composite
@@ -53,10 +53,12 @@ def test_effective_importance_is_the_subtree_maximum(forest):
 
 @given(forests())
 @settings(max_examples=100, deadline=None)
-def test_equal_importance_keeps_the_input_order(forest):
+def test_equal_importance_goes_shallower_first_then_by_input_order(forest):
     parents, _ = forest
     order = sort(np.ones(len(parents)), parents)
-    assert (order.new_to_old == np.arange(len(parents))).all()
+    depth = depths(parents)
+    expected = sorted(range(len(parents)), key=lambda j: (depth[j], j))
+    assert list(order.new_to_old) == expected
 
 
 @given(forests())

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,37 +19,42 @@ class Order:
     old_to_new  (J,) int64  new position of each input joint: the one remap applied everywhere
     parents     (J,) int64  parent of each new position, parents[i] < i
     effective   (J,) float64 effective importance in the new order, non-increasing
+    partner     (J,) int64  new position of each position's mirror partner, -1 without one
     """
 
     new_to_old: np.ndarray
     old_to_new: np.ndarray
     parents: np.ndarray
     effective: np.ndarray
+    partner: np.ndarray | None = None
 
 
-def sort(effective: np.ndarray, parents: np.ndarray) -> Order:
-    """Joints by effective importance, descending; ties parent-first, then by input position.
+def depths(parents: np.ndarray) -> np.ndarray:
+    """(J,) int64 joint ancestors of each joint of a parents-first forest (one forward pass)."""
+    depth = np.zeros(len(parents), np.int64)
+    for i, p in enumerate(parents):
+        if p != NO_PARENT:
+            depth[i] = depth[p] + 1
+    return depth
 
-    A joint becomes available once its parent is placed; of the available joints the one with
-    the highest effective importance (then the lowest input position) goes next. Because the
-    effective importance never grows from parent to child, the result is also sorted by it.
-    effective (J,) float64, parents (J,) int64 parents-first.
+
+def sort(effective: np.ndarray, parents: np.ndarray, pairs: np.ndarray | None = None) -> Order:
+    """Joints by effective importance, descending; ties shallower first, then mirror pairs side
+    by side (left before right), then by input position.
+
+    effective (J,) float64, parents (J,) int64 parents-first, pairs (P, 2) int64 (left, right)
+    mirror pairs. A child never has more effective importance than its parent and is deeper,
+    so sorting by these keys alone puts every parent first; a pair sorts at its first side's
+    input position.
     """
     n = len(parents)
-    children: list[list[int]] = [[] for _ in range(n)]
-    ready: list[tuple[float, int]] = []
-    for i, p in enumerate(parents):
-        if p == NO_PARENT:
-            ready.append((-effective[i], i))
-        else:
-            children[p].append(i)
-    heapq.heapify(ready)
-    new_to_old = np.empty(n, np.int64)
-    for k in range(n):
-        _, i = heapq.heappop(ready)
-        new_to_old[k] = i
-        for c in children[i]:
-            heapq.heappush(ready, (-effective[c], c))
+    effective = np.asarray(effective, np.float64)
+    pairs = np.zeros((0, 2), np.int64) if pairs is None else np.asarray(pairs, np.int64).reshape(-1, 2)
+    group = np.arange(n, dtype=np.int64)
+    side = np.zeros(n, np.int64)
+    group[pairs[:, 0]] = group[pairs[:, 1]] = np.minimum(pairs[:, 0], pairs[:, 1])
+    side[pairs[:, 1]] = 1
+    new_to_old = np.lexsort((np.arange(n), side, group, depths(parents), -effective)).astype(np.int64)
     old_to_new = np.empty(n, np.int64)
     old_to_new[new_to_old] = np.arange(n)
     old_parent = parents[new_to_old]
@@ -58,20 +62,42 @@ def sort(effective: np.ndarray, parents: np.ndarray) -> Order:
     assert np.all(new_parents < np.arange(n)), "order is not parents-first"
     eff = effective[new_to_old]
     assert np.all(np.diff(eff) <= 0), "order is not sorted by effective importance"
-    return Order(new_to_old=new_to_old, old_to_new=old_to_new, parents=new_parents, effective=eff)
+    partner = np.full(n, -1, np.int64)
+    partner[old_to_new[pairs[:, 0]]] = old_to_new[pairs[:, 1]]
+    partner[old_to_new[pairs[:, 1]]] = old_to_new[pairs[:, 0]]
+    return Order(new_to_old=new_to_old, old_to_new=old_to_new, parents=new_parents, effective=eff,
+                 partner=partner)
 
 
 def bone_count(spec: LodSpec, order: Order, file: str | None) -> int:
-    """How many leading joints of the order LOD `spec` keeps (1..J)."""
+    """How many leading joints of the order LOD `spec` keeps (1..J).
+
+    A count or a percentage is rounded down so that no mirror pair is cut in two.
+    """
     n = len(order.new_to_old)
     if spec.threshold is not None:
         return max(1, int(np.count_nonzero(order.effective >= spec.threshold)))
     if spec.percent is not None:
-        return max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
+        return pair_boundary(order, max(1, int(np.floor(spec.percent * n / 100.0 + 0.5))))
     problem = bones_problem(spec, n)
     if problem:
         raise ConfigError([problem], file)
-    return spec.bones
+    return pair_boundary(order, spec.bones)
+
+
+def pair_boundary(order: Order, k: int) -> int:
+    """The largest k' <= k whose prefix keeps both sides of every pair it keeps one side of
+    (at least 1; when only a pair of roots fits, both of them)."""
+    if order.partner is None:
+        return k
+    partner = order.partner
+    position = np.arange(len(partner))
+    # a prefix k' is whole when no position below k' has its partner at k' or beyond
+    reach = np.maximum.accumulate(np.where(partner >= 0, partner, position))
+    whole = np.flatnonzero(reach[:k] < np.arange(1, k + 1)) + 1
+    if len(whole):
+        return int(whole[-1])
+    return int(np.flatnonzero(reach < np.arange(1, len(partner) + 1))[0]) + 1
 
 
 def bones_problem(spec: LodSpec, n: int) -> tuple[int, str] | None:

@@ -210,6 +210,65 @@ def init(input_path, out_path, force, resource_root, as_json):
 
 
 @cli.command()
+@INPUT
+@click.option("-o", "--out", "out_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Where to write the YAML (default: <stem>.skellod.yaml beside the input).")
+@click.option("--clip", "clips", multiple=True, metavar="NAME|INDEX",
+              help="Clip to play (repeatable); default every clip.")
+@click.option("--fps", type=float, default=None,
+              help="Samples per second, plus every key time (default 30).")
+@click.option("--merge", is_flag=True,
+              help="Keep the existing sidecar's values, lods and validate targets; fill in the "
+                   "joints it does not set.")
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the deviation against the joints kept, as .png (needs "
+                   "skellod[plot]) or .csv.")
+@resource_root_option
+@json_option
+@common
+def analyze(input_path, out_path, clips, fps, merge, force, curve, resource_root, as_json):
+    """Compute importances from the character's animations and write them as a sidecar.
+
+    Removes joints one at a time, always the one that moves the skinned surface least over
+    every sampled frame (mirror pairs together); a joint's importance is the deviation, in
+    percent of the size, at which it goes. Suggests LODs at 0.5 %, 1 % and 2 % error.
+
+    \b
+    Example:
+      skellod analyze Fox.glb                        # writes Fox.skellod.yaml
+      skellod analyze Fox.glb --clip Run --curve fox.png --force
+      skellod analyze Fox.glb --merge                # keeps hand-set values in Fox.skellod.yaml
+    """
+    from skellod_cli import analyze as analyze_mod
+    from skellod_cli import progress as progress_mod
+
+    defaults = analyze_mod.ANALYZE_DEFAULTS
+    options = analyze_mod.AnalyzeOptions(
+        out=out_path, clips=tuple(clips), fps=fps if fps is not None else defaults.fps,
+        merge=merge, force=force, curve=curve, resource_root=resource_root)
+    shown = progress_mod.StderrProgress() if sys.stderr.isatty() and not as_json \
+        else progress_mod.SILENT
+    result = analyze_mod.analyze(input_path, options, shown)
+    for note in result.notes:
+        _note(note)
+    if as_json:
+        _emit_json({"file": str(result.path), "importance": result.importance,
+                    "lods": [{"bones": b, "max_error": level} for b, level in result.lods],
+                    "curve": {"bones": result.kept.tolist(), "error_rel": result.error_rel.tolist()},
+                    "frames": result.frames, "diagonal": result.diagonal,
+                    "mirror_pairs": [list(p) for p in result.pairs],
+                    **({"curve_file": str(result.curve)} if result.curve else {})})
+        return
+    click.echo(f"wrote {result.path}: {len(result.importance)} joints from {result.frames} "
+               f"frames, {len(result.pairs)} mirror pair(s)")
+    for bones, level in result.lods:
+        click.echo(f"  {bones:>4} bones within {100 * level:g}% of the size")
+    if result.curve is not None:
+        click.echo(f"deviation curve -> {result.curve}")
+
+
+@cli.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
 @click.argument("manifest", type=click.Path(path_type=Path))
 @click.option("--clip", "clips", multiple=True, metavar="NAME|INDEX",

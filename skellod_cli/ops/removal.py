@@ -1,0 +1,249 @@
+"""Progressive joint removal: the order in which folding joints away hurts the surface least.
+
+Like a VIPM collapse order: repeatedly remove the leaf (of the joints still kept) whose removal,
+given those already removed, moves the skinned surface least over every sampled frame. A removed
+joint keeps its rest transform relative to its parent, so its vertices follow the nearest kept
+ancestor, as the LOD skins fold them: every joint a removed joint "owns" (itself and the
+removed joints below it) then skins with that ancestor's matrix,
+
+    skin(j) = world(p) @ rest_relative(j) @ IBM_j = world(p) @ IBM_p = skin(p).
+
+A pinned joint (the root of a skin, which every LOD skin keeps animated) moves with its own
+animation even once removed, so removing it costs nothing and its vertices stay with it.
+
+Removing a joint changes only the vertices weighted to what it owns, so only their deviation
+is recomputed, batched over frames, and only candidates that share those vertices are
+re-measured: the work per step is proportional to the vertices that move, not the mesh.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skellod_cli.skeleton import NO_PARENT
+
+CHUNK_BYTES = 32 << 20  # scratch memory per batched evaluation
+
+
+@dataclass(frozen=True)
+class Surface:
+    """Skinned vertices and the joints' skin matrices over the sampled frames.
+
+    skin     (T, J, 3, 4) float32  world(j) @ IBM_j at each frame (top rows), IBM of one skin
+    joints   (V, I) int64          skeleton joint of each influence slot
+    weights  (V, I) float64        influence weights, each row summing to 1 (0 for empty slots)
+    points   (V, I, 3) float64     each influence's point in the bind space of `skin`: the
+                                   vertex itself when its skin's inverse bind matrices are the
+                                   ones in `skin`
+    """
+
+    skin: np.ndarray
+    joints: np.ndarray
+    weights: np.ndarray
+    points: np.ndarray
+
+
+@dataclass(frozen=True)
+class Removal:
+    """A removal sequence.
+
+    steps   list of (k,) int64 arrays: the joints removed together at each step (a mirror pair
+            is one step); roots, which cannot be removed, are in no step
+    error   (S,) float64 largest deviation of the surface over all frames after each step, in
+            the units of the points, made non-decreasing (a running maximum)
+    """
+
+    steps: list[np.ndarray]
+    error: np.ndarray
+
+    def step_of(self, n: int) -> np.ndarray:
+        """(n,) int64 step at which each joint is removed, -1 for joints never removed."""
+        out = np.full(n, -1, np.int64)
+        for s, joints in enumerate(self.steps):
+            out[joints] = s
+        return out
+
+
+class _Folding:
+    """Which joint's skin matrix every joint uses, and the deviation that gives each vertex."""
+
+    def __init__(self, parents: np.ndarray, pinned: np.ndarray, surface: Surface):
+        self.parents = np.asarray(parents, np.int64)
+        self.pinned = np.asarray(pinned, bool)
+        self.surface = surface
+        n = len(self.parents)
+        self.owner = np.arange(n, dtype=np.int64)
+        self.kept = np.ones(n, bool)
+        self.kept_children = np.bincount(self.parents[self.parents >= 0], minlength=n)
+        self.error = np.zeros(len(surface.joints))  # (V,) current deviation of each vertex
+        live = surface.weights > 0
+        rows, slots = np.nonzero(live)
+        by_joint = np.argsort(surface.joints[rows, slots], kind="stable")
+        self._rows = rows[by_joint]
+        self._starts = np.searchsorted(surface.joints[rows, slots][by_joint], np.arange(n + 1))
+
+    def vertices_of(self, joints: np.ndarray) -> np.ndarray:
+        """(n,) sorted vertices with a weighted influence on any of `joints`."""
+        parts = [self._rows[self._starts[j]:self._starts[j + 1]] for j in joints]
+        return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+
+    def fold(self, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(owner after removing `unit`, joints whose owner changes)."""
+        owner = self.owner.copy()
+        moved = []
+        for j in unit:
+            if self.pinned[j]:
+                continue  # still animated: what it owns stays with it
+            owned = np.flatnonzero(self.owner == j)
+            owner[owned] = self.owner[self.parents[j]]
+            moved.append(owned)
+        return owner, (np.concatenate(moved) if moved else np.zeros(0, np.int64))
+
+    def deviation(self, vertices: np.ndarray, owner: np.ndarray) -> np.ndarray:
+        """(n,) float64 largest distance over all frames between each vertex as skinned with
+        `owner` and as skinned with every joint animated."""
+        s = self.surface
+        out = np.zeros(len(vertices))
+        if not len(vertices):
+            return out
+        j = s.joints[vertices]
+        a = owner[j]
+        rows, slots = np.nonzero((a != j) & (s.weights[vertices] > 0))
+        if not len(rows):
+            return out
+        # (1) Group the moved influences by (joint, the joint whose matrix it now uses): per
+        # vertex and group, the weighted sum of its homogeneous points.
+        src, dst = j[rows, slots], a[rows, slots]
+        groups, column = np.unique(dst * len(owner) + src, return_inverse=True)
+        hit, row = np.unique(rows, return_inverse=True)
+        w = s.weights[vertices][rows, slots]
+        q = s.points[vertices][rows, slots]
+        cell = row * len(groups) + column
+        size = len(hit) * len(groups)
+        summed = np.stack([np.bincount(cell, w * q[:, c], minlength=size) for c in range(3)]
+                          + [np.bincount(cell, w, minlength=size)], axis=1)
+        summed = summed.reshape(len(hit), len(groups) * 4).astype(np.float32)
+        # (2) deviation(t) = sum over groups of (skin(now) - skin(animated)) @ summed point:
+        # one matrix product per chunk of frames.
+        n_frames = len(s.skin)
+        per_frame = max(1, CHUNK_BYTES // (4 * 12 * max(len(hit), len(groups))))
+        worst = np.zeros(len(hit), np.float32)
+        for start in range(0, n_frames, per_frame):
+            t = slice(start, min(n_frames, start + per_frame))
+            delta = s.skin[t][:, groups // len(owner)] - s.skin[t][:, groups % len(owner)]
+            delta = np.swapaxes(delta, 1, 2).reshape(-1, len(groups) * 4)   # (Tc * 3, C * 4)
+            moved = (delta @ summed.T).reshape(-1, 3, len(hit))
+            np.maximum(worst, np.sqrt((moved * moved).sum(axis=1)).max(axis=0), out=worst)
+        out[hit] = worst
+        return out
+
+    def apply(self, unit: np.ndarray, owner: np.ndarray, vertices: np.ndarray,
+              error: np.ndarray) -> None:
+        self.owner = owner
+        self.error[vertices] = error
+        self.kept[unit] = False
+        for j in unit:
+            if self.parents[j] != NO_PARENT:
+                self.kept_children[self.parents[j]] -= 1
+
+    def removable(self, j: int) -> bool:
+        return bool(self.kept[j] and self.parents[j] != NO_PARENT and self.kept_children[j] == 0)
+
+
+def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: Surface,
+           tie_rank: np.ndarray, quantum: float = 0.0, progress=None) -> Removal:
+    """The greedy removal order.
+
+    parents (J,) int64 parents-first; pinned (J,) bool joints that stay animated once removed;
+    pairs (P, 2) int64 mirror pairs, removed together once both are leaves; tie_rank (J,) int64:
+    among removals whose deviations round to the same multiple of `quantum` (in the units of
+    the points), the one with the highest rank goes first. `progress` (progress.Progress)
+    advances once per joint removed.
+    """
+    parents = np.asarray(parents, np.int64)
+    n = len(parents)
+    state = _Folding(parents, pinned, surface)
+    partner = np.full(n, -1, np.int64)
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    partner[pairs[:, 0]], partner[pairs[:, 1]] = pairs[:, 1], pairs[:, 0]
+    cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    steps: list[np.ndarray] = []
+    errors: list[float] = []
+    removable_count = int(np.count_nonzero(parents != NO_PARENT))
+    done = 0
+    while done < removable_count:
+        units = _units(state, partner, n)
+        best = None
+        for unit in units:
+            if unit not in cache:
+                owner, moved = state.fold(np.array(unit))
+                vertices = state.vertices_of(moved)
+                cache[unit] = (owner, vertices, state.deviation(vertices, owner))
+            worst = float(cache[unit][2].max(initial=0.0))
+            key = (np.floor(worst / quantum) if quantum > 0 else worst,
+                   -max(int(tie_rank[j]) for j in unit))
+            if best is None or key < best[0]:
+                best = (key, unit)
+        unit = best[1]
+        owner, vertices, error = cache.pop(unit)
+        state.apply(np.array(unit), owner, vertices, error)
+        steps.append(np.array(unit, np.int64))
+        errors.append(float(state.error.max(initial=0.0)))
+        done += len(unit)
+        if progress is not None:
+            progress.advance(len(unit))
+        # (1) Re-measure only the candidates that share a vertex that just moved.
+        changed = np.zeros(len(state.error), bool)
+        changed[vertices] = True
+        for other in list(cache):
+            if any(not state.kept[j] for j in other):
+                del cache[other]
+                continue
+            o_owner, o_vertices, o_error = cache[other]
+            stale = changed[o_vertices]
+            if stale.any():
+                o_owner, _ = state.fold(np.array(other))
+                o_error = o_error.copy()
+                o_error[stale] = state.deviation(o_vertices[stale], o_owner)
+                cache[other] = (o_owner, o_vertices, o_error)
+            else:
+                # the owners it would change are untouched; the rest of `owner` moved on
+                o_owner, _ = state.fold(np.array(other))
+                cache[other] = (o_owner, o_vertices, o_error)
+    return Removal(steps=steps, error=np.maximum.accumulate(np.array(errors, np.float64)))
+
+
+def _units(state: _Folding, partner: np.ndarray, n: int) -> list[tuple[int, ...]]:
+    """What can be removed next: leaves, a mirror pair only with both sides; single sides of a
+    pair only when nothing else is left (a pair whose sides never are leaves together)."""
+    leaves = [j for j in range(n) if state.removable(j)]
+    units: list[tuple[int, ...]] = []
+    for j in leaves:
+        p = partner[j]
+        if p < 0:
+            units.append((j,))
+        elif state.removable(p) and j < p:
+            units.append((j, int(p)))
+        elif not state.kept[p]:
+            units.append((j,))
+    return units or [(j,) for j in leaves]
+
+
+def sequence_errors(parents: np.ndarray, pinned: np.ndarray, surface: Surface,
+                    sequence: np.ndarray) -> np.ndarray:
+    """(k,) float64 deviation after removing each joint of `sequence` in turn (running maximum).
+
+    sequence (k,) int64 joints in removal order, each a leaf of the joints left when it goes
+    (the reverse of an importance order's tail is one).
+    """
+    state = _Folding(parents, pinned, surface)
+    out = np.zeros(len(sequence))
+    for i, j in enumerate(np.asarray(sequence, np.int64)):
+        unit = np.array([j])
+        owner, moved = state.fold(unit)
+        vertices = state.vertices_of(moved)
+        state.apply(unit, owner, vertices, state.deviation(vertices, owner))
+        out[i] = state.error.max(initial=0.0)
+    return np.maximum.accumulate(out)

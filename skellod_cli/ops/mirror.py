@@ -111,23 +111,35 @@ def pairs(names, parents: np.ndarray, positions: np.ndarray,
     spread = positions[finite].max(axis=0) - positions[finite].min(axis=0)
     size = float(np.linalg.norm(spread)) or 1.0
     tol = options.tolerance * size
-    # (1) Fit the plane, then refit it on the pairs it explains (false candidates drop out).
-    keep = np.ones(len(candidates), bool)
-    for _ in range(2):
-        if not keep.any():
-            break
-        normal, offset = symmetry_plane(positions[candidates[keep, 0]],
-                                        positions[candidates[keep, 1]])
-        mismatch = np.linalg.norm(reflect(positions[candidates[:, 0]], normal, offset)
-                                  - positions[candidates[:, 1]], axis=1)
-        keep = mismatch <= tol  # joints on the plane itself (hips at one point) mirror too
-    # (2) A lone pair fits any plane: the joints without a side must then lie on it.
-    if keep.sum() == 1:
-        sided = np.zeros(len(parents), bool)
-        sided[[i for i, n in enumerate(names) if side_keys(n)]] = True
-        centre = positions[~sided & finite]
-        if len(centre) and np.median(np.abs(centre @ normal - offset)) > tol:
-            keep[:] = False
+    left, right = positions[candidates[:, 0]], positions[candidates[:, 1]]
+    sided = np.zeros(len(parents), bool)
+    sided[[i for i, n in enumerate(names) if side_keys(n)]] = True
+    centre = positions[~sided & finite]
+
+    def fit(normal, offset):
+        mismatch = np.linalg.norm(reflect(left, normal, offset) - right, axis=1)
+        off_plane = float(np.median(np.abs(centre @ normal - offset))) if len(centre) else 0.0
+        return mismatch <= tol, off_plane  # joints on the plane (hips at one point) mirror too
+
+    # (1) Each pair proposes the plane between its sides; the one most pairs agree with (then
+    # the one the unsided joints lie closest to) wins and is refitted on those pairs.
+    best = None
+    for a, b in zip(left, right):
+        d = a - b
+        if np.linalg.norm(d) <= 0:
+            continue
+        normal = d / np.linalg.norm(d)
+        keep, off_plane = fit(normal, float((a + b) @ normal / 2))
+        score = (int(keep.sum()), -off_plane)
+        if best is None or score > best[0]:
+            best = (score, keep)
+    if best is None:
+        return np.zeros((0, 2), np.int64)
+    keep = best[1]
+    keep, off_plane = fit(*symmetry_plane(left[keep], right[keep]))
+    # (2) A lone pair fits a plane of its own: the joints without a side must then lie on it.
+    if keep.sum() == 1 and off_plane > tol:
+        keep[:] = False
     confirmed = candidates[keep]
     # (3) Parents must be the same joint or a confirmed pair (parents-first: one pass).
     partner = np.full(len(parents), NO_PARTNER, np.int64)

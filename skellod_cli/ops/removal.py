@@ -159,7 +159,9 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
     parents (J,) int64 parents-first; pinned (J,) bool joints that stay animated once removed;
     pairs (P, 2) int64 mirror pairs, removed together once both are leaves; tie_rank (J,) int64:
     among removals whose deviations round to the same multiple of `quantum` (in the units of
-    the points), the one with the highest rank goes first. `progress` (progress.Progress)
+    the points), the one with the highest rank goes first. A removal is measured by the
+    deviation of the whole surface after it, then by that of the vertices it moves (which tells
+    apart removals that leave the worst vertex elsewhere). `progress` (progress.Progress)
     advances once per joint removed.
     """
     parents = np.asarray(parents, np.int64)
@@ -181,9 +183,12 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
                 owner, moved = state.fold(np.array(unit))
                 vertices = state.vertices_of(moved)
                 cache[unit] = (owner, vertices, state.deviation(vertices, owner))
-            worst = float(cache[unit][2].max(initial=0.0))
-            key = (np.floor(worst / quantum) if quantum > 0 else worst,
-                   -max(int(tie_rank[j]) for j in unit))
+            _, vertices, error = cache[unit]
+            moved = float(error.max(initial=0.0))
+            rest = state.error.copy()
+            rest[vertices] = 0.0
+            total = max(moved, float(rest.max(initial=0.0)))
+            key = (_step(total, quantum), _step(moved, quantum), -max(int(tie_rank[j]) for j in unit))
             if best is None or key < best[0]:
                 best = (key, unit)
         unit = best[1]
@@ -213,6 +218,10 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
                 o_owner, _ = state.fold(np.array(other))
                 cache[other] = (o_owner, o_vertices, o_error)
     return Removal(steps=steps, error=np.maximum.accumulate(np.array(errors, np.float64)))
+
+
+def _step(value: float, quantum: float) -> float:
+    return float(np.floor(value / quantum)) if quantum > 0 else value
 
 
 def _units(state: _Folding, partner: np.ndarray, n: int) -> list[tuple[int, ...]]:

@@ -98,6 +98,8 @@ def plan_lods(ch: Character) -> list[LodPlan]:
     """LOD0 (every joint) and one plan per sidecar LOD, with its bone count resolved."""
     plans = [LodPlan(level=0, bones=len(ch.skeleton), spec=None)]
     for level, spec in enumerate(ch.config.lods, start=1):
-        plans.append(LodPlan(level=level, bones=order_mod.bone_count(spec, ch.order, ch.config.file),
-                             spec=spec))
+        # a budget's bone count is chosen later, by measuring (see budgets.py)
+        bones = len(ch.skeleton) if spec.bones_auto else order_mod.bone_count(
+            spec, ch.order, ch.config.file)
+        plans.append(LodPlan(level=level, bones=bones, spec=spec))
     return plans

@@ -56,7 +56,8 @@ class ImportanceRule:
 
 @dataclass(frozen=True)
 class LodSpec:
-    """One entry of `lods:`; exactly one of `bones` (count), `percent` or `threshold` is set."""
+    """One entry of `lods:`; exactly one of `bones` (count), `percent` or `threshold` is set,
+    unless `bones_auto`: then build picks the fewest bones within `max_error` (a budget)."""
 
     line: int
     bones: int | None = None
@@ -66,6 +67,13 @@ class LodSpec:
     max_influences: int = 4
     max_error: float | None = None
     screen_coverage: float | None = None
+    bones_auto: bool = False       # `bones: auto`, or `max_error` alone
+    triangles_auto: bool = False   # `triangles: auto`, or `max_error` alone
+
+    @property
+    def budget(self) -> bool:
+        """Whether build chooses this LOD's bones or triangles from `max_error`."""
+        return self.bones_auto or self.triangles_auto
 
 
 @dataclass(frozen=True)
@@ -327,14 +335,24 @@ class _Reader:
             fields: dict = {"line": _line(item)}
             entries = self.mapping(item, "a LOD")
             keys = {k for k, _, _ in entries}
-            if entries and not keys & {"bones", "importance"}:
-                self.add(item, "a LOD needs `bones:` (a count or a percentage) or `importance:` "
-                               "(a threshold)")
+            if entries and not keys & {"bones", "importance", "max_error"}:
+                self.add(item, "a LOD needs `bones:` (a count or a percentage), `importance:` "
+                               "(a threshold) or `max_error:` (a budget)")
+            elif entries and not keys & {"bones", "importance"}:
+                # a budget alone: build chooses both bones and triangles
+                fields["bones_auto"] = True
+                fields["triangles_auto"] = "triangles" not in keys
             if {"bones", "importance"} <= keys:
                 self.add(item, "a LOD takes `bones:` or `importance:`, not both")
             for key, knode, vnode in entries:
                 if key == "bones":
                     fields.update(self.bones(vnode))
+                    if fields.get("bones_auto") and "max_error" not in keys:
+                        self.add(vnode, "bones: auto needs `max_error:`, the budget it meets")
+                elif key == "triangles" and _is_auto(vnode):
+                    fields["triangles_auto"] = True
+                    if "max_error" not in keys:
+                        self.add(vnode, "triangles: auto needs `max_error:`, the budget it meets")
                 elif key == "importance":
                     fields["threshold"] = self.number(vnode, "LOD importance threshold")
                 elif key == "triangles":
@@ -366,11 +384,13 @@ class _Reader:
         return tuple(out)
 
     def bones(self, node) -> dict:
+        if _is_auto(node):
+            return {"bones_auto": True}
         if isinstance(node, yaml.ScalarNode) and node.tag == _STR:
             match = _PERCENT.match(node.value)
             if not match or not 0 < float(match.group(1)) <= 100:
-                self.add(node, f"bones must be a count or a percentage like \"50%\", not "
-                               f"'{node.value}'")
+                self.add(node, f"bones must be a count, a percentage like \"50%\" or auto, "
+                               f"not '{node.value}'")
                 return {}
             return {"percent": float(match.group(1))}
         value = self.number(node, "bones", integer=True)
@@ -405,6 +425,10 @@ class _Dummy:
 
 
 _dummy = _Dummy()
+
+
+def _is_auto(node) -> bool:
+    return isinstance(node, yaml.ScalarNode) and node.tag == _STR and node.value == "auto"
 
 
 def _line(node) -> int | None:

@@ -45,6 +45,19 @@ def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
     return entry
 
 
+def budget_entry(plan, choices) -> dict:
+    """What an error budget chose for this LOD and the error it measured, or nothing."""
+    choice = next((c for c in choices if c.level == plan.level), None)
+    if choice is None:
+        return {}
+    spec = plan.spec
+    return {"budget": {"max_error": spec.max_error,
+                       "bones": "auto" if spec.bones_auto else "given",
+                       "triangles": "auto" if spec.triangles_auto else "given"},
+            "error_rel": round(choice.error_rel, 8),
+            "error_bones_rel": round(choice.error_bones_rel, 8)}
+
+
 def drawn_counts(out: Output) -> tuple[int, int]:
     """Triangles and vertices drawn: every mesh counted once per node that draws it."""
     per_mesh = []

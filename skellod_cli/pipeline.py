@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli import budgets
 from skellod_cli import manifest as manifest_mod
 from skellod_cli import mesh_lods
 from skellod_cli.chain import chain_output
@@ -65,7 +66,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
     ch = load_character(input_path, options.importance, options.resource_root)
     warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
-    plans = plan_lods(ch)
+    plans, choices = budgets.resolve(ch, plan_lods(ch))
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     if any(f < 1.0 for f in fractions):
         log("simplifying meshes")
@@ -92,6 +93,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
         if plan.level == 0:
             warnings.extend(out.warnings)
         lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        lods[-1].update(manifest_mod.budget_entry(plan, choices))
     manifest = manifest_mod.manifest(ch, input_path, lods)
     if mesh_plan.primitives:
         manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}

@@ -818,7 +818,7 @@ class _FileCheck:
                     k = None  # one cause, one finding: the later LOD checks skip it
             elif spec.percent is not None:
                 k = max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
-            elif order is None:
+            elif order is None or spec.bones_auto:  # a budget's count is measured by build
                 k = None  # a threshold needs every joint's importance
             else:
                 k = int(np.count_nonzero(order.effective >= spec.threshold))

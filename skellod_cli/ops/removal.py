@@ -66,6 +66,70 @@ class Removal:
         return out
 
 
+def max_motion(skin: np.ndarray, rows: np.ndarray, joints: np.ndarray, weights: np.ndarray,
+               points: np.ndarray, n_rows: int) -> np.ndarray:
+    """(n_rows,) float64 largest length over all frames of each row's sum of weighted skinned
+    points, sum over entries e of row r of weights[e] * skin[t, joints[e]] @ (points[e], 1).
+
+    skin (T, J, 3, 4) float32; rows, joints (E,) int64; weights (E,) float64 (negative ones
+    subtract: old and new influences of a vertex give its displacement); points (E, 3).
+    """
+    out = np.zeros(n_rows)
+    if not len(rows):
+        return out
+    # (1) Per row and joint, the weighted sum of its homogeneous points.
+    groups, column = np.unique(joints, return_inverse=True)
+    hit, row = np.unique(rows, return_inverse=True)
+    cell = row * len(groups) + column
+    size = len(hit) * len(groups)
+    summed = np.stack([np.bincount(cell, weights * points[:, c], minlength=size) for c in range(3)]
+                      + [np.bincount(cell, weights, minlength=size)], axis=1)
+    summed = summed.reshape(len(hit), len(groups) * 4).astype(np.float32)
+    # (2) One matrix product per chunk of frames: (T_c * 3, C * 4) @ (C * 4, rows).
+    n_frames = len(skin)
+    per_frame = max(1, CHUNK_BYTES // (4 * 12 * max(len(hit), len(groups))))
+    worst = np.zeros(len(hit), np.float32)
+    for start in range(0, n_frames, per_frame):
+        matrices = np.swapaxes(skin[start:start + per_frame][:, groups], 1, 2)
+        moved = (matrices.reshape(-1, len(groups) * 4) @ summed.T).reshape(-1, 3, len(hit))
+        np.maximum(worst, np.sqrt((moved * moved).sum(axis=1)).max(axis=0), out=worst)
+    out[hit] = worst
+    return out
+
+
+def lod_deviation(surface: Surface, parents: np.ndarray, pinned: np.ndarray, kept: np.ndarray,
+                  max_influences: int, chunk: int = 8192) -> np.ndarray:
+    """(V,) float64 largest distance over all frames of each vertex of a LOD skin from the full
+    pose: dropped joints folded onto their nearest kept ancestor (pinned ones keep moving), then
+    the strongest `max_influences` kept and renormalized as the LOD skins store them.
+
+    kept (J,) bool, closed over ancestors. Assumes one set of inverse bind matrices (each
+    vertex's points are the same for every influence), as the LOD skins do.
+    """
+    from skellod_cli.ops import reduce
+
+    parents = np.asarray(parents, np.int64)
+    owner = np.arange(len(parents), dtype=np.int64)
+    for j in range(len(parents)):  # parents-first: a parent's owner is known
+        if not (kept[j] or pinned[j]):
+            owner[j] = owner[parents[j]]
+    s = surface
+    out = np.zeros(len(s.joints))
+    for start in range(0, len(s.joints), chunk):
+        v = slice(start, start + chunk)
+        lod = reduce.clean(owner[s.joints[v]], s.weights[v], max_influences, reduce.FLOAT_UNITS)
+        new_w = lod.weights / reduce.FLOAT_UNITS
+        n = len(lod.joints)
+        r_new, c_new = np.nonzero(new_w > 0)
+        r_old, c_old = np.nonzero(s.weights[v] > 0)
+        rows = np.r_[r_new, r_old]
+        joints = np.r_[lod.joints[r_new, c_new], s.joints[v][r_old, c_old]]
+        weights = np.r_[new_w[r_new, c_new], -s.weights[v][r_old, c_old]]
+        points = np.r_[s.points[v][r_new, 0], s.points[v][r_old, c_old]]
+        out[v] = max_motion(s.skin, rows, joints, weights, points, n)
+    return out
+
+
 class _Folding:
     """Which joint's skin matrix every joint uses, and the deviation that gives each vertex."""
 
@@ -105,39 +169,15 @@ class _Folding:
         """(n,) float64 largest distance over all frames between each vertex as skinned with
         `owner` and as skinned with every joint animated."""
         s = self.surface
-        out = np.zeros(len(vertices))
         if not len(vertices):
-            return out
+            return np.zeros(0)
         j = s.joints[vertices]
         a = owner[j]
         rows, slots = np.nonzero((a != j) & (s.weights[vertices] > 0))
-        if not len(rows):
-            return out
-        # (1) Group the moved influences by (joint, the joint whose matrix it now uses): per
-        # vertex and group, the weighted sum of its homogeneous points.
-        src, dst = j[rows, slots], a[rows, slots]
-        groups, column = np.unique(dst * len(owner) + src, return_inverse=True)
-        hit, row = np.unique(rows, return_inverse=True)
         w = s.weights[vertices][rows, slots]
         q = s.points[vertices][rows, slots]
-        cell = row * len(groups) + column
-        size = len(hit) * len(groups)
-        summed = np.stack([np.bincount(cell, w * q[:, c], minlength=size) for c in range(3)]
-                          + [np.bincount(cell, w, minlength=size)], axis=1)
-        summed = summed.reshape(len(hit), len(groups) * 4).astype(np.float32)
-        # (2) deviation(t) = sum over groups of (skin(now) - skin(animated)) @ summed point:
-        # one matrix product per chunk of frames.
-        n_frames = len(s.skin)
-        per_frame = max(1, CHUNK_BYTES // (4 * 12 * max(len(hit), len(groups))))
-        worst = np.zeros(len(hit), np.float32)
-        for start in range(0, n_frames, per_frame):
-            t = slice(start, min(n_frames, start + per_frame))
-            delta = s.skin[t][:, groups // len(owner)] - s.skin[t][:, groups % len(owner)]
-            delta = np.swapaxes(delta, 1, 2).reshape(-1, len(groups) * 4)   # (Tc * 3, C * 4)
-            moved = (delta @ summed.T).reshape(-1, 3, len(hit))
-            np.maximum(worst, np.sqrt((moved * moved).sum(axis=1)).max(axis=0), out=worst)
-        out[hit] = worst
-        return out
+        return max_motion(s.skin, np.r_[rows, rows], np.r_[a[rows, slots], j[rows, slots]],
+                          np.r_[w, -w], np.r_[q, q], len(vertices))
 
     def apply(self, unit: np.ndarray, owner: np.ndarray, vertices: np.ndarray,
               error: np.ndarray) -> None:

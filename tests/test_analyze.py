@@ -1,0 +1,144 @@
+"""`skellod analyze`: sidecars from the animations that build accepts and that rank joints as
+an animator would, on the sample humanoid and the real characters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from clitools import assert_clean_failure, digest, skellod
+from conftest import SAMPLES, sample
+
+from skellod_cli import analyze, config, pipeline
+from skellod_cli.errors import UsageError
+
+HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
+
+
+@pytest.fixture(scope="module")
+def humanoid(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("analyze")
+    return analyze.analyze(HUMANOID, analyze.AnalyzeOptions(out=folder / "humanoid.yaml"))
+
+
+def test_small_joints_rank_below_the_trunk_and_the_upper_limbs(humanoid):
+    v = humanoid.importance
+    small = [n for n in v if any(w in n for w in ("Thumb", "Index", "Middle", "Ring", "Pinky",
+                                                  "Toe"))]
+    big = ["Hips", "Spine", "Spine1", "Spine2", "Chest", "LeftUpperArm", "RightUpperArm",
+           "LeftUpperLeg", "RightUpperLeg"]
+    assert len(small) == 32
+    assert max(v[n] for n in small) < min(v[n] for n in big)
+
+
+def test_both_sides_of_each_pair_get_the_same_importance(humanoid):
+    assert len(humanoid.pairs) == 23
+    for left, right in humanoid.pairs:
+        assert humanoid.importance[left] == humanoid.importance[right]
+
+
+def test_the_sidecar_reproduces_the_removal_order(humanoid):
+    ch = pipeline.load_character(HUMANOID, humanoid.path)
+    assert ch.config.default_importance is None  # every joint is listed
+    names = [ch.skeleton.names[j] for j in ch.order.new_to_old]
+    # importance never grows from parent to child, and the order is by it, strictly per step
+    eff = ch.order.effective
+    assert np.all(np.diff(eff) <= 0)
+    values = [humanoid.importance[n] for n in names]
+    assert values == sorted(values, reverse=True)
+    # the kept counts of the removal are exactly the order's prefixes at each importance
+    for kept in humanoid.kept[1:]:
+        assert kept == len(eff) or eff[kept - 1] > eff[kept]
+
+
+def test_the_suggested_lods_meet_their_levels_and_build_accepts_them(humanoid, tmp_path, capsys):
+    lods = config.load(humanoid.path).lods
+    assert [l.bones for l in lods] == [b for b, _ in humanoid.lods]
+    assert all(b < 62 for b, _ in humanoid.lods)
+    out = tmp_path / "out"
+    assert skellod(capsys, "build", HUMANOID, "-i", humanoid.path, "-o", out).code == 0
+    run = skellod(capsys, "verify", HUMANOID, out / "humanoid.skellod.json", "--json")
+    import json
+
+    report = json.loads(run.out)
+    for lod, (bones, level) in zip(report["lods"][1:], humanoid.lods):
+        assert lod["bones"] == bones
+        assert lod["max_error_rel"] <= level + 1e-6
+
+
+def test_the_curve_falls_as_joints_are_kept(humanoid):
+    assert humanoid.kept[0] == 62 and humanoid.error_rel[0] == 0
+    assert np.all(np.diff(humanoid.kept) < 0)
+    assert np.all(np.diff(humanoid.error_rel) >= 0)
+
+
+@pytest.mark.parametrize("name", ["Fox.glb", "RobotExpressive.glb", "CesiumMan.glb",
+                                  "greenman.glb", "InfiniteSkinnedTentacle.glb"])
+def test_real_characters_give_sidecars_build_accepts(name, tmp_path, capsys):
+    asset = sample(name)
+    before = digest(asset)
+    target = tmp_path / "a.skellod.yaml"
+    run = skellod(capsys, "analyze", asset, "-o", target, "--fps", "10")
+    assert run.code == 0, run.err
+    assert digest(asset) == before
+    text = target.read_text()
+    side = config.load(target)
+    assert side.default_importance is None
+    assert "of the size once removed" in text
+    assert skellod(capsys, "build", asset, "-i", target, "-o", tmp_path / "out").code == 0
+
+
+def test_without_animations_it_falls_back_to_skin_weights(tmp_path, capsys):
+    target = tmp_path / "s.yaml"
+    run = skellod(capsys, "analyze", sample("skin-multiple-sets.gltf"), "-o", target)
+    assert run.code == 0
+    assert "no animations" in run.err and "skin weight" in run.err
+    assert config.load(target).rules
+
+
+def test_merge_keeps_hand_set_values(tmp_path, capsys):
+    target = tmp_path / "fox.yaml"
+    target.write_text("skellod: 1\nimportance:\n  b_Root_00: 500\n  \"*Tail*\": 0.5\n"
+                      "lods:\n  - bones: 9\n    max_influences: 2\nvalidate:\n  max_bones: 30\n")
+    assert skellod(capsys, "analyze", sample("Fox.glb"), "-o", target, "--merge").code == 0
+    side = config.load(target)
+    rules = {r.key: r.value for r in side.rules}
+    assert rules["b_Root_00"] == 500 and rules["*Tail*"] == 0.5
+    assert "b_Tail01_012" not in rules and "b_Hip_01" in rules
+    assert [(l.bones, l.max_influences) for l in side.lods] == [(9, 2)]
+    assert side.validate.max_bones == 30
+
+
+def test_refuses_to_overwrite_without_force(tmp_path, capsys):
+    target = tmp_path / "fox.yaml"
+    target.write_text("keep me\n")
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", target)
+    assert_clean_failure(run, 2, "exists", "--force")
+    assert target.read_text() == "keep me\n"
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", tmp_path / "none.yaml", "--merge")
+    assert_clean_failure(run, 2, "does not exist")
+    assert skellod(capsys, "analyze", sample("Fox.glb"), "-o", target, "--force").code == 0
+
+
+def test_bad_options_are_refused_before_any_work(tmp_path, capsys):
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", tmp_path / "f.yaml", "--clip", "Nope")
+    assert_clean_failure(run, 2, "Nope")
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", tmp_path / "f.yaml", "--curve",
+                  tmp_path / "c.svg")
+    assert_clean_failure(run, 2, "curve")
+    assert not (tmp_path / "f.yaml").exists()
+    with pytest.raises(UsageError):
+        analyze.analyze(sample("Fox.glb"), analyze.AnalyzeOptions(out=tmp_path / "f.yaml", fps=0))
+
+
+def test_clip_and_curve(tmp_path, capsys):
+    target, curve = tmp_path / "fox.yaml", tmp_path / "fox.csv"
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", target, "--clip", "Run",
+                  "--curve", curve, "--json")
+    assert run.code == 0
+    import json
+
+    report = json.loads(run.out)
+    rows = curve.read_text().splitlines()
+    assert rows[0] == "bones,max_error,max_error_rel"
+    assert len(rows) - 1 == len(report["curve"]["bones"])
+    assert report["frames"] < 200  # one clip, not all three

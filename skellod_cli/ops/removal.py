@@ -88,12 +88,12 @@ def max_motion(skin: np.ndarray, rows: np.ndarray, joints: np.ndarray, weights: 
     # (2) One matrix product per chunk of frames: (T_c * 3, C * 4) @ (C * 4, rows).
     n_frames = len(skin)
     per_frame = max(1, CHUNK_BYTES // (4 * 12 * max(len(hit), len(groups))))
-    worst = np.zeros(len(hit), np.float32)
+    worst = np.zeros(len(hit), np.float32)  # squared lengths
     for start in range(0, n_frames, per_frame):
         matrices = np.swapaxes(skin[start:start + per_frame][:, groups], 1, 2)
         moved = (matrices.reshape(-1, len(groups) * 4) @ summed.T).reshape(-1, 3, len(hit))
-        np.maximum(worst, np.sqrt((moved * moved).sum(axis=1)).max(axis=0), out=worst)
-    out[hit] = worst
+        np.maximum(worst, np.einsum("tij,tij->tj", moved, moved).max(axis=0), out=worst)
+    out[hit] = np.sqrt(worst)
     return out
 
 

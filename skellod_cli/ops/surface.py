@@ -20,9 +20,16 @@ GRID_GROWTH = 4.0        # search radius factor between passes
 
 def distance_to_surface(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """(m,) distance from each point (m, 3) to the nearest of the triangles (T, 3, 3)."""
+    return nearest_triangles(points, corners)[0]
+
+
+def nearest_triangles(points: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m,) float64 from each point (m, 3) to the nearest of the triangles (T, 3, 3),
+    and that triangle (m,) int64 (-1 where there are no triangles)."""
     best = np.full(len(points), np.inf)
+    which = np.full(len(points), -1, np.int64)
     if not len(corners) or not len(points):
-        return best
+        return best, which
     lo = np.minimum(points.min(axis=0), corners.reshape(-1, 3).min(axis=0))
     hi = np.maximum(points.max(axis=0), corners.reshape(-1, 3).max(axis=0))
     extent = float(np.linalg.norm(hi - lo)) or 1.0
@@ -33,14 +40,60 @@ def distance_to_surface(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
             reach *= GRID_GROWTH  # a few huge triangles would fill too many small cells
         if reach >= extent:
             # every triangle is within reach of every point: compare the rest with all of them
-            best[todo] = _brute_force(points[todo], corners)
+            best[todo], which[todo] = _brute_force(points[todo], corners)
             break
-        found = _grid_pass(points[todo], corners, lo, reach)
+        found, tri = _grid_pass(points[todo], corners, lo, reach)
         exact = found <= reach
-        best[todo[exact]] = found[exact]
+        best[todo[exact]], which[todo[exact]] = found[exact], tri[exact]
         todo = todo[~exact]
         reach *= GRID_GROWTH
-    return best
+    return best, which
+
+
+def closest_barycentric(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(m, 3) float64 barycentric coordinates of the point of triangle (a, b, c) closest to q.
+
+    q, a, b, c (m, 3) float64. Voronoi regions of the triangle (Ericson, Real-Time Collision
+    Detection); a degenerate triangle gets its nearest corner.
+    """
+    ab, ac, aq = b - a, c - a, q - a
+    bq, cq = q - b, q - c
+    d1, d2 = np.einsum("ij,ij->i", ab, aq), np.einsum("ij,ij->i", ac, aq)
+    d3, d4 = np.einsum("ij,ij->i", ab, bq), np.einsum("ij,ij->i", ac, bq)
+    d5, d6 = np.einsum("ij,ij->i", ab, cq), np.einsum("ij,ij->i", ac, cq)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        inv = 1.0 / (va + vb + vc)
+    one, zero = np.ones_like(d1), np.zeros_like(d1)
+    face = np.stack([1.0 - (vb + vc) * inv, vb * inv, vc * inv], axis=1)
+    out = np.select(
+        [
+            ((d1 <= 0) & (d2 <= 0))[:, None],
+            ((d3 >= 0) & (d4 <= d3))[:, None],
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None],
+            ((d6 >= 0) & (d5 <= d6))[:, None],
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None],
+            ((va <= 0) & (d4 >= d3) & (d5 >= d6))[:, None],
+        ],
+        [
+            np.stack([one, zero, zero], axis=1),
+            np.stack([zero, one, zero], axis=1),
+            np.stack([1.0 - t_ab, t_ab, zero], axis=1),
+            np.stack([zero, zero, one], axis=1),
+            np.stack([1.0 - t_ac, zero, t_ac], axis=1),
+            np.stack([zero, 1.0 - t_bc, t_bc], axis=1),
+        ],
+        face,
+    )
+    bad = ~np.all(np.isfinite(out), axis=1)
+    if bad.any():
+        corner = np.argmin(np.stack([np.einsum("ij,ij->i", d, d) for d in (aq, bq, cq)], 1)[bad],
+                           axis=1)
+        out[bad] = np.eye(3)[corner]
+    return out
 
 
 def _start_reach(corners: np.ndarray, extent: float) -> float:
@@ -55,9 +108,10 @@ def _registrations(corners: np.ndarray, reach: float) -> int:
     return int(span.prod(axis=1).sum())
 
 
-def _grid_pass(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: float) -> np.ndarray:
+def _grid_pass(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: float
+               ) -> tuple[np.ndarray, np.ndarray]:
     """(m,) distance to the nearest triangle within `reach` of each point (or a farther
-    triangle's distance, or inf, where none is that close).
+    triangle's distance, or inf, where none is that close), and that triangle (m,) (or -1).
 
     The cells are `reach` wide. Each triangle is registered in every cell its bounding box grown
     by `reach` touches, so the cell of a point lists every triangle within `reach` of it, once.
@@ -87,20 +141,21 @@ def _key(ijk: np.ndarray, dims: np.ndarray) -> np.ndarray:
     return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
 
 
-def _brute_force(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(m,) distance from each point to the nearest of all triangles, a block of points at a time."""
+def _brute_force(points: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) distance from each point to the nearest of all triangles, and that triangle (m,),
+    a block of points at a time."""
     block = max(1, PAIR_CHUNK // len(corners))
     every = np.arange(len(corners))
     out = [_nearest(points[s:s + block], corners, np.tile(every, len(points[s:s + block])),
                     np.full(len(points[s:s + block]), len(corners)))
            for s in range(0, len(points), block)]
-    return np.concatenate(out)
+    return np.concatenate([d for d, _ in out]), np.concatenate([t for _, t in out])
 
 
 def _nearest(points: np.ndarray, corners: np.ndarray, candidates: np.ndarray,
-             counts: np.ndarray) -> np.ndarray:
+             counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(m,) smallest distance from point i to its `counts[i]` consecutive `candidates`
-    (inf for a point without candidates).
+    (inf for a point without candidates), and the candidate reaching it (m,) (-1 for none).
 
     Cheap bounds go first: the distance to a triangle's centroid bounds each point's answer
     from above, the distance to a triangle's bounding box bounds each pair from below, and only
@@ -111,24 +166,36 @@ def _nearest(points: np.ndarray, corners: np.ndarray, candidates: np.ndarray,
     box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
     centroid = corners.mean(axis=1)
     best = np.full(m, np.inf)
+    which = np.full(m, -1, np.int64)
     for s in range(0, len(owner), PAIR_CHUNK):
         q, t = owner[s:s + PAIR_CHUNK], candidates[s:s + PAIR_CHUNK]
         p = points[q]
         upper = np.full(m, np.inf)
-        _group_min(upper, q, np.linalg.norm(p - centroid[t], axis=1))
+        _group_min(upper, None, q, np.linalg.norm(p - centroid[t], axis=1), t)
         gap = np.maximum(np.maximum(box_lo[t] - p, p - box_hi[t]), 0.0)
         keep = np.einsum("ij,ij->i", gap, gap) <= np.minimum(upper, best)[q] ** 2
         q, t = q[keep], t[keep]
         c = corners[t]
         d = _point_triangle_distance(points[q], c[:, 0], c[:, 1], c[:, 2])
-        _group_min(best, q, d)
-    return best
+        _group_min(best, which, q, d, t)
+    return best, which
 
 
-def _group_min(out: np.ndarray, owner: np.ndarray, values: np.ndarray) -> None:
-    """out[i] = min(out[i], values where owner == i), for `owner` sorted ascending."""
+def _group_min(out: np.ndarray, which: np.ndarray | None, owner: np.ndarray, values: np.ndarray,
+               labels: np.ndarray) -> None:
+    """out[i] = min(out[i], values where owner == i), for `owner` sorted ascending; `which[i]`
+    (when given) takes the label of the value that won."""
     if not len(owner):
         return
     starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
     ids = owner[starts]
-    out[ids] = np.minimum(out[ids], np.minimum.reduceat(values, starts))
+    low = np.minimum.reduceat(values, starts)
+    if which is not None:
+        # first position in each run holding the run's minimum
+        sizes = np.diff(np.append(starts, len(owner)))
+        at = np.where(values == np.repeat(low, sizes), np.arange(len(owner)), len(owner))
+        first = np.minimum.reduceat(at, starts)
+        first = np.where(first < len(owner), first, starts)  # a run of NaN: any of it
+        better = low < out[ids]
+        which[ids[better]] = labels[first[better]]
+    out[ids] = np.minimum(out[ids], low)

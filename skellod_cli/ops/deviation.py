@@ -1,0 +1,235 @@
+"""The error model: how far a LOD's posed surface is from the original's, in both directions.
+
+A correspondence between the two surfaces is fixed once, in the bind pose, and followed through
+every pose:
+
+- every original vertex (used by a triangle, or kept by the LOD) goes to a point of the LOD
+  surface: the LOD vertex it was kept as, else the closest point of the LOD's triangles;
+- sample points of the LOD's triangles (centroids and edge midpoints) go to the closest point of
+  the original surface. Samples of a triangle or an edge whose corners the LOD kept as they were
+  (an original triangle or edge) are left out: they can never be farther from their original
+  point than the kept corners around them, which the vertices already measure.
+
+Each point is stored as a triangle's corners and barycentric weights, so a posed point is the
+same blend of the posed corners. The deviation at one time is the largest distance between
+corresponding points. Because kept vertices correspond to themselves, a LOD that only changes
+the skin measures exactly its vertex displacement. Following a bind-pose correspondence can
+over-estimate where a pose folds the surface (the closest point changes, the correspondence
+does not); it never under-estimates the distance of an original vertex from the LOD surface.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skellod_cli.ops import surface
+
+NAME = "deviation"
+CHUNK_VALUES = 8_000_000  # posed coordinates gathered at once (frames x points x 3), ~64 MB
+KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Deviation.kind`
+
+
+@dataclass(frozen=True)
+class Correspondence:
+    """Bind-pose correspondence between an original mesh (V vertices) and a LOD (W vertices).
+
+    kept            (K,) int64    original vertices the LOD kept
+    kept_lod        (K,) int64    the LOD vertex each of them is
+    dropped         (D,) int64    original vertices the LOD dropped
+    dropped_corners (D, 3) int64  LOD triangle (LOD vertex indices) holding each one's match
+    dropped_weights (D, 3) float64 barycentric weights of the match on that triangle
+    sample_lod      (S, 3) int64  LOD vertices of each sample point's triangle (or edge)
+    sample_lod_weights (S, 3) float64
+    sample_src      (S, 3) int64  original triangle holding each sample's match
+    sample_src_weights (S, 3) float64
+    bind_error      float         largest distance between corresponding points in the bind pose
+    """
+
+    kept: np.ndarray
+    kept_lod: np.ndarray
+    dropped: np.ndarray
+    dropped_corners: np.ndarray
+    dropped_weights: np.ndarray
+    sample_lod: np.ndarray
+    sample_lod_weights: np.ndarray
+    sample_src: np.ndarray
+    sample_src_weights: np.ndarray
+    bind_error: float
+
+    @property
+    def points(self) -> int:
+        """How many point pairs are measured per frame."""
+        return len(self.kept) + len(self.dropped) + len(self.sample_lod)
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Per frame, the largest distance between corresponding points and where it is.
+
+    error     (T,) float64   the distance, in the positions' units
+    kind      (T,) int8      KEPT or DROPPED (an original vertex) or SAMPLE (a LOD point)
+    vertex    (T,) int64     the original vertex at (or nearest, for a sample) the worst point
+    point     (T, 3) float64 the worst point on the posed original surface
+    direction (T, 3) float64 unit vector from there to its LOD point (zero where error is 0)
+    """
+
+    error: np.ndarray
+    kind: np.ndarray
+    vertex: np.ndarray
+    point: np.ndarray
+    direction: np.ndarray
+
+
+def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positions: np.ndarray,
+               lod_triangles: np.ndarray, lod_source: np.ndarray | None = None) -> Correspondence:
+    """Fix the correspondence between an original mesh and its LOD in the bind pose.
+
+    src_positions (V, 3) float, src_triangles (F, 3) int, lod_positions (W, 3) float,
+    lod_triangles (G, 3) int; lod_source (W,) int64 gives the original vertex each LOD vertex is
+    a copy of (None: nothing is known, every point is matched by distance alone).
+    """
+    src = np.asarray(src_positions, np.float64).reshape(-1, 3)
+    lod = np.asarray(lod_positions, np.float64).reshape(-1, 3)
+    src_tris = np.asarray(src_triangles, np.int64).reshape(-1, 3)
+    lod_tris = np.asarray(lod_triangles, np.int64).reshape(-1, 3)
+    _check_indices(src_tris, len(src), "src_triangles")
+    _check_indices(lod_tris, len(lod), "lod_triangles")
+    # (1) Kept vertices are themselves; an original vertex kept twice takes either copy.
+    source = None
+    if lod_source is not None:
+        source = np.asarray(lod_source, np.int64).reshape(-1)
+        if len(source) != len(lod):
+            raise ValueError(f"lod_source has {len(source)} entries for {len(lod)} LOD vertices")
+        _check_indices(source, len(src), "lod_source")
+    as_lod = np.full(len(src), -1, np.int64)
+    if source is not None:
+        as_lod[source[::-1]] = np.arange(len(source))[::-1]  # the first copy wins
+    used = np.zeros(len(src), bool)
+    used[src_tris.ravel()] = True
+    used |= as_lod >= 0
+    kept = np.flatnonzero(used & (as_lod >= 0))
+    dropped = np.flatnonzero(used & (as_lod < 0))
+    # (2) Dropped vertices: the closest point of the LOD surface.
+    if len(dropped) and not len(lod_tris):
+        raise ValueError("the LOD has no triangles for the original vertices it dropped")
+    d_corners, d_weights, d_dist = _closest(src[dropped], lod, lod_tris)
+    # (3) LOD samples that are not on an original triangle or edge: the closest original point.
+    s_lod, s_lod_w = _samples(lod_tris, source, src_tris)
+    s_points = np.einsum("sk,skj->sj", s_lod_w, lod[s_lod]) if len(s_lod) else np.zeros((0, 3))
+    if len(s_lod) and not len(src_tris):
+        raise ValueError("the original has no triangles to match the LOD's triangles on")
+    s_src, s_src_w, s_dist = _closest(s_points, src, src_tris)
+    bind = max(float(d_dist.max(initial=0.0)), float(s_dist.max(initial=0.0)))
+    kept_dist = np.linalg.norm(src[kept] - lod[as_lod[kept]], axis=1).max(initial=0.0)
+    return Correspondence(
+        kept=kept, kept_lod=as_lod[kept], dropped=dropped, dropped_corners=d_corners,
+        dropped_weights=d_weights, sample_lod=s_lod, sample_lod_weights=s_lod_w,
+        sample_src=s_src, sample_src_weights=s_src_w, bind_error=max(bind, float(kept_dist)))
+
+
+def _check_indices(index: np.ndarray, count: int, what: str) -> None:
+    if index.size and (index.min() < 0 or index.max() >= count):
+        raise ValueError(f"{what} indexes past the {count} vertices")
+
+
+def _closest(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest point of the surface (positions, triangles) to each point (m, 3): its triangle's
+    corners (m, 3) int64, barycentric weights (m, 3) float64 and distance (m,) float64."""
+    if not len(points):
+        return np.zeros((0, 3), np.int64), np.zeros((0, 3)), np.zeros(0)
+    corners = positions[triangles]
+    dist, which = surface.nearest_triangles(points, corners)
+    c = corners[which]
+    weights = surface.closest_barycentric(points, c[:, 0], c[:, 1], c[:, 2])
+    return triangles[which], weights, dist
+
+
+def _samples(lod_tris: np.ndarray, source: np.ndarray | None, src_tris: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids and edge midpoints of the LOD's triangles, as corners (S, 3) and weights (S, 3),
+    leaving out those of triangles and edges the original has too (same source vertices)."""
+    if not len(lod_tris):
+        return np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    edges = np.unique(np.sort(lod_tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    tris = lod_tris
+    if source is not None:
+        tris = tris[~_rows_in(np.sort(source[tris], axis=1), np.sort(src_tris, axis=1))]
+        src_edges = np.sort(src_tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        edges = edges[~_rows_in(np.sort(source[edges], axis=1), src_edges)]
+    corners = np.concatenate([tris, np.concatenate([edges, edges[:, :1]], axis=1)])
+    weights = np.concatenate([np.full((len(tris), 3), 1.0 / 3.0),
+                              np.tile([0.5, 0.5, 0.0], (len(edges), 1))])
+    return corners.astype(np.int64), weights
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """(n,) bool: whether each row of `rows` (n, k) int is a row of `table` (m, k)."""
+    if not len(rows) or not len(table):
+        return np.zeros(len(rows), bool)
+    _, inverse = np.unique(np.concatenate([rows, table]), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    return np.isin(inverse[:len(rows)], inverse[len(rows):])
+
+
+def deviation(corr: Correspondence, src_posed: np.ndarray, lod_posed: np.ndarray) -> Deviation:
+    """The largest distance between corresponding points at each frame, and where it is.
+
+    src_posed (T, V, 3) and lod_posed (T, W, 3) float: the original and the LOD vertices posed
+    at the same T times (same dtype; float32 halves the memory traffic). Frames are measured a
+    chunk at a time so memory stays bounded on long clips.
+    """
+    src_posed, lod_posed = np.asarray(src_posed), np.asarray(lod_posed)
+    if src_posed.ndim != 3 or lod_posed.ndim != 3 or len(src_posed) != len(lod_posed):
+        raise ValueError("src_posed and lod_posed must be (T, V, 3) and (T, W, 3) at the same T")
+    frames = len(src_posed)
+    error = np.zeros(frames)
+    kind = np.zeros(frames, np.int8)
+    vertex = np.zeros(frames, np.int64)
+    point = np.zeros((frames, 3))
+    direction = np.zeros((frames, 3))
+    step = max(1, CHUNK_VALUES // max(1, 3 * corr.points))
+    for start in range(0, frames, step):
+        t = slice(start, min(frames, start + step))
+        parts = [
+            (KEPT, src_posed[t][:, corr.kept], lod_posed[t][:, corr.kept_lod], corr.kept),
+            (DROPPED, src_posed[t][:, corr.dropped],
+             _blend(lod_posed[t], corr.dropped_corners, corr.dropped_weights), corr.dropped),
+            (SAMPLE, _blend(src_posed[t], corr.sample_src, corr.sample_src_weights),
+             _blend(lod_posed[t], corr.sample_lod, corr.sample_lod_weights),
+             corr.sample_src[np.arange(len(corr.sample_src)),
+                             np.argmax(corr.sample_src_weights, axis=1)]
+             if len(corr.sample_src) else np.zeros(0, np.int64)),
+        ]
+        for k, a, b, names in parts:
+            if not a.shape[1]:
+                continue
+            diff = b - a
+            d2 = np.einsum("tpi,tpi->tp", diff, diff)
+            where = np.argmax(np.nan_to_num(d2, nan=np.inf), axis=1)
+            rows = np.arange(d2.shape[0])
+            worst = np.sqrt(d2[rows, where].astype(np.float64))
+            worst = np.where(np.isnan(worst), np.inf, worst)
+            frame = np.arange(t.start, t.stop)
+            better = worst > error[frame]
+            f, w = frame[better], where[better]
+            error[f] = worst[better]
+            kind[f] = k
+            vertex[f] = names[w]
+            point[f] = a[rows[better], w]
+            step_vec = diff[rows[better], w].astype(np.float64)
+            length = np.linalg.norm(step_vec, axis=1, keepdims=True)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                direction[f] = np.where(length > 0, step_vec / length, 0.0)
+    return Deviation(error=error, kind=kind, vertex=vertex, point=point, direction=direction)
+
+
+def _blend(posed: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(T, m, 3): posed (T, n, 3) points blended at corners (m, 3) with weights (m, 3)."""
+    w = weights.astype(posed.dtype)
+    out = posed[:, corners[:, 0]] * w[None, :, 0, None]
+    out += posed[:, corners[:, 1]] * w[None, :, 1, None]
+    out += posed[:, corners[:, 2]] * w[None, :, 2, None]
+    return out

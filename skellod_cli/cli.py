@@ -28,6 +28,13 @@ def _warn(text: str) -> None:
     click.echo(f"skellod: warning: {text}", err=True)
 
 
+def _progress(as_json: bool):
+    """Progress on stderr when it is a terminal and the output is not machine-readable."""
+    from skellod_cli import progress
+
+    return progress.StderrProgress() if sys.stderr.isatty() and not as_json else progress.SILENT
+
+
 def _note(text: str) -> None:
     click.echo(f"skellod: {text}", err=True)
 
@@ -133,7 +140,7 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
         lock_borders=lock_borders,
     )
     progress = _note if sys.stderr.isatty() and not as_json else (lambda _: None)
-    result = run_build(input_path, options, log=progress)
+    result = run_build(input_path, options, log=progress, progress=_progress(as_json))
     for w in result.warnings:
         _warn(w)
     if as_json:
@@ -145,8 +152,8 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
     click.echo(f"{input_path.name}: {len(m['joints'])} joints in {len(m['skins'])} skin(s)")
     for lod in m["lods"]:
         exact = "" if lod["threshold_exact"] else " (threshold tied)"
-        if "max_error_rel" in lod:
-            exact += f"  error {100 * lod['max_error_rel']:.3g}%"
+        if "error_rel" in lod:
+            exact += f"  error {100 * lod['error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
                    f"{exact}  -> {Path(options.out_dir) / lod['file']}")
@@ -218,7 +225,7 @@ def init(input_path, out_path, force, resource_root, as_json):
               "(default 30).")
 @click.option("--times", default=None, metavar="T1,T2,...", help="Explicit sample times in seconds.")
 @click.option("--max-error", type=float, default=None,
-              help="Allowed deviation as a fraction of the bind-pose diagonal (default: each "
+              help="Allowed error as a fraction of the bind-pose diagonal (default: each "
                    "LOD's max_error from the sidecar; LOD0 is always held to 1e-5).")
 @click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the error against every bone count, as .png or .csv.")
@@ -250,9 +257,10 @@ def verify(input_path, manifest, clips, fps, times, max_error, curve, resource_r
         max_error=max_error,
         resource_root=resource_root,
     )
-    report = verify_mod.run(input_path, manifest, options)
+    shown = _progress(as_json)
+    report = verify_mod.run(input_path, manifest, options, shown)
     if curve is not None:
-        ks, errors = verify_mod.error_curve(input_path, manifest, options)
+        ks, errors = verify_mod.error_curve(input_path, manifest, options, shown)
         lod_bones = [lod["bones"] for lod in report["lods"]]
         verify_mod.write_curve(curve, ks, errors, lod_bones, report["diagonal"])
         report["curve"] = str(curve)

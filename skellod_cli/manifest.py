@@ -39,7 +39,7 @@ def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
     if plan.spec is not None:
         entry["triangle_fraction"] = plan.spec.triangles
         if plan.spec.max_error is not None:
-            entry["max_error_allowed"] = plan.spec.max_error
+            entry["max_error"] = plan.spec.max_error
         if plan.spec.screen_coverage is not None:
             entry["screen_coverage"] = plan.spec.screen_coverage
     return entry

@@ -23,6 +23,7 @@ from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.gltf_io.writer import Output, to_glb, to_gltf
 from skellod_cli.ops import simplify
+from skellod_cli.progress import SILENT, Progress
 from skellod_cli.skins import common_root_warnings, rebind_skins
 
 
@@ -58,7 +59,8 @@ def _quiet(_: str) -> None:
 # --- build ----------------------------------------------------------------------------------
 
 
-def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _quiet) -> BuildResult:
+def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _quiet,
+          progress: Progress = SILENT) -> BuildResult:
     """Read, order, and write every LOD plus the manifest. Nothing is written if any step fails."""
     input_path = Path(input_path)
     if options.format not in ("glb", "gltf"):
@@ -107,23 +109,23 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     write_files(files, inputs=inputs)
     if options.verify:
         log("verifying")
-        _record_errors(input_path, manifest_path, manifest, options, warnings)
+        _record_errors(input_path, manifest_path, manifest, options, warnings, progress)
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,
-                   warnings: list[str]) -> None:
+                   warnings: list[str], progress: Progress = SILENT) -> None:
     """Play every clip on what was written and store each LOD's error in the manifest."""
     from skellod_cli import verify
 
     report = verify.run(input_path, manifest_path,
-                        verify.VerifyOptions(resource_root=options.resource_root))
+                        verify.VerifyOptions(resource_root=options.resource_root), progress)
     for lod, measured in zip(manifest["lods"], report["lods"]):
-        lod["max_error"] = measured["max_error"]
-        lod["max_error_rel"] = measured["max_error_rel"]
+        for key in ("error", "error_rel", "error_bones_rel", "error_mesh_rel"):
+            lod[key] = measured[key]
         if not measured["passed"]:
-            warnings.append(f"LOD{lod['level']}: deviation {measured['max_error_rel']:.3g} of the "
-                            f"size is over its bound {measured.get('allowed')}")
+            warnings.append(f"LOD{lod['level']}: error {100 * measured['error_rel']:.3g}% of the "
+                            f"size is over its bound {100 * measured['max_error']:.3g}%")
     manifest["verify"] = {"diagonal": report["diagonal"], "passed": report["passed"]}
     write_files([(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())])
 

@@ -1,11 +1,14 @@
-"""`verify`: play every animation on the input and on each LOD and measure how far vertices move.
+"""`verify`: play every animation on the input and on each LOD and measure how far the LOD looks.
 
-Per skinned node (node indices are the same in the input and every LOD file) each primitive of
-the LOD is compared with the same primitive of the input, vertex by vertex: through the LOD's
-`_SKELLOD_SOURCE` attribute (the input vertex of each LOD vertex) when a mesh was simplified,
-else one to one. Distances are absolute, in the asset's units; the relative figures divide by
-the diagonal of the input's skinned bind-pose bounding box. LOD0 must match within
-`LOD0_TOLERANCE` of it (float32 storage); other LODs within their `max_error_allowed`.
+The measure is the error model of `ops.deviation`: at every sampled time, the largest distance
+between the posed input surface and the posed LOD surface, through correspondences fixed in the
+bind pose per skinned node (node indices are the same in the input and every LOD file). A LOD's
+vertices are found in the input by their values (they are copies), so no bookkeeping has to
+travel in the LOD files. Besides the total (the LOD's skin on the LOD's mesh), each LOD gets its
+two causes measured apart: the bones alone (the LOD's skin on the input's mesh) and the mesh
+alone (the input's skin on the LOD's mesh). Distances are in the asset's units; the relative
+figures divide by the diagonal of the input's skinned bind-pose bounding box. LOD0 must match
+within `LOD0_TOLERANCE` of it (float32 storage); other LODs within their `max_error` bound.
 
 `error_curve` runs the design note's runtime loop for every bone count k on the input mesh, so
 an artist can see where removing bones starts to hurt.
@@ -26,13 +29,17 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
+from skellod_cli.ops import deviation, runtime
 from skellod_cli.ops import order as order_mod
-from skellod_cli.ops import runtime
+from skellod_cli.ops import reduce as reduce_mod
+from skellod_cli.ops.weights import influence_sets
+from skellod_cli.progress import SILENT, Progress
 
 NAME = "verify"
 MANIFEST_VERSION = 1
 LOD0_TOLERANCE = 1e-5      # LOD0 is the input reordered: float32 rounding only, as a size fraction
-SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"
+SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex of each LOD vertex, in files of earlier versions
+TRIANGLES = 4
 CHUNK_FRAMES = 64          # frames skinned at once; bounds memory on long clips
 REST_POSE = "(rest pose)"
 
@@ -42,8 +49,8 @@ class VerifyOptions:
     clips: tuple[str, ...] = ()              # clip names or indices ("0"); empty = every clip
     fps: float = 30.0                        # samples per second, plus every key time
     times: tuple[float, ...] | None = None   # explicit sample times (seconds) instead of fps
-    max_error: float | None = None           # allowed deviation as a fraction of the diagonal;
-                                             # None: each LOD's `max_error_allowed`, if any
+    max_error: float | None = None           # allowed error as a fraction of the diagonal;
+                                             # None: each LOD's `max_error` bound, if any
     resource_root: Path | None = None        # folder the input's URIs may resolve into
 
 
@@ -188,17 +195,94 @@ def bind_diagonal(doc: Document, nodes: list[int] | None = None) -> float:
     return float(np.linalg.norm(allp.max(axis=0) - allp.min(axis=0))) if len(allp) else 0.0
 
 
-def vertex_maps(doc: Document, lod: Document, nodes: list[int], lod_name: str
-                ) -> dict[tuple[int, int], np.ndarray | None]:
-    """(node, primitive) -> input vertex index (V_lod,) int64 of each LOD vertex, None for 1:1.
+# --- matching a LOD to the input ------------------------------------------------------------
 
-    Raises InputError when the LOD's nodes, meshes or vertices do not line up with the input's.
+
+@dataclass(frozen=True)
+class NodeMesh:
+    """Every primitive of one node's mesh as one vertex array, in the bind pose.
+
+    positions (V, 3) float64, triangles (F, 3) int64 (of the triangle primitives), offsets
+    (P + 1,) int64: primitive p holds vertices offsets[p]:offsets[p + 1].
     """
+
+    positions: np.ndarray
+    triangles: np.ndarray
+    offsets: np.ndarray
+
+
+def node_mesh(doc: Document, node: int) -> NodeMesh:
+    """The primitives of node `node`'s mesh concatenated: what one correspondence covers."""
+    points, tris, offsets = [], [], [0]
+    for prim in doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]:
+        count = _vertex_count(doc, prim)
+        if count:
+            points.append(doc.floats(prim["attributes"]["POSITION"]))
+            if prim.get("mode", TRIANGLES) == TRIANGLES:
+                index = (doc.accessor(prim["indices"])[:, 0].astype(np.int64) if "indices" in prim
+                         else np.arange(count, dtype=np.int64))
+                tris.append(index[:len(index) - len(index) % 3].reshape(-1, 3) + offsets[-1])
+        offsets.append(offsets[-1] + count)
+    return NodeMesh(positions=np.concatenate(points) if points else np.zeros((0, 3)),
+                    triangles=np.concatenate(tris) if tris else np.zeros((0, 3), np.int64),
+                    offsets=np.asarray(offsets, np.int64))
+
+
+def source_vertices(doc: Document, prim: dict, lod: Document, lod_prim: dict, where: str
+                    ) -> np.ndarray:
+    """(W,) int64: the input vertex each vertex of the LOD's primitive is a copy of.
+
+    LOD vertices are copies of input vertices, so they are found by their values: every
+    attribute both primitives have (and their morph targets) except the skin's, which a LOD
+    rewrites. Identical input vertices may match either. Files of earlier versions that carry
+    `_SKELLOD_SOURCE` fall back on it. Raises InputError when a LOD vertex matches nothing.
+    """
+    names = [a for a in lod_prim["attributes"] if a in prim["attributes"]
+             and not a.startswith(("JOINTS_", "WEIGHTS_")) and a != SOURCE_ATTRIBUTE]
+    targets = list(zip(prim.get("targets", []), lod_prim.get("targets", [])))
+    mine = _vertex_rows(doc, prim["attributes"], names, [t for t, _ in targets])
+    theirs = _vertex_rows(lod, lod_prim["attributes"], names, [t for _, t in targets])
+    if mine.shape == theirs.shape and np.array_equal(mine, theirs):
+        return np.arange(len(mine), dtype=np.int64)
+    _, inverse = np.unique(np.concatenate([mine, theirs]), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    first = np.full(inverse.max(initial=-1) + 1, -1, np.int64)
+    first[inverse[:len(mine)][::-1]] = np.arange(len(mine))[::-1]
+    source = first[inverse[len(mine):]]
+    missing = int(np.count_nonzero(source < 0))
+    if not missing:
+        return source
+    legacy = lod_prim["attributes"].get(SOURCE_ATTRIBUTE)
+    if legacy is not None:
+        index = lod.floats(legacy)[:, 0]
+        if (len(index) == len(theirs) and np.all(index == np.round(index))
+                and (not len(index) or (index.min() >= 0 and index.max() < len(mine)))):
+            return index.astype(np.int64)
+    raise InputError(f"{where}: {missing} of its {len(theirs)} vertices match no vertex of the "
+                     "input (a LOD's vertices are copies of the input's)", lod.name,
+                     hint="verify the LODs against the input they were built from, or rebuild "
+                          "them with `skellod build`")
+
+
+def _vertex_rows(doc: Document, attributes: dict, names: list[str], targets: list[dict]
+                 ) -> np.ndarray:
+    """(V, C) float64: the values of `names` (and the targets' same attributes) side by side."""
+    columns = [doc.floats(attributes[n]).reshape(len(doc.floats(attributes["POSITION"])), -1)
+               for n in names]
+    for target in targets:
+        columns += [doc.floats(target[n]) for n in sorted(target) if n in attributes]
+    return np.concatenate(columns, axis=1) + 0.0  # -0.0 and 0.0 are the same value
+
+
+def check_lod(doc: Document, lod: Document, nodes: list[int], lod_name: str) -> None:
+    """Raise InputError when the LOD's nodes, meshes or animations do not line up with the input's."""
     in_nodes, lod_nodes = doc.json.get("nodes", []), lod.json.get("nodes", [])
     if len(in_nodes) != len(lod_nodes):
         raise InputError(f"has {len(lod_nodes)} nodes, the input {len(in_nodes)}; node indices "
                          "must be the input's", lod_name, hint="rebuild with `skellod build`")
-    out = {}
+    if len(lod.json.get("animations", [])) != len(doc.json.get("animations", [])):
+        raise InputError("does not have the input's animations", lod_name,
+                         hint="rebuild with `skellod build`")
     for n in nodes:
         entry = lod_nodes[n]
         if "mesh" not in entry or "skin" not in entry:
@@ -208,21 +292,74 @@ def vertex_maps(doc: Document, lod: Document, nodes: list[int], lod_name: str
         if len(in_prims) != len(lod_prims):
             raise InputError(f"node {n}'s mesh has {len(lod_prims)} primitives, the input's "
                              f"{len(in_prims)}", lod_name)
-        for p, (a, b) in enumerate(zip(in_prims, lod_prims)):
-            n_in, n_lod = _vertex_count(doc, a), _vertex_count(lod, b)
-            source = b["attributes"].get(SOURCE_ATTRIBUTE)
-            if source is not None:
-                index = lod.accessor(source)[:, 0].astype(np.int64)
-                if len(index) != n_lod or (len(index) and (index.min() < 0 or index.max() >= n_in)):
-                    raise InputError(f"node {n} primitive {p}: {SOURCE_ATTRIBUTE} does not map "
-                                     f"its {n_lod} vertices into the input's {n_in}", lod_name)
-                out[(n, p)] = index
-            elif n_lod == n_in:
-                out[(n, p)] = None
-            else:
-                raise InputError(f"node {n} primitive {p} has {n_lod} vertices, the input's "
-                                 f"{n_in}, and no {SOURCE_ATTRIBUTE} attribute mapping them",
+
+
+@dataclass
+class NodePair:
+    """One skinned node of the input and of one LOD, matched in the bind pose."""
+
+    node: int
+    source: np.ndarray                  # (W,) input vertex (in the node's mesh) of each LOD vertex
+    correspondence: deviation.Correspondence
+    bones: list                         # per input primitive: (joints, weights) of the LOD's
+                                        # skin on the input's vertices, or None (not skinned)
+
+
+def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
+              max_influences: int | None, lod_name: str) -> NodePair:
+    """Match node `node` of the LOD with the input's: vertices, surfaces and skins."""
+    in_prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
+    lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
+    mine, theirs = node_mesh(doc, node), node_mesh(lod, node)
+    source = []
+    for p, (a, b) in enumerate(zip(in_prims, lod_prims)):
+        if _vertex_count(lod, b):
+            if not _vertex_count(doc, a):
+                raise InputError(f"node {node} primitive {p} has vertices the input's has not",
                                  lod_name)
+            source.append(source_vertices(doc, a, lod, b, f"node {node} primitive {p}")
+                          + mine.offsets[p])
+    source = np.concatenate(source) if source else np.zeros(0, np.int64)
+    try:
+        corr = deviation.correspond(mine.positions, mine.triangles, theirs.positions,
+                                    theirs.triangles, source)
+    except ValueError as exc:
+        raise InputError(f"node {node}: {exc}", lod_name) from None
+    return NodePair(node=node, source=source, correspondence=corr,
+                    bones=lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name))
+
+
+def lod_skin_on_input(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
+                      max_influences: int | None, lod_name: str) -> list:
+    """The LOD's skin applied to every input vertex of node `node`: per input primitive the
+    influences (joints (V, I) int64 into the LOD skin, weights (V, I) float64), or None.
+
+    As build does: a joint the LOD skin lacks gives its weight to its nearest kept ancestor, the
+    strongest `max_influences` stay, and weights are quantized in the LOD's stored type.
+    """
+    s_in, s_lod = doc.json["nodes"][node]["skin"], lod.json["nodes"][node]["skin"]
+    in_joints = doc.json["skins"][s_in]["joints"]
+    lod_joints = {j: e for e, j in enumerate(lod.json["skins"][s_lod]["joints"])}
+    kept = np.array([j in lod_joints for j in in_joints], bool)
+    try:
+        target = reduce_mod.fold_targets(kept, skeleton.skin_parents(s_in))
+    except ValueError:
+        raise InputError(f"node {node}: the LOD's skin has lost a root joint of the input's "
+                         "skin", lod_name, hint="rebuild with `skellod build`") from None
+    remap = np.array([lod_joints[in_joints[t]] for t in target], np.int64)
+    lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
+    out = []
+    for p, prim in enumerate(doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]):
+        if not _vertex_count(doc, prim) or not influence_sets(prim["attributes"]):
+            out.append(None)
+            continue
+        joints, weights = anim.influences(doc, prim, len(in_joints), f"node {node} primitive {p}")
+        stored = lod_prims[p]["attributes"].get("WEIGHTS_0") if p < len(lod_prims) else None
+        ctype = lod.json["accessors"][stored]["componentType"] if stored is not None else 5126
+        units = reduce_mod.UNITS.get(ctype, reduce_mod.FLOAT_UNITS)
+        limit = joints.shape[1] if max_influences is None else min(max_influences, joints.shape[1])
+        cleaned = reduce_mod.clean(remap[joints], weights, limit, units)
+        out.append((cleaned.joints, cleaned.weights / units))
     return out
 
 
@@ -236,16 +373,65 @@ def _chunks(n: int, size: int = CHUNK_FRAMES):
         yield slice(start, min(n, start + size))
 
 
+# --- posing ---------------------------------------------------------------------------------
+
+
+def posed_node(doc: Document, node: int, pose: anim.Pose, world: np.ndarray) -> np.ndarray:
+    """(T, V, 3) float64 world positions of every vertex of node `node`'s mesh."""
+    parts = anim.skinned_positions(doc, node, pose, world)
+    return np.concatenate(parts, axis=1) if parts else np.zeros((len(world), 0, 3))
+
+
+def posed_with_lod_skin(doc: Document, lod: Document, pair: NodePair, pose: anim.Pose,
+                        world: np.ndarray, lod_world: np.ndarray, full: np.ndarray) -> np.ndarray:
+    """(T, V, 3): the input's vertices of the node skinned by the LOD's skin (bones alone)."""
+    node = pair.node
+    matrices = anim.skin_matrices(lod, lod.json["nodes"][node]["skin"], lod_world)
+    weights = anim.morph_weights(doc, node, pose)
+    out = full.copy()
+    offsets = node_mesh_offsets(doc, node)
+    prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
+    for p, influence in enumerate(pair.bones):
+        if influence is None:
+            continue
+        points = anim.primitive_points(doc, prims[p], weights)
+        out[:, offsets[p]:offsets[p + 1]] = anim.skin_points(points, *influence, matrices)
+    return out
+
+
+def node_mesh_offsets(doc: Document, node: int) -> np.ndarray:
+    """(P + 1,) int64 first vertex of each primitive of the node's mesh, and the total."""
+    counts = [_vertex_count(doc, prim)
+              for prim in doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]]
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+
 # --- run ------------------------------------------------------------------------------------
 
 
-def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_DEFAULTS) -> dict:
-    """Play the clips on the input and every LOD of the manifest; the deviation report.
+@dataclass
+class _Worst:
+    """The largest total error of one LOD over one clip, the two parts, and where it was."""
 
-    {"input", "manifest", "diagonal", "lods": [{"level", "file", "bones", "max_error",
-    "max_error_rel", "allowed", "passed", "clips": [{"clip", "index", "frames", "max_error",
-    "mean_error"}]}], "passed"}; errors in the asset's units, `*_rel` and `allowed` as
-    fractions of the diagonal.
+    error: float = 0.0
+    bones: float = 0.0
+    mesh: float = 0.0
+    time: float | None = None
+    node: int | None = None
+    vertex: int | None = None
+    point: np.ndarray | None = None
+
+
+def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_DEFAULTS,
+        progress: Progress = SILENT) -> dict:
+    """Play the clips on the input and every LOD of the manifest; the error report.
+
+    {"input", "manifest", "diagonal", "lods": [{"level", "file", "bones", "triangles", "error",
+    "error_rel", "error_bones_rel", "error_mesh_rel", "max_error", "passed", "worst",
+    "clips": [{"clip", "index", "frames", "error", "error_rel", "error_bones_rel",
+    "error_mesh_rel", "worst"}]}], "passed"}. `error` is in the asset's units, `*_rel` and the
+    bound `max_error` are fractions of the diagonal; `worst` names the clip, time, node and the
+    joint nearest the worst point.
     """
     input_path, manifest_path = Path(input_path), Path(manifest_path)
     _check_options(options)
@@ -256,57 +442,132 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     paths = lod_paths(manifest, manifest_path)
     lods = [read(p, manifest_path.parent) for p in paths]
     nodes = anim.skinned_nodes(doc)
-    maps = [vertex_maps(doc, lod, nodes, p.name) for lod, p in zip(lods, paths)]
-    clips = select_clips(doc, options)
     for lod, path in zip(lods, paths):
-        if len(lod.json.get("animations", [])) != len(doc.json.get("animations", [])):
-            raise InputError("does not have the input's animations", path.name,
-                             hint="rebuild with `skellod build`")
+        check_lod(doc, lod, nodes, path.name)
+    clips = select_clips(doc, options)
+    times = [sample_times(doc, clip, options) for clip in clips]
+    skeleton = skeleton_mod.from_gltf(doc.json, doc.name) if nodes else None
+    # (2) Fix each LOD's correspondence with the input in the bind pose.
+    progress.task("matching LODs to the input", len(lods))
+    pairs = []
+    for entry, lod, path in zip(manifest["lods"], lods, paths):
+        limit = entry.get("max_influences")
+        limit = limit if _is_int(limit) and limit > 0 else None
+        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name) for n in nodes])
+        progress.advance(1, path.name)
     diagonal = bind_diagonal(doc, nodes)
-    # (2) Play each clip once per document, chunk by chunk, and compare vertex by vertex.
-    stats = np.zeros((len(lods), len(clips), 3))  # max, sum, count
-    frames = []
+    # (3) Play each clip once per document, chunk by chunk, and measure every LOD.
+    worst = [[_Worst() for _ in clips] for _ in lods]
+    progress.task("verifying", sum(len(t) for t in times) * len(lods))
     for c, clip in enumerate(clips):
-        times = sample_times(doc, clip, options)
-        frames.append(len(times))
-        for chunk in _chunks(len(times)):
-            t = times[chunk]
-            ref = positions(doc, nodes, anim.sample_locals(doc, clip, t))
+        for chunk in _chunks(len(times[c])):
+            t = times[c][chunk]
+            pose = anim.sample_locals(doc, clip, t)
+            world = anim.world_matrices(doc, pose)
+            full = {n: posed_node(doc, n, pose, world) for n in nodes}
             for i, lod in enumerate(lods):
-                got = positions(lod, nodes, anim.sample_locals(lod, clip, t))
-                for key, points in got.items():
-                    mapped = ref[key] if maps[i][key] is None else ref[key][:, maps[i][key]]
-                    d = np.linalg.norm(points - mapped, axis=-1)
-                    if d.size:
-                        stats[i, c, 0] = max(stats[i, c, 0], float(np.nan_to_num(d, nan=np.inf).max()))
-                        stats[i, c, 1] += float(d.sum())
-                        stats[i, c, 2] += d.size
-    # (3) Report against each LOD's bound.
+                lod_pose = anim.sample_locals(lod, clip, t)
+                lod_world = anim.world_matrices(lod, lod_pose)
+                _measure(doc, lod, pairs[i], pose, world, lod_pose, lod_world, full, t,
+                         worst[i][c])
+                progress.advance(len(t), f"{clip_label(doc, clip)}: LOD{manifest['lods'][i]['level']}")
+    progress.done()
+    # (4) Report against each LOD's bound.
     entries = []
     for i, lod in enumerate(manifest["lods"]):
-        worst = float(stats[i, :, 0].max()) if len(clips) else 0.0
-        rel = _relative(worst, diagonal)
-        if lod["level"] == 0:
-            allowed = LOD0_TOLERANCE
-        elif options.max_error is not None:
-            allowed = float(options.max_error)
-        else:
-            allowed = lod.get("max_error_allowed")
+        rows = [_clip_entry(doc, clip, len(times[c]), worst[i][c], diagonal, nodes)
+                for c, clip in enumerate(clips)]
+        top = max(range(len(rows)), key=lambda r: rows[r]["error"]) if rows else None
+        error = rows[top]["error"] if rows else 0.0
+        bound = _bound(lod, options)
+        rel = _relative(error, diagonal)
         entries.append({
             "level": lod["level"],
             "file": lod["file"],
             "bones": lod["bones"],
-            "max_error": worst,
-            "max_error_rel": rel,
-            "allowed": allowed,
-            "passed": bool(allowed is None or rel <= allowed),
-            "clips": [{"clip": clip_label(doc, clip), "index": clip, "frames": frames[c],
-                       "max_error": float(stats[i, c, 0]),
-                       "mean_error": float(stats[i, c, 1] / stats[i, c, 2]) if stats[i, c, 2] else 0.0}
-                      for c, clip in enumerate(clips)],
+            "triangles": lod.get("triangles"),
+            "error": error,
+            "error_rel": rel,
+            "error_bones_rel": max((r["error_bones_rel"] for r in rows), default=0.0),
+            "error_mesh_rel": max((r["error_mesh_rel"] for r in rows), default=0.0),
+            "max_error": bound,
+            "passed": bool(bound is None or rel <= bound),
+            "worst": rows[top]["worst"] if rows else None,
+            "clips": rows,
         })
     return {"input": input_path.name, "manifest": manifest_path.name, "diagonal": diagonal,
             "lods": entries, "passed": all(e["passed"] for e in entries)}
+
+
+def _measure(doc: Document, lod: Document, pairs: list[NodePair], pose: anim.Pose,
+             world: np.ndarray, lod_pose: anim.Pose, lod_world: np.ndarray,
+             full: dict[int, np.ndarray], times: np.ndarray, worst: _Worst) -> None:
+    """Fold one chunk of frames of one LOD into `worst`: the total error (the LOD's skin on its
+    mesh), the bones alone (its skin on the input's mesh), the mesh alone (the input's skin on
+    its mesh), each against the input's skin on the input's mesh."""
+    frames = len(times)
+    total, bones, mesh = np.zeros(frames), np.zeros(frames), np.zeros(frames)
+    where: list[tuple | None] = [None] * frames
+    for pair in pairs:
+        original = full[pair.node]
+        corr = pair.correspondence
+        dev = deviation.deviation(corr, original, posed_node(lod, pair.node, lod_pose, lod_world))
+        better = dev.error > total
+        for f in np.flatnonzero(better):
+            where[f] = (pair.node, int(dev.vertex[f]), dev.point[f])
+        total = np.maximum(total, dev.error)
+        mesh = np.maximum(mesh, deviation.deviation(corr, original, original[:, pair.source]).error)
+        measured = np.concatenate([corr.kept, corr.dropped])
+        if len(measured):
+            moved = posed_with_lod_skin(doc, lod, pair, pose, world, lod_world, original)
+            step = moved[:, measured] - original[:, measured]
+            bones = np.maximum(bones, np.sqrt(np.einsum("tvi,tvi->tv", step, step).max(axis=1)))
+    f = int(np.argmax(total)) if frames else 0
+    if frames and (total[f] > worst.error or worst.time is None):
+        worst.error = float(total[f])
+        worst.time = float(times[f])
+        if where[f] is not None:
+            worst.node, worst.vertex, worst.point = where[f]
+    worst.bones = max(worst.bones, float(bones.max(initial=0.0)))
+    worst.mesh = max(worst.mesh, float(mesh.max(initial=0.0)))
+
+
+def _clip_entry(doc: Document, clip: int | None, frames: int, worst: _Worst, diagonal: float,
+                nodes: list[int]) -> dict:
+    return {"clip": clip_label(doc, clip), "index": clip, "frames": frames,
+            "error": worst.error, "error_rel": _relative(worst.error, diagonal),
+            "error_bones_rel": _relative(worst.bones, diagonal),
+            "error_mesh_rel": _relative(worst.mesh, diagonal),
+            "worst": _where(doc, clip, worst)}
+
+
+def _where(doc: Document, clip: int | None, worst: _Worst) -> dict | None:
+    """Clip, time, node and primitive of the worst point, and the skin joint nearest to it then."""
+    if worst.time is None or worst.node is None:
+        return None
+    node = worst.node
+    offsets = node_mesh_offsets(doc, node)
+    prim = int(np.searchsorted(offsets, worst.vertex, "right") - 1)
+    world = anim.world_matrices(doc, anim.sample_locals(doc, clip, np.array([worst.time])))[0]
+    joints = np.asarray(doc.json["skins"][doc.json["nodes"][node]["skin"]]["joints"], np.int64)
+    nearest = int(joints[np.argmin(np.linalg.norm(world[joints, :3, 3] - worst.point, axis=1))])
+    return {"clip": clip_label(doc, clip), "time": round(worst.time, 6),
+            "node": skeleton_mod.joint_name(doc.json["nodes"][node], node),
+            "primitive": prim, "vertex": int(worst.vertex - offsets[prim]),
+            "joint": skeleton_mod.joint_name(doc.json["nodes"][nearest], nearest)}
+
+
+def _bound(lod: dict, options: VerifyOptions) -> float | None:
+    """The allowed error of a manifest LOD: LOD0's fixed tolerance, the option, or the sidecar's."""
+    if lod["level"] == 0:
+        return LOD0_TOLERANCE
+    if options.max_error is not None:
+        return float(options.max_error)
+    for key in ("max_error", "max_error_allowed"):  # the second in manifests of earlier versions
+        value = lod.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    return None
 
 
 def _relative(error: float, diagonal: float) -> float:
@@ -316,27 +577,40 @@ def _relative(error: float, diagonal: float) -> float:
 
 
 def render(report: dict) -> str:
-    """The report as text: one table per LOD with a row per clip, then the verdict."""
+    """The report as text: per LOD its error, its two causes, where it is worst, a row per clip."""
     lines = [f"{report['input']} against {report['manifest']}: {len(report['lods'])} LOD(s), "
              f"size (bind-pose diagonal) {report['diagonal']:.6g}"]
     failed = []
     for lod in report["lods"]:
-        allowed = "no bound" if lod["allowed"] is None else f"allowed {_pct(lod['allowed'])}"
+        bound = "no bound" if lod["max_error"] is None else f"bound {_pct(lod['max_error'])}"
         verdict = "ok" if lod["passed"] else "OVER"
+        triangles = "" if lod.get("triangles") is None else f"  {lod['triangles']} triangles"
         lines.append("")
-        lines.append(f"LOD{lod['level']}  {lod['bones']} bones  {lod['file']}: max "
-                     f"{lod['max_error']:.6g} ({_pct(lod['max_error_rel'])}), {allowed}  {verdict}")
+        lines.append(f"LOD{lod['level']}  {lod['bones']} bones{triangles}  {lod['file']}: error "
+                     f"{lod['error']:.6g} ({_pct(lod['error_rel'])}), {bound}  {verdict}")
+        at = _at(lod["worst"])
+        lines.append(f"  bones alone {_pct(lod['error_bones_rel'])}, mesh alone "
+                     f"{_pct(lod['error_mesh_rel'])}" + (f"; worst {at}" if at else ""))
         width = max([len("clip")] + [len(c["clip"]) for c in lod["clips"]])
-        lines.append(f"  {'clip':<{width}}  {'frames':>6}  {'max error':>12}  {'mean error':>12}")
+        lines.append(f"  {'clip':<{width}}  {'frames':>6}  {'error':>12}  {'error %':>8}  "
+                     f"{'bones %':>8}  {'mesh %':>8}  worst")
         for c in lod["clips"]:
-            lines.append(f"  {c['clip']:<{width}}  {c['frames']:>6}  {c['max_error']:>12.6g}  "
-                         f"{c['mean_error']:>12.6g}")
+            lines.append(f"  {c['clip']:<{width}}  {c['frames']:>6}  {c['error']:>12.6g}  "
+                         f"{_pct(c['error_rel']):>8}  {_pct(c['error_bones_rel']):>8}  "
+                         f"{_pct(c['error_mesh_rel']):>8}  " + _at(c["worst"], clip=False))
         if not lod["passed"]:
-            failed.append(f"LOD{lod['level']} deviates {_pct(lod['max_error_rel'])} of the size, "
-                          f"allowed {_pct(lod['allowed'])}")
+            failed.append(f"LOD{lod['level']} deviates {_pct(lod['error_rel'])} of the size, "
+                          f"bound {_pct(lod['max_error'])}")
     lines.append("")
     lines.append("passed" if report["passed"] else "FAILED: " + "; ".join(failed))
     return "\n".join(lines) + "\n"
+
+
+def _at(worst: dict | None, clip: bool = True) -> str:
+    if not worst:
+        return ""
+    where = f"{worst['clip']} at " if clip else "at "
+    return f"{where}{worst['time']:.4g} s near joint {worst['joint']}"
 
 
 def _pct(fraction: float) -> str:
@@ -371,14 +645,14 @@ def _order_from_manifest(manifest: dict, skeleton: skeleton_mod.Skeleton, name: 
                            effective=effective)
 
 
-def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFAULTS
-                ) -> tuple[np.ndarray, np.ndarray]:
+def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFAULTS,
+                progress: Progress = SILENT) -> tuple[np.ndarray, np.ndarray]:
     """Largest vertex deviation of the runtime loop at every bone count.
 
     `manifest` is a manifest path, a manifest dict, or the input's `pipeline.Character`.
     For k = 1..J the input mesh is skinned with `runtime.update_count(k)` world matrices (skin
     roots pinned, as the LOD skins keep them) and compared with the full pose over the clips.
-    Returns ks (J,) int64 and max_error (J,) float64 in the asset's units.
+    Returns ks (J,) int64 and the largest vertex deviation (J,) float64 in the asset's units.
     """
     from skellod_cli.pipeline import Character  # pipeline calls verify; import it lazily
 
@@ -411,9 +685,12 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
         animated, based = runtime.states(r.parents, k, r.pinned)
         states.append(animated.astype(np.int8) + based)  # 0 rest, 1 animated, 2 sub-skeleton root
     worst = np.zeros(n)
-    for clip in select_clips(doc, options):
-        times = sample_times(doc, clip, options)
+    clips = select_clips(doc, options)
+    times_of = [sample_times(doc, clip, options) for clip in clips]
+    progress.task("error curve", sum(len(t) for t in times_of))
+    for clip, times in zip(clips, times_of):
         for chunk in _chunks(len(times)):
+            progress.advance(chunk.stop - chunk.start, clip_label(doc, clip))
             pose = anim.sample_locals(doc, clip, times[chunk])
             world = anim.world_matrices(doc, pose)
             ref = positions(doc, nodes, pose, world)
@@ -438,11 +715,12 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
                                                     .max(initial=0.0)) for p, g in enumerate(got)),
                                              default=0.0)
                     worst[k - 1] = max(worst[k - 1], cache[key])
+    progress.done()
     return np.arange(1, n + 1, dtype=np.int64), worst
 
 
 def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diagonal: float) -> None:
-    """Write the error curve as .csv (bones,max_error,max_error_rel) or a .png plot.
+    """Write the error curve as .csv (bones,error,error_rel) or a .png plot.
 
     ks (J,) int, errors (J,) float64 absolute; lod_bones: bone count of each LOD, marked on the
     plot; diagonal: the size that relative errors divide by.
@@ -453,7 +731,7 @@ def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diago
     rel = np.array([_relative(float(e), diagonal) for e in errors])
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        rows = ["bones,max_error,max_error_rel"]
+        rows = ["bones,error,error_rel"]
         rows += [f"{int(k)},{e:.9g},{r:.9g}" for k, e, r in zip(ks, errors, rel)]
         write_files([(path, ("\n".join(rows) + "\n").encode())])
         return

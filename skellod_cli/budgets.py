@@ -46,8 +46,8 @@ class _Measure:
     def __init__(self, ch: Character, progress: Progress):
         from skellod_cli import analyze
 
-        clips = list(range(len(ch.doc.json.get("animations", []))))
-        self.surface, diagonal = analyze.surface(ch.doc, ch.skeleton, clips, FPS, progress)
+        self.clips = list(range(len(ch.doc.json.get("animations", []))))
+        self.surface, diagonal = analyze.surface(ch.doc, ch.skeleton, self.clips, FPS, progress)
         self.size = diagonal if diagonal > 0 else 1.0
         self.pinned = analyze.skin_roots(ch.skeleton)
         self.ch = ch
@@ -96,7 +96,7 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
     from skellod_cli import mesh_budget
 
     measure = _Measure(ch, progress)
-    mesh = mesh_budget.MeshMeasure(ch, measure.size)
+    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, FPS)
     options = counts(ch.order)
     out, choices, problems = [], [], []
     ceiling = 1.0  # LODs are nested: none has more triangles than the one before

@@ -46,16 +46,17 @@ def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
 
 
 def budget_entry(plan, choices) -> dict:
-    """What an error budget chose for this LOD and the error it measured, or nothing."""
+    """What an error budget chose for this LOD and the bound it met, or nothing."""
     choice = next((c for c in choices if c.level == plan.level), None)
     if choice is None:
         return {}
     spec = plan.spec
     return {"budget": {"max_error": spec.max_error,
                        "bones": "auto" if spec.bones_auto else "given",
-                       "triangles": "auto" if spec.triangles_auto else "given"},
-            "error_rel": round(choice.error_rel, 8),
-            "error_bones_rel": round(choice.error_bones_rel, 8)}
+                       "triangles": "auto" if spec.triangles_auto else "given",
+                       # bones-only error plus mesh error: what the choice was held to
+                       "bound_rel": round(choice.error_rel, 8),
+                       "bones_rel": round(choice.error_bones_rel, 8)}}
 
 
 def drawn_counts(out: Output) -> tuple[int, int]:

@@ -1,23 +1,24 @@
 """The triangle side of an error budget: how far simplifying moves the posed surface.
 
 The fraction is searched on a ladder (1, 0.9, 0.81, ..., each about 10 % fewer triangles):
-a binary search, each rung simplified as build will; the mesh error of a rung is the largest
-distance of an input vertex the LOD dropped from the LOD's surface, in the rest pose and in
-the poses build weighs the simplifier with, relative to the size. The combined error of a bone count and a
-fraction is bounded by the sum of the two (the triangle inequality), which is what a budget
-must stay within.
+a binary search, each rung simplified as build will. The mesh error of a rung is the error
+model's (`ops.deviation`) with every joint animated, at every sampled frame of every clip. A
+LOD's combined error is at most its bones-only error plus its mesh error (each point of a LOD
+is a blend of kept vertices, none of which moves more than the bones-only error), so a budget
+is met when that sum is within it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli import mesh_lods
-from skellod_cli.ops import surface
+from skellod_cli import anim, mesh_lods, verify
+from skellod_cli.ops import deviation
 
 STEP = 0.9             # each rung keeps about 10 % fewer triangles than the one above
 SMALLEST = 0.02        # the ladder stops here: below, meshes are mostly gone
-PROBES = 4000          # dropped vertices measured per primitive, rung and pose (evenly spread)
+CHUNK_FRAMES = 64      # frames posed at once
+KEEP_VALUES = 16_000_000  # posed coordinates kept in memory between rungs (64 MB); beyond, replayed
 
 
 def ladder(ceiling: float = 1.0) -> list[float]:
@@ -30,46 +31,68 @@ def ladder(ceiling: float = 1.0) -> list[float]:
 
 class MeshMeasure:
     """Mesh error (fraction of the size) of simplifying every skinned primitive to a fraction,
-    each fraction simplified and measured once."""
+    under the error model with every joint animated; each fraction simplified and measured once.
+    """
 
-    def __init__(self, ch, size: float):
+    def __init__(self, ch, size: float, clips: list[int], fps: float):
         from skellod_cli.pipeline import deformation_for
 
         self.ch, self.size = ch, size
         self.deform = deformation_for(ch)
         self.cache: dict[float, float] = {1.0: 0.0}
+        doc = ch.doc
+        self.nodes = anim.skinned_nodes(doc)
+        self.meshes = {n: verify.node_mesh(doc, n) for n in self.nodes}
+        self.times = [(c, anim.clip_times(doc, c, fps)) for c in clips] or [(None, np.zeros(1))]
+        values = sum(len(t) for _, t in self.times) * sum(len(m.positions)
+                                                          for m in self.meshes.values()) * 3
+        self.posed = list(self._frames()) if values <= KEEP_VALUES else None
 
     def __call__(self, fraction: float) -> float:
         if fraction not in self.cache:
             self.cache[fraction] = self._measure(fraction)
         return self.cache[fraction]
 
+    def _frames(self):
+        """{node: (T_c, V, 3) float32} per chunk of frames of every clip, in the full pose."""
+        doc = self.ch.doc
+        for clip, times in self.times:
+            for start in range(0, len(times), CHUNK_FRAMES):
+                pose = anim.sample_locals(doc, clip, times[start:start + CHUNK_FRAMES])
+                world = anim.world_matrices(doc, pose)
+                yield {n: verify.posed_node(doc, n, pose, world).astype(np.float32)
+                       for n in self.nodes}
+
     def _measure(self, fraction: float) -> float:
         doc = self.ch.doc
         plan = mesh_lods.plan(doc, [1.0, fraction], mesh_lods.MESH_DEFAULTS, self.deform)
+        pairs = {}
+        for n in self.nodes:
+            nm = self.meshes[n]
+            m = doc.json["nodes"][n]["mesh"]
+            source, tris = [], []
+            for p in range(len(nm.offsets) - 1):
+                entry = plan.primitives.get((m, p))
+                lay = entry.layout if entry is not None else None
+                first, count = int(nm.offsets[p]), int(nm.offsets[p + 1] - nm.offsets[p])
+                base = sum(len(s) for s in source)
+                if lay is None:
+                    source.append(np.arange(first, first + count))
+                    inside = (nm.triangles >= first) & (nm.triangles < first + count)
+                    tris.append(nm.triangles[inside.all(axis=1)] - first + base)
+                else:
+                    source.append(first + lay.order[:lay.prefix[1]].astype(np.int64))
+                    tris.append(lay.indices[1].astype(np.int64).reshape(-1, 3) + base)
+            source = np.concatenate(source) if source else np.zeros(0, np.int64)
+            tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
+            pairs[n] = (deviation.correspond(nm.positions, nm.triangles, nm.positions[source],
+                                             tris, source), source)
         worst = 0.0
-        for (m, p), entry in plan.primitives.items():
-            lay = entry.layout
-            if lay is None:
-                continue
-            positions = doc.floats(doc.json["meshes"][m]["primitives"][p]["attributes"]
-                                   ["POSITION"]).astype(np.float64)
-            frames = [positions]
-            posed = self.deform(m, p) if self.deform is not None else None
-            if posed is not None and len(posed) == len(positions):
-                frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64)
-                           for i in range(posed.shape[1] // 3)]
-            used = np.unique(lay.order[lay.indices[0].astype(np.int64)])
-            tris = lay.order[lay.indices[1].astype(np.int64)].reshape(-1, 3)
-            dropped = np.setdiff1d(used, tris)
-            if not len(dropped):
-                continue
-            if not len(tris):
-                return np.inf
-            probes = dropped[np.linspace(0, len(dropped) - 1,
-                                         min(PROBES, len(dropped))).astype(np.int64)]
-            worst = max([worst] + [float(surface.distance_to_surface(f[probes], f[tris])
-                                         .max(initial=0.0)) for f in frames])
+        for chunk in (self.posed if self.posed is not None else self._frames()):
+            for n, (corr, source) in pairs.items():
+                full = chunk[n]
+                worst = max(worst, float(deviation.deviation(corr, full, full[:, source])
+                                         .error.max(initial=0.0)))
         return worst / self.size
 
 

@@ -109,7 +109,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
     write_files(files, inputs=inputs)
-    if options.verify:
+    if options.verify or choices:  # a budget's LODs always record the error they measure
         log("verifying")
         _record_errors(input_path, manifest_path, manifest, options, warnings, progress)
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings)

@@ -62,7 +62,7 @@ def test_the_suggested_lods_meet_their_levels_and_build_accepts_them(humanoid, t
     report = json.loads(run.out)
     for lod, (bones, level) in zip(report["lods"][1:], humanoid.lods):
         assert lod["bones"] == bones
-        assert lod["max_error_rel"] <= level + 1e-6
+        assert lod["error_rel"] <= level + 1e-6
 
 
 def test_the_curve_falls_as_joints_are_kept(humanoid):
@@ -139,6 +139,6 @@ def test_clip_and_curve(tmp_path, capsys):
 
     report = json.loads(run.out)
     rows = curve.read_text().splitlines()
-    assert rows[0] == "bones,max_error,max_error_rel"
+    assert rows[0] == "bones,error,error_rel"
     assert len(rows) - 1 == len(report["curve"]["bones"])
     assert report["frames"] < 200  # one clip, not all three

@@ -46,12 +46,13 @@ def bones_budget(tmp_path_factory):
 def test_a_bone_budget_is_met_and_one_pair_fewer_would_exceed_it(bones_budget, capsys):
     folder, side, result = bones_budget
     lod = result.manifest["lods"][1]
-    assert lod["budget"] == {"max_error": 0.05, "bones": "auto", "triangles": "given"}
-    assert lod["error_rel"] <= 0.05
+    budget = lod["budget"]
+    assert (budget["max_error"], budget["bones"], budget["triangles"]) == (0.05, "auto", "given")
+    assert lod["error_rel"] <= 0.05  # measured by the error model when the files were written
     run = skellod(capsys, "verify", HUMANOID, folder / "out" / "humanoid.skellod.json", "--json")
     measured = json.loads(run.out)["lods"][1]
-    assert measured["passed"] and measured["max_error_rel"] == pytest.approx(lod["error_rel"],
-                                                                             rel=1e-3)
+    assert measured["passed"] and measured["error_rel"] == pytest.approx(budget["bound_rel"],
+                                                                         rel=1e-3)
     # one cut fewer (a pair boundary) is over the budget, measured by verify on a real build
     ch = pipeline.load_character(HUMANOID, side)
     fewer = max(k for k in budgets.counts(ch.order) if k < lod["bones"])
@@ -59,7 +60,7 @@ def test_a_bone_budget_is_met_and_one_pair_fewer_would_exceed_it(bones_budget, c
     out = folder / "fewer"
     assert skellod(capsys, "build", HUMANOID, "-i", side, "-o", out).code == 0
     run = skellod(capsys, "verify", HUMANOID, out / "humanoid.skellod.json", "--json")
-    assert run.code == 1 and json.loads(run.out)["lods"][1]["max_error_rel"] > 0.05
+    assert run.code == 1 and json.loads(run.out)["lods"][1]["error_rel"] > 0.05
 
 
 def test_a_budget_alone_chooses_bones_and_triangles(tmp_path):
@@ -68,14 +69,15 @@ def test_a_budget_alone_chooses_bones_and_triangles(tmp_path):
                                                             importance=side))
     lod = result.manifest["lods"][1]
     assert lod["budget"]["bones"] == "auto" and lod["budget"]["triangles"] == "auto"
-    assert lod["error_rel"] <= 0.03
+    assert lod["error_rel"] <= lod["budget"]["bound_rel"] + 1e-6 <= 0.03 + 1e-6
+    assert lod["error_bones_rel"] <= lod["budget"]["bones_rel"] + 1e-6
     assert lod["bones"] < 62 and lod["triangle_fraction"] < 1
     # minimal on each axis: a rung fewer triangles, or a pair boundary fewer bones, exceeds it
     ch = pipeline.load_character(HUMANOID, side)
     measure = budgets._Measure(ch, budgets.SILENT)
-    mesh = mesh_budget.MeshMeasure(ch, measure.size)
+    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, budgets.FPS)
     f, k = lod["triangle_fraction"], lod["bones"]
-    assert measure.bones(k, 4) + mesh(f) == pytest.approx(lod["error_rel"], rel=1e-6)
+    assert measure.bones(k, 4) + mesh(f) == pytest.approx(lod["budget"]["bound_rel"], rel=1e-6)
     rungs = mesh_budget.ladder()
     if rungs.index(f) + 1 < len(rungs):
         assert measure.bones(k, 4) + mesh(rungs[rungs.index(f) + 1]) > 0.03

@@ -115,8 +115,12 @@ def lod_deviation(surface: Surface, parents: np.ndarray, pinned: np.ndarray, kep
             owner[j] = owner[parents[j]]
     s = surface
     out = np.zeros(len(s.joints))
-    for start in range(0, len(s.joints), chunk):
-        v = slice(start, start + chunk)
+    # only vertices with a folded or a trimmed influence move (weight rounding aside)
+    live = s.weights > 0
+    moves = np.flatnonzero(((owner[s.joints] != s.joints) & live).any(axis=1)
+                           | (live.sum(axis=1) > max_influences))
+    for start in range(0, len(moves), chunk):
+        v = moves[start:start + chunk]
         lod = reduce.clean(owner[s.joints[v]], s.weights[v], max_influences, reduce.FLOAT_UNITS)
         new_w = lod.weights / reduce.FLOAT_UNITS
         n = len(lod.joints)

@@ -16,6 +16,7 @@ an artist can see where removing bones starts to hurt.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -29,7 +30,7 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
-from skellod_cli.ops import deviation, runtime
+from skellod_cli.ops import deviation, runtime, skinning
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.ops.weights import influence_sets
@@ -40,7 +41,9 @@ MANIFEST_VERSION = 1
 LOD0_TOLERANCE = 1e-5      # LOD0 is the input reordered: float32 rounding only, as a size fraction
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex of each LOD vertex, in files of earlier versions
 TRIANGLES = 4
-CHUNK_FRAMES = 64          # frames skinned at once; bounds memory on long clips
+CHUNK_FRAMES = 64          # frames skinned at once by the error curve; bounds memory
+CHUNK_VALUES = 400_000     # verify poses this many coordinates (vertices x 3 x frames) at once:
+                           # few enough to stay in the processor's cache while they are measured
 REST_POSE = "(rest pose)"
 
 
@@ -301,8 +304,13 @@ class NodePair:
     node: int
     source: np.ndarray                  # (W,) input vertex (in the node's mesh) of each LOD vertex
     correspondence: deviation.Correspondence
-    bones: list                         # per input primitive: (joints, weights) of the LOD's
-                                        # skin on the input's vertices, or None (not skinned)
+    mesh_alone: deviation.Correspondence  # the same, on the input's vertices (see on_source)
+    moving: deviation.Correspondence    # the same without the kept vertices
+    kept_alone: deviation.Correspondence     # each kept input vertex as itself
+    dropped_alone: deviation.Correspondence  # each dropped input vertex as itself
+    lod: NodePoser | None               # the LOD's skin on the LOD's vertices; None when its
+                                        # influences are the bones' at the source vertices
+    bones: NodePoser                    # the LOD's skin on the input's vertices
 
 
 def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
@@ -325,8 +333,34 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
                                     theirs.triangles, source)
     except ValueError as exc:
         raise InputError(f"node {node}: {exc}", lod_name) from None
+    bones = lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name)
+    # A LOD built from this input holds, at each vertex, the influences the bones alone give its
+    # source vertex: then its posed vertices are those, and need no skinning of their own.
+    same = all(_same_influences(lod, node, p, b, bones[p], source[theirs.offsets[p]:
+                                                                 theirs.offsets[p + 1]]
+                                - mine.offsets[p])
+               for p, b in enumerate(lod_prims) if _vertex_count(lod, b))
     return NodePair(node=node, source=source, correspondence=corr,
-                    bones=lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name))
+                    mesh_alone=deviation.on_source(corr, source),
+                    moving=dataclasses.replace(corr, kept=corr.kept[:0], kept_lod=corr.kept[:0]),
+                    kept_alone=deviation.identity(corr.kept),
+                    dropped_alone=deviation.identity(corr.dropped),
+                    lod=None if same else NodePoser(lod, node),
+                    bones=NodePoser(doc, node, bones, skin_doc=lod))
+
+
+def _same_influences(lod: Document, node: int, p: int, prim: dict, bones, source: np.ndarray
+                     ) -> bool:
+    """Whether primitive p of the LOD's node has, vertex by vertex, the influences `bones`
+    (joints, weights) gives its source vertices (to rounding: weights are stored quantized)."""
+    if bones is None or not influence_sets(prim["attributes"]):
+        return bones is None and not influence_sets(prim["attributes"])
+    size = len(lod.json["skins"][lod.json["nodes"][node]["skin"]]["joints"])
+    joints, weights = anim.influences(lod, prim, size, f"node {node} primitive {p}")
+    b_joints, b_weights = bones[0][source], bones[1][source]
+    return (joints.shape == b_joints.shape and np.array_equal(np.where(weights > 0, joints, 0),
+                                                             np.where(b_weights > 0, b_joints, 0))
+            and bool(np.all(np.abs(weights - b_weights) <= 1e-12)))
 
 
 def lod_skin_on_input(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
@@ -376,27 +410,68 @@ def _chunks(n: int, size: int = CHUNK_FRAMES):
 # --- posing ---------------------------------------------------------------------------------
 
 
-def posed_node(doc: Document, node: int, pose: anim.Pose, world: np.ndarray) -> np.ndarray:
-    """(T, V, 3) float64 world positions of every vertex of node `node`'s mesh."""
-    parts = anim.skinned_positions(doc, node, pose, world)
-    return np.concatenate(parts, axis=1) if parts else np.zeros((len(world), 0, 3))
+class NodePoser:
+    """Poses every vertex of one node's mesh, planar (V, 3, T) float32 (see `ops.skinning`).
 
+    The bind-pose points and influences are laid out once (`ops.skinning`); `influences` (per
+    primitive (joints, weights), or None) replaces the primitives' own, and `skin_doc` gives the
+    skin and its matrices: the LOD's skin on the input's vertices is the bones alone.
+    """
 
-def posed_with_lod_skin(doc: Document, lod: Document, pair: NodePair, pose: anim.Pose,
-                        world: np.ndarray, lod_world: np.ndarray, full: np.ndarray) -> np.ndarray:
-    """(T, V, 3): the input's vertices of the node skinned by the LOD's skin (bones alone)."""
-    node = pair.node
-    matrices = anim.skin_matrices(lod, lod.json["nodes"][node]["skin"], lod_world)
-    weights = anim.morph_weights(doc, node, pose)
-    out = full.copy()
-    offsets = node_mesh_offsets(doc, node)
-    prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
-    for p, influence in enumerate(pair.bones):
-        if influence is None:
-            continue
-        points = anim.primitive_points(doc, prims[p], weights)
-        out[:, offsets[p]:offsets[p + 1]] = anim.skin_points(points, *influence, matrices)
-    return out
+    def __init__(self, doc: Document, node: int, influences: list | None = None,
+                 skin_doc: Document | None = None):
+        self.doc, self.node = doc, node
+        self.skin_doc = skin_doc if skin_doc is not None else doc
+        self.offsets = node_mesh_offsets(doc, node)
+        skin_size = len(self.skin_doc.json["skins"][self.skin_doc.json["nodes"][node]["skin"]]
+                        ["joints"])
+        self.parts = []
+        for p, prim in enumerate(self.mesh_primitives):
+            if not _vertex_count(doc, prim):
+                self.parts.append(None)
+                continue
+            base = doc.floats(prim["attributes"]["POSITION"])
+            if influences is not None:
+                given = influences[p]
+            elif influence_sets(prim["attributes"]):
+                given = anim.influences(doc, prim, skin_size, f"node {node} primitive {p}")
+            else:
+                given = None
+            prepared = skinning.prepare(base, *given) if given is not None else None
+            self.parts.append((prim, base, given, prepared))
+
+    @property
+    def mesh_primitives(self) -> list[dict]:
+        return self.doc.json["meshes"][self.doc.json["nodes"][self.node]["mesh"]]["primitives"]
+
+    def pose(self, pose: anim.Pose, world: np.ndarray, origin: np.ndarray,
+             skin_world: np.ndarray | None = None) -> np.ndarray:
+        """(V, 3, T) float32 positions at the pose, minus origin (T, 3); `skin_world`
+        (T, N, 4, 4) are `skin_doc`'s world matrices (default `world`)."""
+        skin_world = world if skin_world is None else skin_world
+        frames = len(world)
+        out = np.zeros((int(self.offsets[-1]), 3, frames), np.float32)
+        matrices = anim.skin_matrices(self.skin_doc, self.skin_doc.json["nodes"][self.node]["skin"],
+                                      skin_world)
+        morph = anim.morph_weights(self.doc, self.node, pose)
+        for p, part in enumerate(self.parts):
+            if part is None:
+                continue
+            prim, base, given, prepared = part
+            rows = slice(self.offsets[p], self.offsets[p + 1])
+            morphed = morph is not None and prim.get("targets") and np.any(morph)
+            if prepared is not None and not morphed:
+                out[rows] = skinning.skin(prepared, matrices, origin)
+                continue
+            points = anim.primitive_points(self.doc, prim, morph) if morphed else base[None]
+            if given is not None:
+                posed = anim.skin_points(points, *given, matrices)
+            else:  # not skinned: the node's own transform
+                m = world[:, self.node]
+                posed = np.einsum("tij,tvj->tvi", m[:, :3, :3], np.broadcast_to(
+                    points, (frames,) + points.shape[1:])) + m[:, None, :3, 3]
+            out[rows] = (posed - origin[:, None]).transpose(1, 2, 0)
+        return out
 
 
 def node_mesh_offsets(doc: Document, node: int) -> np.ndarray:
@@ -458,19 +533,11 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     diagonal = bind_diagonal(doc, nodes)
     # (3) Play each clip once per document, chunk by chunk, and measure every LOD.
     worst = [[_Worst() for _ in clips] for _ in lods]
+    posers = {n: NodePoser(doc, n) for n in nodes}
     progress.task("verifying", sum(len(t) for t in times) * len(lods))
-    for c, clip in enumerate(clips):
-        for chunk in _chunks(len(times[c])):
-            t = times[c][chunk]
-            pose = anim.sample_locals(doc, clip, t)
-            world = anim.world_matrices(doc, pose)
-            full = {n: posed_node(doc, n, pose, world) for n in nodes}
-            for i, lod in enumerate(lods):
-                lod_pose = anim.sample_locals(lod, clip, t)
-                lod_world = anim.world_matrices(lod, lod_pose)
-                _measure(doc, lod, pairs[i], pose, world, lod_pose, lod_world, full, t,
-                         worst[i][c])
-                progress.advance(len(t), f"{clip_label(doc, clip)}: LOD{manifest['lods'][i]['level']}")
+    size = _chunk_frames(sum(int(posers[n].offsets[-1]) for n in nodes))
+    with _one_blas_thread():
+        _play(doc, lods, manifest, clips, times, size, nodes, posers, pairs, worst, progress)
     progress.done()
     # (4) Report against each LOD's bound.
     entries = []
@@ -499,29 +566,107 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
             "lods": entries, "passed": all(e["passed"] for e in entries)}
 
 
-def _measure(doc: Document, lod: Document, pairs: list[NodePair], pose: anim.Pose,
-             world: np.ndarray, lod_pose: anim.Pose, lod_world: np.ndarray,
-             full: dict[int, np.ndarray], times: np.ndarray, worst: _Worst) -> None:
+def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, times: list,
+          size: int, nodes: list[int], posers: dict, pairs: list, worst: list,
+          progress: Progress) -> None:
+    """Play each clip once per document, `size` frames at a time, and measure every LOD."""
+    same_motion = [same_motion_as(doc, lod) for lod in lods]
+    joints = np.unique(np.concatenate([doc.json["skins"][doc.json["nodes"][n]["skin"]]["joints"]
+                                       for n in nodes])).astype(np.int64)
+    for c, clip in enumerate(clips):
+        for chunk in _chunks(len(times[c]), size):
+            t = times[c][chunk]
+            pose = anim.sample_locals(doc, clip, t)
+            world = anim.world_matrices(doc, pose)
+            # every posed point is relative to the joints' centre, where float32 is precise
+            origin = world[:, joints][:, :, :3, 3].mean(axis=1)
+            full = {n: posers[n].pose(pose, world, origin) for n in nodes}
+            for i, lod in enumerate(lods):
+                if same_motion[i]:
+                    lod_pose, lod_world = pose, world
+                else:
+                    lod_pose = anim.sample_locals(lod, clip, t)
+                    lod_world = anim.world_matrices(lod, lod_pose)
+                _measure(pairs[i], pose, world, lod_pose, lod_world, origin, full, t,
+                         worst[i][c])
+                progress.advance(len(t), f"{clip_label(doc, clip)}: "
+                                         f"LOD{manifest['lods'][i]['level']}")
+
+
+def same_motion_as(doc: Document, lod: Document) -> bool:
+    """Whether the LOD's nodes and animations are the input's, value for value, so that the
+    input's poses are the LOD's too (LOD files keep both as they were)."""
+    keys = ("children", "matrix", "translation", "rotation", "scale", "weights")
+    nodes = [[node.get(k) for k in keys] for node in doc.json.get("nodes", [])]
+    if nodes != [[node.get(k) for k in keys] for node in lod.json.get("nodes", [])]:
+        return False
+    for a, b in zip(doc.json.get("animations", []), lod.json.get("animations", [])):
+        if [c["target"] for c in a["channels"]] != [c["target"] for c in b["channels"]]:
+            return False
+        if [c["sampler"] for c in a["channels"]] != [c["sampler"] for c in b["channels"]]:
+            return False
+        for x, y in zip(a["samplers"], b["samplers"]):
+            if x.get("interpolation", "LINEAR") != y.get("interpolation", "LINEAR"):
+                return False
+            for key in ("input", "output"):
+                if not np.array_equal(doc.floats(x[key]), lod.floats(y[key])):
+                    return False
+    return len(doc.json.get("animations", [])) == len(lod.json.get("animations", []))
+
+
+def _chunk_frames(vertices: int) -> int:
+    """Frames posed at once: cache-sized arrays, but not so few frames that Python steps dominate."""
+    return int(np.clip(CHUNK_VALUES // max(1, 3 * vertices), 8, 256))
+
+
+class _one_blas_thread:
+    """Limits BLAS to one thread: many small products gain nothing from threads, which only
+    contend with each other (and with `batch`'s workers) for the cores."""
+
+    def __enter__(self):
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:  # without it, BLAS keeps its own setting
+            self.limits = None
+            return self
+        self.limits = threadpool_limits(1, user_api="blas")
+        return self
+
+    def __exit__(self, *exc):
+        if self.limits is not None:
+            self.limits.restore_original_limits()
+        return False
+
+
+def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose: anim.Pose,
+             lod_world: np.ndarray, origin: np.ndarray, full: dict[int, np.ndarray],
+             times: np.ndarray, worst: _Worst) -> None:
     """Fold one chunk of frames of one LOD into `worst`: the total error (the LOD's skin on its
     mesh), the bones alone (its skin on the input's mesh), the mesh alone (the input's skin on
-    its mesh), each against the input's skin on the input's mesh."""
+    its mesh), each against the input's skin on the input's mesh. `full` (V, 3, T) per node,
+    relative to origin (T, 3)."""
     frames = len(times)
     total, bones, mesh = np.zeros(frames), np.zeros(frames), np.zeros(frames)
     where: list[tuple | None] = [None] * frames
     for pair in pairs:
         original = full[pair.node]
-        corr = pair.correspondence
-        dev = deviation.deviation(corr, original, posed_node(lod, pair.node, lod_pose, lod_world))
-        better = dev.error > total
-        for f in np.flatnonzero(better):
-            where[f] = (pair.node, int(dev.vertex[f]), dev.point[f])
-        total = np.maximum(total, dev.error)
-        mesh = np.maximum(mesh, deviation.deviation(corr, original, original[:, pair.source]).error)
-        measured = np.concatenate([corr.kept, corr.dropped])
-        if len(measured):
-            moved = posed_with_lod_skin(doc, lod, pair, pose, world, lod_world, original)
-            step = moved[:, measured] - original[:, measured]
-            bones = np.maximum(bones, np.sqrt(np.einsum("tvi,tvi->tv", step, step).max(axis=1)))
+        moved = pair.bones.pose(pose, world, origin, lod_world)
+        kept = deviation.deviation_planar(pair.kept_alone, original, moved)
+        bones = np.maximum(bones, np.maximum(kept.error, deviation.deviation_planar(
+            pair.dropped_alone, original, moved).error))
+        if pair.lod is None:
+            # the LOD's vertices are `moved` at their sources: its kept vertices measured the
+            # same as the bones alone, so only the moving correspondences remain to follow
+            parts = [kept, deviation.deviation_planar(pair.moving, original, moved[pair.source])]
+        else:
+            parts = [deviation.deviation_planar(pair.correspondence, original,
+                                                pair.lod.pose(lod_pose, lod_world, origin))]
+        for dev in parts:
+            for f in np.flatnonzero(dev.error > total):
+                where[f] = (pair.node, int(dev.vertex[f]), dev.point[f] + origin[f])
+            total = np.maximum(total, dev.error)
+        mesh = np.maximum(mesh, deviation.deviation_planar(pair.mesh_alone, original,
+                                                           original).error)
     f = int(np.argmax(total)) if frames else 0
     if frames and (total[f] > worst.error or worst.time is None):
         worst.error = float(total[f])

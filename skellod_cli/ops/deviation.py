@@ -27,7 +27,7 @@ import numpy as np
 from skellod_cli.ops import surface
 
 NAME = "deviation"
-CHUNK_VALUES = 8_000_000  # posed coordinates gathered at once (frames x points x 3), ~64 MB
+CHUNK_VALUES = 1_000_000  # posed coordinates gathered at once (points x 3 x frames): cache-sized
 KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Deviation.kind`
 
 
@@ -174,62 +174,133 @@ def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
     return np.isin(inverse[:len(rows)], inverse[len(rows):])
 
 
+def on_source(corr: Correspondence, lod_source: np.ndarray) -> Correspondence:
+    """The same correspondence with each LOD vertex replaced by the original vertex it copies.
+
+    Posed on both sides by the original's skin it measures the mesh alone; kept vertices are
+    left out, as they would measure zero.
+    """
+    source = np.asarray(lod_source, np.int64)
+    none = np.zeros(0, np.int64)
+    return Correspondence(
+        kept=none, kept_lod=none, dropped=corr.dropped,
+        dropped_corners=source[corr.dropped_corners], dropped_weights=corr.dropped_weights,
+        sample_lod=source[corr.sample_lod], sample_lod_weights=corr.sample_lod_weights,
+        sample_src=corr.sample_src, sample_src_weights=corr.sample_src_weights,
+        bind_error=corr.bind_error)
+
+
+def identity(vertices: np.ndarray) -> Correspondence:
+    """Each of `vertices` (K,) int64 kept as itself: the displacement of those vertices."""
+    vertices = np.asarray(vertices, np.int64)
+    none, no_corners, no_weights = np.zeros(0, np.int64), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    return Correspondence(kept=vertices, kept_lod=vertices, dropped=none,
+                          dropped_corners=no_corners, dropped_weights=no_weights,
+                          sample_lod=no_corners, sample_lod_weights=no_weights,
+                          sample_src=no_corners, sample_src_weights=no_weights, bind_error=0.0)
+
+
 def deviation(corr: Correspondence, src_posed: np.ndarray, lod_posed: np.ndarray) -> Deviation:
     """The largest distance between corresponding points at each frame, and where it is.
 
     src_posed (T, V, 3) and lod_posed (T, W, 3) float: the original and the LOD vertices posed
-    at the same T times (same dtype; float32 halves the memory traffic). Frames are measured a
-    chunk at a time so memory stays bounded on long clips.
+    at the same T times. See `deviation_planar` for arrays laid out (V, 3, T), as verify does.
     """
     src_posed, lod_posed = np.asarray(src_posed), np.asarray(lod_posed)
     if src_posed.ndim != 3 or lod_posed.ndim != 3 or len(src_posed) != len(lod_posed):
         raise ValueError("src_posed and lod_posed must be (T, V, 3) and (T, W, 3) at the same T")
-    frames = len(src_posed)
+    return deviation_planar(corr, np.ascontiguousarray(src_posed.transpose(1, 2, 0)),
+                            np.ascontiguousarray(lod_posed.transpose(1, 2, 0)))
+
+
+def deviation_planar(corr: Correspondence, src_posed: np.ndarray, lod_posed: np.ndarray
+                     ) -> Deviation:
+    """`deviation` for src_posed (V, 3, T) and lod_posed (W, 3, T) float (float32 halves the
+    memory traffic): a vertex's frames are contiguous per coordinate, so following a
+    correspondence gathers whole rows and distances are plain vector arithmetic. Frames are
+    measured a few at a time, so the temporaries stay in the processor's cache."""
+    if (src_posed.ndim != 3 or lod_posed.ndim != 3 or src_posed.shape[1:] != lod_posed.shape[1:]
+            or src_posed.shape[1] != 3):
+        raise ValueError("src_posed and lod_posed must be (V, 3, T) and (W, 3, T) at the same T")
+    frames = src_posed.shape[2]
     error = np.zeros(frames)
     kind = np.zeros(frames, np.int8)
     vertex = np.zeros(frames, np.int64)
     point = np.zeros((frames, 3))
     direction = np.zeros((frames, 3))
+    sample_vertex = (corr.sample_src[np.arange(len(corr.sample_src)),
+                                     np.argmax(corr.sample_src_weights, axis=1)]
+                     if len(corr.sample_src) else np.zeros(0, np.int64))
     step = max(1, CHUNK_VALUES // max(1, 3 * corr.points))
     for start in range(0, frames, step):
         t = slice(start, min(frames, start + step))
-        parts = [
-            (KEPT, src_posed[t][:, corr.kept], lod_posed[t][:, corr.kept_lod], corr.kept),
-            (DROPPED, src_posed[t][:, corr.dropped],
-             _blend(lod_posed[t], corr.dropped_corners, corr.dropped_weights), corr.dropped),
-            (SAMPLE, _blend(src_posed[t], corr.sample_src, corr.sample_src_weights),
-             _blend(lod_posed[t], corr.sample_lod, corr.sample_lod_weights),
-             corr.sample_src[np.arange(len(corr.sample_src)),
-                             np.argmax(corr.sample_src_weights, axis=1)]
-             if len(corr.sample_src) else np.zeros(0, np.int64)),
-        ]
-        for k, a, b, names in parts:
-            if not a.shape[1]:
+        # gathering rows of a contiguous array copies whole rows; of a strided view, element-wise
+        src = np.ascontiguousarray(src_posed[:, :, t])
+        lod = np.ascontiguousarray(lod_posed[:, :, t])
+        for k, names in ((KEPT, corr.kept), (DROPPED, corr.dropped), (SAMPLE, sample_vertex)):
+            if not len(names):
                 continue
+            a, b = _corresponding(k, corr, src, lod)
             diff = b - a
-            d2 = np.einsum("tpi,tpi->tp", diff, diff)
-            where = np.argmax(np.nan_to_num(d2, nan=np.inf), axis=1)
-            rows = np.arange(d2.shape[0])
-            worst = np.sqrt(d2[rows, where].astype(np.float64))
-            worst = np.where(np.isnan(worst), np.inf, worst)
+            d2 = diff[:, 0] * diff[:, 0]
+            d2 += diff[:, 1] * diff[:, 1]
+            d2 += diff[:, 2] * diff[:, 2]
+            top = d2.max(axis=0).astype(np.float64)
             frame = np.arange(t.start, t.stop)
-            better = worst > error[frame]
-            f, w = frame[better], where[better]
-            error[f] = worst[better]
+            better = (np.sqrt(top) > error[frame]) | np.isnan(top)
+            if not better.any():
+                continue
+            cols = np.flatnonzero(better)
+            sub = d2[:, cols]
+            w = np.argmax(np.where(np.isnan(sub), np.inf, sub), axis=0)
+            f = frame[cols]
+            worst = np.sqrt(top[cols])
+            error[f] = np.where(np.isnan(worst), np.inf, worst)
             kind[f] = k
             vertex[f] = names[w]
-            point[f] = a[rows[better], w]
-            step_vec = diff[rows[better], w].astype(np.float64)
+            point[f] = a[w, :, cols]
+            step_vec = diff[w, :, cols].astype(np.float64)
             length = np.linalg.norm(step_vec, axis=1, keepdims=True)
             with np.errstate(invalid="ignore", divide="ignore"):
                 direction[f] = np.where(length > 0, step_vec / length, 0.0)
     return Deviation(error=error, kind=kind, vertex=vertex, point=point, direction=direction)
 
 
+def _corresponding(kind: int, corr: Correspondence, src: np.ndarray, lod: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The posed original points (m, 3, T) of one kind and the LOD points they correspond to."""
+    if kind == KEPT:
+        return _take(src, corr.kept), _take(lod, corr.kept_lod)
+    if kind == DROPPED:
+        return _take(src, corr.dropped), _blend(lod, corr.dropped_corners, corr.dropped_weights)
+    return (_blend(src, corr.sample_src, corr.sample_src_weights),
+            _blend(lod, corr.sample_lod, corr.sample_lod_weights))
+
+
+def _take(posed: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """posed[rows], without a copy when rows are all of them in order."""
+    if len(rows) == len(posed) and (not len(rows) or (rows[0] == 0 and rows[-1] == len(rows) - 1
+                                                      and np.all(np.diff(rows) == 1))):
+        return posed
+    return posed[rows]
+
+
 def _blend(posed: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """(T, m, 3): posed (T, n, 3) points blended at corners (m, 3) with weights (m, 3)."""
-    w = weights.astype(posed.dtype)
-    out = posed[:, corners[:, 0]] * w[None, :, 0, None]
-    out += posed[:, corners[:, 1]] * w[None, :, 1, None]
-    out += posed[:, corners[:, 2]] * w[None, :, 2, None]
+    """(m, 3, T): posed (n, 3, T) points blended at corners (m, 3) with weights (m, 3).
+
+    Corners of weight 0 are skipped: edge midpoints have one, closest points on an edge too.
+    """
+    w = weights.astype(posed.dtype)[:, :, None, None]
+    out = posed[corners[:, 0]]
+    out *= w[:, 0]
+    for k in (1, 2):
+        live = np.flatnonzero(weights[:, k] != 0)
+        if len(live) == len(weights):
+            part = posed[corners[:, k]]
+            part *= w[:, k]
+            out += part
+        elif len(live):
+            part = posed[corners[live, k]]
+            part *= w[live, k]
+            out[live] += part
     return out

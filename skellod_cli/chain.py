@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 
 from skellod_cli import mesh_lods
 from skellod_cli.character import Character, LodPlan
@@ -18,8 +17,7 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
     vertex buffers and use that LOD's reduced skin."""
     chain = Output(ch.doc)
     stats0 = rebind_skins(chain, ch, plans[0], [])
-    mesh_lods.apply(chain, mesh_plan, 0, stats0["mesh_source"],
-                    dataclasses.replace(mesh_options, source_attribute=False))
+    mesh_lods.apply(chain, mesh_plan, 0, stats0["mesh_source"], mesh_options)
     gltf = chain.json
     skin_copies: dict[tuple[int, int], int] = {}
     for n in range(len(gltf.get("nodes", []))):

@@ -18,7 +18,6 @@ from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
 
 TRIANGLES = 4
-SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex index of each output vertex (float), for `verify`
 
 
 @dataclass(frozen=True)
@@ -28,7 +27,6 @@ class MeshOptions:
     # posed characters: the poses keep limbs bendable; normals much above 0.1 cost shape.
     normal_weight: float = 0.1    # normals (unit vectors)
     pose_weight: float = 2.0      # positions in sampled poses (in units of the mesh extent)
-    source_attribute: bool = True  # write _SKELLOD_SOURCE so `verify` can match vertices
     lock_border: bool = False     # keep open borders (not seams) exactly, so separate pieces
                                   # meeting at a border cannot crack; costs triangle targets
 
@@ -213,10 +211,6 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
                 for name in list(target):
                     target[name] = take(target[name])
             prim["indices"] = _indices(out, lay.indices[level], n_k)
-            if options.source_attribute and level > 0:
-                # float, as glTF allows no 32-bit integer attributes; exact below 2**24 vertices
-                prim["attributes"][SOURCE_ATTRIBUTE] = out.add_accessor(
-                    select.astype(np.float32), 5126, "SCALAR")
             stats["simplifier_error"] = max(stats["simplifier_error"], float(lay.errors[level]))
             if m_out == m_in:
                 stats["primitives"].append({"mesh": m_in, "primitive": p,

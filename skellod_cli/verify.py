@@ -648,6 +648,7 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
     frames = len(times)
     total, bones, mesh = np.zeros(frames), np.zeros(frames), np.zeros(frames)
     where: list[tuple | None] = [None] * frames
+    unset = np.ones(frames, bool)
     for pair in pairs:
         original = full[pair.node]
         moved = pair.bones.pose(pose, world, origin, lod_world)
@@ -662,8 +663,9 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
             parts = [deviation.deviation_planar(pair.correspondence, original,
                                                 pair.lod.pose(lod_pose, lod_world, origin))]
         for dev in parts:
-            for f in np.flatnonzero(dev.error > total):
+            for f in np.flatnonzero((dev.error > total) | unset):
                 where[f] = (pair.node, int(dev.vertex[f]), dev.point[f] + origin[f])
+            unset[:] = False
             total = np.maximum(total, dev.error)
         mesh = np.maximum(mesh, deviation.deviation_planar(pair.mesh_alone, original,
                                                            original).error)

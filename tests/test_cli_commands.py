@@ -18,8 +18,10 @@ def test_verify_passes_on_the_committed_example(capsys):
     assert run.code == 0, run.err
     report = json.loads(run.out)
     assert [lod["level"] for lod in report["lods"]] == [0, 1, 2]
-    assert report["lods"][0]["max_error_rel"] <= 1e-5
-    assert report["lods"][1]["max_error"] <= report["lods"][2]["max_error"]
+    assert report["lods"][0]["error_rel"] <= 1e-5
+    assert report["lods"][1]["error"] <= report["lods"][2]["error"]
+    for lod in report["lods"]:
+        assert {"error", "error_rel", "error_bones_rel", "error_mesh_rel", "max_error"} <= set(lod)
     assert {c["clip"] for c in report["lods"][1]["clips"]} == {"Walk", "Wave"}
 
 
@@ -48,8 +50,10 @@ def test_build_verify_records_errors(capsys, tmp_path):
     assert run.code == 0, run.err
     manifest = json.loads((tmp_path / "humanoid.skellod.json").read_text())
     assert manifest["verify"]["passed"]
-    assert all("max_error_rel" in lod for lod in manifest["lods"])
-    assert manifest["lods"][0]["max_error_rel"] <= 1e-5
+    for lod in manifest["lods"]:
+        assert {"error", "error_rel", "error_bones_rel", "error_mesh_rel"} <= set(lod)
+    assert manifest["lods"][0]["error_rel"] <= 1e-5
+    assert "_SKELLOD_SOURCE" not in (tmp_path / "humanoid.lod2.glb").read_bytes().decode("latin-1")
 
 
 def test_validate_formats_and_exit_codes(capsys, tmp_path):

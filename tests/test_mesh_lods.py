@@ -37,14 +37,36 @@ def chained(tmp_path_factory):
 
 
 def simplified_pairs(src: Gltf, lod: Gltf):
-    """(input primitive, LOD primitive) of every simplified primitive, matched by node index."""
+    """(input primitive, LOD primitive, input vertex of each LOD vertex) of every simplified
+    primitive, matched by node index."""
     for n, node in enumerate(src.json["nodes"]):
         if "mesh" not in node:
             continue
         prims_out = lod.json["meshes"][lod.json["nodes"][n]["mesh"]]["primitives"]
         for p_in, p_out in zip(src.json["meshes"][node["mesh"]]["primitives"], prims_out):
-            if "_SKELLOD_SOURCE" in p_out["attributes"]:
-                yield p_in, p_out
+            if "indices" in p_out and _triangle_count(src, p_in) != _triangle_count(lod, p_out):
+                yield p_in, p_out, source_vertices(src, p_in, lod, p_out)
+
+
+def _triangle_count(g: Gltf, prim: dict) -> int:
+    key = prim["indices"] if "indices" in prim else prim["attributes"]["POSITION"]
+    return g.json["accessors"][key]["count"] // 3
+
+
+def source_vertices(src: Gltf, p_in: dict, lod: Gltf, p_out: dict) -> np.ndarray:
+    """(W,) input vertex of each LOD vertex, found by its bytes: a LOD vertex is a copy of an
+    input vertex in every attribute but the skin's. Fails on a vertex that is no copy."""
+    names = sorted(k for k in p_in["attributes"] if not k.startswith(("JOINTS_", "WEIGHTS_")))
+
+    def rows(g, prim):
+        columns = [np.ascontiguousarray(g.raw(prim["attributes"][k])).view(np.uint8)
+                   .reshape(g.json["accessors"][prim["attributes"][k]]["count"], -1) for k in names]
+        return np.concatenate(columns, axis=1)
+
+    index = {}
+    for i, row in enumerate(rows(src, p_in)):
+        index.setdefault(row.tobytes(), i)
+    return np.array([index[row.tobytes()] for row in rows(lod, p_out)], np.int64)
 
 
 def names(files):
@@ -77,9 +99,9 @@ def test_every_lod_vertex_is_an_input_vertex(chained, name):
     src = Gltf(asset)
     for lod in result.manifest["lods"][1:]:
         g = Gltf(folder / lod["file"])
-        for p_in, p_out in simplified_pairs(src, g):
+        for p_in, p_out, source in simplified_pairs(src, g):
             a_out = p_out["attributes"]
-            source = g.floats(a_out["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
+            assert "_SKELLOD_SOURCE" not in a_out  # a LOD file carries only what a game needs
             for name_, acc in p_in["attributes"].items():
                 if name_.startswith(("JOINTS_", "WEIGHTS_")):
                     continue  # skin data is rebound, checked elsewhere
@@ -188,12 +210,11 @@ def check_seams(asset, result, folder, locked):
     src = Gltf(asset)
     for lod in result.manifest["lods"][1:]:
         g = Gltf(folder / lod["file"])
-        for p_in, p_out in simplified_pairs(src, g):
+        for p_in, p_out, source in simplified_pairs(src, g):
             pos = src.floats(p_in["attributes"]["POSITION"]).astype(np.float32)
             wid, _ = weld_positions(pos)
             idx_in = (src.raw(p_in["indices"])[:, 0] if "indices" in p_in
                       else np.arange(len(pos)))
-            source = g.floats(p_out["attributes"]["_SKELLOD_SOURCE"])[:, 0].astype(np.int64)
             idx_out = source[g.raw(p_out["indices"])[:, 0].astype(np.int64)]
             before = boundary_edges(idx_in.astype(np.uint32), wid)
             after = boundary_edges(idx_out.astype(np.uint32), wid)

@@ -13,7 +13,7 @@ import reference
 from conftest import distinct_sidecar, sample
 from gltf_builder import Builder
 
-from skellod_cli import pipeline, verify
+from skellod_cli import anim, pipeline, verify
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import read
 
@@ -49,16 +49,34 @@ def test_real_assets_lod0_exact_and_errors_grow_as_bones_go(built, name):
     lods = report["lods"]
     assert [lod["level"] for lod in lods] == [0, 1, 2, 3]
     assert report["diagonal"] > 0
-    assert lods[0]["max_error_rel"] <= verify.LOD0_TOLERANCE
-    assert lods[0]["passed"] and lods[0]["allowed"] == verify.LOD0_TOLERANCE
-    errors = [lod["max_error"] for lod in lods]
+    assert lods[0]["error_rel"] <= verify.LOD0_TOLERANCE
+    assert lods[0]["passed"] and lods[0]["max_error"] == verify.LOD0_TOLERANCE
+    errors = [lod["error"] for lod in lods]
     assert errors[1] <= errors[2] <= errors[3], errors
     assert errors[3] > 0
     assert len(lods[0]["clips"]) == len(read(asset).json["animations"])
     for lod in lods:
-        assert lod["max_error"] == max(c["max_error"] for c in lod["clips"])
-        assert all(c["mean_error"] <= c["max_error"] for c in lod["clips"])
+        assert lod["error"] == max(c["error"] for c in lod["clips"])
+        # only bones were removed: the bones alone are the whole error, the mesh adds nothing
+        assert lod["error_mesh_rel"] == 0.0
+        assert lod["error_bones_rel"] == pytest.approx(lod["error_rel"], abs=1e-6)
+        assert lod["worst"]["clip"] in {c["clip"] for c in lod["clips"]}
     assert report["passed"]  # no bounds were set beyond LOD0's
+
+
+def test_a_bones_only_lod_measures_the_vertex_displacement(built):
+    asset, manifest = built("CesiumMan.glb")
+    options = verify.VerifyOptions(clips=("0",), fps=10)
+    report = verify.run(asset, manifest, options)
+    doc = read(asset)
+    nodes = anim.skinned_nodes(doc)
+    times = verify.sample_times(doc, 0, options)
+    ref = verify.positions(doc, nodes, anim.sample_locals(doc, 0, times))
+    for lod in report["lods"]:
+        out = read(manifest.parent / lod["file"])
+        got = verify.positions(out, nodes, anim.sample_locals(out, 0, times))
+        moved = max(float(np.linalg.norm(got[k] - ref[k], axis=-1).max()) for k in ref)
+        assert lod["error"] == pytest.approx(moved, abs=1e-6 * report["diagonal"])
 
 
 def _plain_sample(doc_json, floats, clip, t):
@@ -98,7 +116,7 @@ def _plain_sample(doc_json, floats, clip, t):
 def test_lod2_deviation_matches_an_independent_implementation(built):
     asset, manifest = built("Fox.glb")
     report = verify.run(asset, manifest, verify.VerifyOptions(clips=("Walk",)))
-    ours = report["lods"][2]["max_error"]
+    ours = report["lods"][2]["error"]
     lod2 = manifest.parent / report["lods"][2]["file"]
     original, reduced = reference.Gltf(asset), reference.Gltf(lod2)
     clip = [a.get("name") for a in original.json["animations"]].index("Walk")
@@ -126,7 +144,7 @@ def test_error_curve_meets_each_lod_at_its_bone_count(built, tmp_path):
     assert ks.tolist() == list(range(1, 25)) and errors.shape == (24,)
     assert errors[-1] == 0.0
     for lod in report["lods"][1:]:
-        assert np.isclose(errors[lod["bones"] - 1], lod["max_error"], rtol=1e-4,
+        assert np.isclose(errors[lod["bones"] - 1], lod["error"], rtol=1e-4,
                           atol=1e-6 * report["diagonal"])
     side = distinct_sidecar(asset, tmp_path, lods=("75%", "50%", "25%"), influences=(4, 4, 4))
     ch = pipeline.load_character(asset, side)
@@ -135,7 +153,7 @@ def test_error_curve_meets_each_lod_at_its_bone_count(built, tmp_path):
     csv = tmp_path / "curve.csv"
     verify.write_curve(csv, ks, errors, [lod["bones"] for lod in report["lods"]], report["diagonal"])
     rows = csv.read_text().splitlines()
-    assert rows[0] == "bones,max_error,max_error_rel" and len(rows) == 25
+    assert rows[0] == "bones,error,error_rel" and len(rows) == 25
     bones, err, rel = rows[6].split(",")
     assert int(bones) == 6 and np.isclose(float(rel), float(err) / report["diagonal"])
     png = tmp_path / "curve.png"
@@ -167,12 +185,12 @@ def test_bounds_from_options_and_from_the_manifest(built, tmp_path):
     assert "FAILED" in verify.render(strict)
 
     data = json.loads(manifest.read_text())
-    data["lods"][1]["max_error_allowed"] = 10.0
-    data["lods"][3]["max_error_allowed"] = 1e-9
+    data["lods"][1]["max_error"] = 10.0
+    data["lods"][3]["max_error_allowed"] = 1e-9  # the bound's name in earlier manifests
     edited = manifest.parent / "edited.skellod.json"
     edited.write_text(json.dumps(data))
     report = verify.run(asset, edited, verify.VerifyOptions(clips=("0",)))
-    assert [lod["allowed"] for lod in report["lods"]] == [verify.LOD0_TOLERANCE, 10.0, None, 1e-9]
+    assert [lod["max_error"] for lod in report["lods"]] == [verify.LOD0_TOLERANCE, 10.0, None, 1e-9]
     assert [lod["passed"] for lod in report["lods"]] == [True, True, True, False]
 
 
@@ -182,7 +200,7 @@ def test_explicit_times_and_render(built):
     clips = report["lods"][1]["clips"]
     assert [(c["clip"], c["index"], c["frames"]) for c in clips] == [("Run", 2, 2), ("Survey", 0, 2)]
     text = verify.render(report)
-    assert "LOD1" in text and "Survey" in text and "mean error" in text
+    assert "LOD1" in text and "Survey" in text and "bones alone" in text and "near joint" in text
     assert text.rstrip().endswith("passed")
 
 
@@ -230,26 +248,43 @@ def test_missing_lod_file_and_wrong_input(built, tmp_path):
         verify.run(asset, manifest, verify.VerifyOptions(fps=0))
 
 
-# -- simplified LODs: _SKELLOD_SOURCE ----------------------------------------------------------
+# -- simplified LODs: vertices found by their values ---------------------------------------------
 
 
-def _bar(b, order=None, source=None):
-    """A two-joint bar bending at its middle; `order` picks and orders its vertices."""
+def _bar(b, keep=None, lod_rows=None, legacy_source=None, nudge=False):
+    r"""A flat two-joint bar, 9 rows of 2 vertices up y, bending at its middle:
+
+        16 +--+ 17     row 8 (y = 2), all Mid
+           |\ |
+         .  ..         rows 1-7 blend Root into Mid
+           | \|
+         0 +--+ 1      row 0 (y = 0), all Root
+
+    `keep` picks (and orders) the vertices of a LOD drawing the strip between `lod_rows`
+    (rows of the kept vertices); `legacy_source` adds an earlier version's _SKELLOD_SOURCE.
+    """
     j = b.tree({"Root": {"Mid": {}}}, offset=(0.0, 1.0, 0.0))
     skin = b.skin([j["Root"], j["Mid"]])
-    y = np.linspace(0.0, 2.0, 9)
-    pos = np.stack([np.full(9, 0.2), y, np.zeros(9)], 1)
+    y = np.repeat(np.linspace(0.0, 2.0, 9), 2)
+    pos = np.stack([np.tile([-0.2, 0.2], 9), y, np.zeros(18)], 1)
     w_mid = np.clip(y - 0.5, 0, 1)
-    joints = np.tile([0, 1, 0, 0], (9, 1))
-    weights = np.stack([1 - w_mid, w_mid, np.zeros(9), np.zeros(9)], 1)
-    if order is not None:
-        pos, joints, weights = pos[order], joints[order], weights[order]
-    extra = {} if source is None else {"_SKELLOD_SOURCE": source}
-    prim = b.primitive(pos, None, joints, weights)
-    for key, values in extra.items():
-        prim["attributes"][key] = b.accessor(np.asarray(values, np.uint32), 5125, "SCALAR")
-    mesh = b.mesh([prim])
-    b.node("Bar", mesh=mesh, skin=skin)
+    joints = np.tile([0, 1, 0, 0], (18, 1))
+    weights = np.stack([1 - w_mid, w_mid, np.zeros(18), np.zeros(18)], 1)
+    rows = np.arange(9) if lod_rows is None else np.asarray(lod_rows)
+    quads = [(2 * a, 2 * a + 1, 2 * c + 1, 2 * c) for a, c in zip(rows[:-1], rows[1:])]
+    tris = np.array([[a, b_, c] for a, b_, c, d in quads] + [[a, c, d] for a, b_, c, d in quads])
+    if keep is not None:
+        where = np.full(18, -1)
+        where[keep] = np.arange(len(keep))
+        pos, joints, weights, tris = pos[keep], joints[keep], weights[keep], where[tris]
+        if nudge:
+            pos = pos.copy()
+            pos[0, 2] += 0.01  # no longer a copy of an input vertex
+    prim = b.primitive(pos, tris.reshape(-1), joints, weights)
+    if legacy_source is not None:
+        prim["attributes"]["_SKELLOD_SOURCE"] = b.accessor(
+            np.asarray(legacy_source, np.float32), 5126, "SCALAR")
+    b.node("Bar", mesh=b.mesh([prim]), skin=skin)
     b.channels([(j["Mid"], "rotation", [0, 1], [[0, 0, 0, 1], [0, 0, 0.7071068, 0.7071068]],
                  "LINEAR")])
 
@@ -268,24 +303,42 @@ def _manifest_for(folder, input_path, lod_files):
     return path
 
 
-def test_simplified_lod_vertices_map_through_the_source_attribute(tmp_path):
+SHUFFLED = np.random.default_rng(2).permutation(18)
+ENDS = np.array([17, 0, 8, 9, 16, 1])  # rows 0, 4 and 8, in another order
+
+
+def _bar_files(tmp_path, **lod1):
     source = Builder()
     _bar(source)
     input_path = source.write(tmp_path / "bar.glb")
-    keep = np.array([8, 0, 4, 2, 6])
-    mapped = Builder()
-    _bar(mapped, order=keep, source=keep)
-    mapped.write(tmp_path / "bar.lod0.glb")
-    shifted = Builder()
-    _bar(shifted, order=keep, source=np.roll(keep, 1))
-    shifted.write(tmp_path / "bar.lod1.glb")
-    manifest = _manifest_for(tmp_path, input_path, ["bar.lod0.glb", "bar.lod1.glb"])
-    report = verify.run(input_path, manifest)
-    assert report["lods"][0]["max_error"] < 1e-6
-    assert report["lods"][1]["max_error"] > 0.1  # wrong map, so vertices land elsewhere
+    lod0 = Builder()
+    _bar(lod0, keep=SHUFFLED)
+    lod0.write(tmp_path / "bar.lod0.glb")
+    coarse = Builder()
+    _bar(coarse, keep=ENDS, lod_rows=[0, 4, 8], **lod1)
+    coarse.write(tmp_path / "bar.lod1.glb")
+    return input_path, _manifest_for(tmp_path, input_path, ["bar.lod0.glb", "bar.lod1.glb"])
 
-    unmapped = Builder()
-    _bar(unmapped, order=keep)
-    unmapped.write(tmp_path / "bar.lod0.glb")
-    with pytest.raises(InputError, match="_SKELLOD_SOURCE"):
+
+def test_simplified_lod_vertices_are_found_by_their_values(tmp_path):
+    input_path, manifest = _bar_files(tmp_path)
+    rest = verify.run(input_path, manifest, verify.VerifyOptions(times=(0.0,)))
+    assert rest["lods"][0]["error"] < 1e-6 and rest["lods"][1]["error"] < 1e-6
+    bent = verify.run(input_path, manifest, verify.VerifyOptions(times=(1.0,)))
+    lod0, lod1 = bent["lods"]
+    assert lod0["error"] < 1e-6 and lod0["passed"]
+    # bent 90 degrees, rows 1-3 and 5-7 leave the coarse strip's straight segments
+    assert lod1["error"] > 0.05
+    assert lod1["error_mesh_rel"] == pytest.approx(lod1["error_rel"], abs=1e-6)
+    assert lod1["error_bones_rel"] < 1e-6
+    assert lod1["worst"]["node"] == "Bar" and lod1["worst"]["time"] == 1.0
+
+
+def test_a_lod_vertex_that_is_no_copy_fails_clearly_unless_an_earlier_file_maps_it(tmp_path):
+    input_path, manifest = _bar_files(tmp_path, nudge=True)
+    with pytest.raises(InputError, match="1 of its 6 vertices match no vertex of the input"):
         verify.run(input_path, manifest)
+    # files of the earlier version carry each vertex's input vertex: they still verify
+    input_path, manifest = _bar_files(tmp_path, nudge=True, legacy_source=ENDS)
+    report = verify.run(input_path, manifest, verify.VerifyOptions(times=(0.0,)))
+    assert report["lods"][1]["error"] == pytest.approx(0.01, rel=1e-3)

@@ -342,3 +342,80 @@ def test_a_lod_vertex_that_is_no_copy_fails_clearly_unless_an_earlier_file_maps_
     input_path, manifest = _bar_files(tmp_path, nudge=True, legacy_source=ENDS)
     report = verify.run(input_path, manifest, verify.VerifyOptions(times=(0.0,)))
     assert report["lods"][1]["error"] == pytest.approx(0.01, rel=1e-3)
+
+
+# -- simplified LODs on real characters ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def simplified(tmp_path_factory):
+    """asset name -> (input, verify report at three times of clip 0, LOD folder) for LODs
+    (bones, triangles): (50 %, 1), (100 %, 0.5), (50 %, 0.5), (100 %, 0.25)."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            folder = tmp_path_factory.mktemp(name.split(".")[0] + "-simplified")
+            asset = sample(name)
+            side = folder / f"{asset.stem}.skellod.yaml"
+            side.write_text("skellod: 1\ndefault_importance: 1\nlods:\n"
+                            + "".join(f"  - bones: \"{b}\"\n    triangles: {t}\n" for b, t in
+                                      (("50%", 1.0), ("100%", 0.5), ("50%", 0.5), ("100%", 0.25))))
+            result = pipeline.build(asset, pipeline.BuildOptions(out_dir=folder / "out",
+                                                                 importance=side))
+            times = (0.25, 0.5, 0.75)
+            report = verify.run(asset, result.files[-1],
+                                verify.VerifyOptions(clips=("0",), times=times))
+            cache[name] = (asset, report, folder / "out", np.array(times))
+        return cache[name]
+
+    return get
+
+
+def _posed_surface(doc, times):
+    """Every skinned vertex (T, V, 3) and triangle (F, 3) of a document, posed by clip 0."""
+    nodes = anim.skinned_nodes(doc)
+    posed = verify.positions(doc, nodes, anim.sample_locals(doc, 0, times))
+    points, tris, offset = [], [], 0
+    for n in nodes:
+        mesh = verify.node_mesh(doc, n)
+        points.append(np.concatenate([posed[(n, p)] for p in range(len(mesh.offsets) - 1)], 1))
+        tris.append(mesh.triangles + offset)
+        offset += len(mesh.positions)
+    return np.concatenate(points, 1), np.concatenate(tris)
+
+
+@pytest.mark.parametrize("name", ["CesiumMan.glb", "Fox.glb", "RiggedFigure.gltf"])
+def test_a_simplified_lod_error_bounds_the_exact_distance_and_grows_as_triangles_go(
+        simplified, name):
+    from test_deviation import exact_distance
+
+    asset, report, folder, times = simplified(name)
+    src, src_tris = _posed_surface(read(asset), times)
+    used = np.unique(src_tris)
+    lods = report["lods"]
+    for lod in (lods[2], lods[4]):  # every bone, half and a quarter of the triangles
+        out, out_tris = _posed_surface(read(folder / lod["file"]), times)
+        exact = 0.0
+        for f in range(len(times)):
+            # original vertices to the LOD surface, and LOD vertices to the original surface
+            to_lod = exact_distance(src[f, used], out[f], out_tris, lod["error"]).max()
+            to_src = exact_distance(out[f, np.unique(out_tris)], src[f], src_tris,
+                                    3 * lod["error"]).max()
+            assert to_lod <= lod["error"] * (1 + 1e-6) + 1e-9, (lod["level"], f)
+            exact = max(exact, to_lod, to_src)
+        assert exact <= lod["error"] <= 3 * exact, (lod["level"], lod["error"] / exact)
+    assert 0 < lods[2]["error"] < lods[4]["error"]
+    assert lods[0]["error_rel"] <= verify.LOD0_TOLERANCE
+
+
+@pytest.mark.parametrize("name", ["CesiumMan.glb", "Fox.glb"])
+def test_the_two_causes_are_measured_apart(simplified, name):
+    _, report, _, _ = simplified(name)
+    bones_only, mesh_only, both = report["lods"][1:4]
+    assert bones_only["error_mesh_rel"] == 0.0 and bones_only["error_bones_rel"] > 0
+    assert mesh_only["error_bones_rel"] <= verify.LOD0_TOLERANCE
+    assert mesh_only["error_mesh_rel"] == pytest.approx(mesh_only["error_rel"], abs=1e-6)
+    # the same bones and the same triangles as those two LODs: the same two parts
+    assert both["error_bones_rel"] == pytest.approx(bones_only["error_rel"], abs=1e-6)
+    assert both["error_mesh_rel"] == pytest.approx(mesh_only["error_mesh_rel"], abs=1e-6)

@@ -6,7 +6,8 @@
 
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
-simplified character from the original, both posed by skellod's player at several times.
+simplified character from the original, both posed by skellod's player at several times,
+5 verify speed (vertex-frames per second of skinning and the error model) and memory.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -32,6 +33,7 @@ from pathlib import Path
 import anim_bench
 import numpy as np
 import surface
+import verify_bench
 
 from skellod_cli import anim, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
@@ -631,18 +633,24 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify}
+def run_verify(settings: Settings, tmp: Path, results: dict) -> None:
+    results["verify"] = verify_bench.bench_verify(tmp / "verify")
+    verify_bench.print_verify(results["verify"])
+
+
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_verify}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default="1,2,3,4", help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default="1,2,3,4,5", help="which sections, e.g. 1,4")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:
-        parser.error(f"unknown section {', '.join(unknown)}; choose from 1, 2, 3, 4")
+        parser.error(f"unknown section {', '.join(unknown)}; choose from "
+                     f"{', '.join(SECTIONS)}")
     settings = QUICK if args.quick else FULL
     started = time.perf_counter()
     env = environment()

@@ -1,0 +1,50 @@
+"""Time and measure one `skellod verify` in a fresh process, so memory numbers are its own.
+
+    python bench/verify_probe.py INPUT MANIFEST        # prints one JSON object
+
+Vertex-frames are the input's skinned vertices times the frames played times the LODs measured:
+each one is a vertex skinned for every LOD, its bones-alone and mesh-alone figures, and its
+share of the surface correspondences followed. Peak RSS growth is measured as in
+build_probe.py.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import sys
+import time
+from pathlib import Path
+
+import build_probe
+
+from skellod_cli import anim, verify
+from skellod_cli.gltf_io import read
+
+
+def main(argv: list[str]) -> None:
+    source, manifest = Path(argv[0]), Path(argv[1])
+    doc = read(source)
+    nodes = anim.skinned_nodes(doc)
+    vertices = sum(int(verify.node_mesh_offsets(doc, n)[-1]) for n in nodes)
+    gc.collect()
+    before = build_probe.status_mb("VmRSS")
+    exact = before is not None and build_probe.reset_peak()
+    base = before if exact else build_probe.ru_maxrss_mb()
+    start, cpu = time.perf_counter(), time.process_time()
+    report = verify.run(source, manifest)
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    peak = build_probe.status_mb("VmHWM") if exact else build_probe.ru_maxrss_mb()
+    frames = sum(c["frames"] for c in report["lods"][0]["clips"])
+    work = vertices * frames * len(report["lods"])
+    print(json.dumps({
+        "vertices": vertices, "frames": frames, "lods": len(report["lods"]),
+        "seconds": seconds, "cpu_seconds": cpu,
+        "vertex_frames_per_s": work / seconds, "vertex_frames_per_cpu_s": work / cpu,
+        "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss",
+        "errors_rel": [lod["error_rel"] for lod in report["lods"]],
+    }))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -7,7 +7,8 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
-5 analyze (sampling the clips and the greedy removal order).
+5 verify speed (vertex-frames per second of skinning and the error model) and memory,
+6 analyze (sampling the clips and the greedy removal order).
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -34,6 +35,7 @@ import analyze_bench
 import anim_bench
 import numpy as np
 import surface
+import verify_bench
 
 from skellod_cli import anim, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
@@ -633,14 +635,19 @@ def run_simplify(settings: Settings, tmp: Path, results: dict) -> None:
     print_simplify(rows, trips, results["simplify_summary"], settings)
 
 
+def run_verify(settings: Settings, tmp: Path, results: dict) -> None:
+    results["verify"] = verify_bench.bench_verify(tmp / "verify")
+    verify_bench.print_verify(results["verify"])
+
+
 def run_analyze(settings: Settings, tmp: Path, results: dict) -> None:
-    heading("5. analyze: sampling the clips and the greedy removal order")
+    heading("6. analyze: sampling the clips and the greedy removal order")
     results["analyze"] = analyze_bench.bench_analyze()
     analyze_bench.print_rows(results["analyze"])
 
 
-SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify,
-            "5": run_analyze}
+SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_verify,
+            "6": run_analyze}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -651,7 +658,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:
-        parser.error(f"unknown section {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")
+        parser.error(f"unknown section {', '.join(unknown)}; choose from "
+                     f"{', '.join(SECTIONS)}")
     settings = QUICK if args.quick else FULL
     started = time.perf_counter()
     env = environment()

@@ -175,7 +175,7 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
                                    np.zeros((0, 4, 3)))
     # (2) Skin matrices at every frame of every clip.
     times = [anim.clip_times(doc, c, fps) for c in clips]
-    progress.task("analyze: playing clips", sum(len(t) for t in times))
+    progress.task("playing clips", sum(len(t) for t in times))
     skin = []
     for c, t in zip(clips, times):
         for start in range(0, len(t), CHUNK_FRAMES):
@@ -207,7 +207,7 @@ def _from_animations(doc, sk, pairs, clips, options, progress):
     surf, diagonal = surface(doc, sk, clips, options.fps, progress)
     size = diagonal if diagonal > 0 else 1.0
     removable = int(np.count_nonzero(sk.parents >= 0))
-    progress.task("analyze: removing joints", removable)
+    progress.task("removing joints", removable)
     result = removal.greedy(sk.parents, skin_roots(sk), pairs, surf, tie_rank(sk, pairs),
                             quantum=size / (100 * UNITS), progress=progress)
     progress.done()

@@ -100,8 +100,11 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
     options = counts(ch.order)
     out, choices, problems = [], [], []
     ceiling = 1.0  # LODs are nested: none has more triangles than the one before
+    progress.task("error budgets", len(budgeted))
     for plan in plans:
         spec = plan.spec
+        if spec is not None and spec.budget:
+            progress.advance(1, f"LOD{plan.level}")
         if spec is None or not spec.budget:
             out.append(plan)
             ceiling = min(ceiling, spec.triangles) if spec is not None else ceiling
@@ -133,6 +136,7 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
                            spec=dataclasses.replace(spec, triangles=triangles)))
         choices.append(Choice(level=plan.level, bones=k, triangles=triangles,
                               error_rel=combined, error_bones_rel=measure.bones(k, m)))
+    progress.done()
     if problems:
         raise ConfigError(problems, ch.config.file,
                           hint="raise max_error, or allow more max_influences")

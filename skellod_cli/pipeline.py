@@ -68,7 +68,7 @@ def build(input_path: Path, options: BuildOptions = BUILD_DEFAULTS, log: Log = _
         raise UsageError(f"unknown format '{options.format}'; use glb or gltf")
     ch = load_character(input_path, options.importance, options.resource_root)
     warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
-    plans, choices = budgets.resolve(ch, plan_lods(ch))
+    plans, choices = budgets.resolve(ch, plan_lods(ch), progress)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     if any(f < 1.0 for f in fractions):
         log("simplifying meshes")

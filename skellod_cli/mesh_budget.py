@@ -60,8 +60,8 @@ class MeshMeasure:
             for start in range(0, len(times), CHUNK_FRAMES):
                 pose = anim.sample_locals(doc, clip, times[start:start + CHUNK_FRAMES])
                 world = anim.world_matrices(doc, pose)
-                yield {n: verify.posed_node(doc, n, pose, world).astype(np.float32)
-                       for n in self.nodes}
+                yield {n: np.concatenate(anim.skinned_positions(doc, n, pose, world), axis=1)
+                       .astype(np.float32) for n in self.nodes}
 
     def _measure(self, fraction: float) -> float:
         doc = self.ch.doc

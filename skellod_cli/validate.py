@@ -828,6 +828,8 @@ class _FileCheck:
                              f"most {order.effective[0]:g}); the LOD would keep only the first "
                              "joint", line=spec.line, sidecar=side)
                     k = None
+            if order is not None and k is not None and spec.threshold is None:
+                k = order_mod.pair_boundary(order, k)  # as build cuts: mirror pairs stay whole
             counts.append(k)
             if order is not None and k is not None:
                 threshold = spec.threshold if spec.threshold is not None else order.effective[k - 1]

@@ -22,7 +22,7 @@ from skellod_cli import anim
 from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.character import mirror_pairs
-from skellod_cli.errors import UsageError
+from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.init import _comment, _quoted, suggest
@@ -205,6 +205,8 @@ def tie_rank(sk: Skeleton, pairs: np.ndarray) -> np.ndarray:
 def _from_animations(doc, sk, pairs, clips, options, progress):
     """(importance (J,), comment per joint, kept (S+1,), error_rel (S+1,), frames, diagonal)."""
     surf, diagonal = surface(doc, sk, clips, options.fps, progress)
+    _finite(doc, np.isfinite(diagonal) and np.all(np.isfinite(surf.skin))
+            and np.all(np.isfinite(surf.points)))
     size = diagonal if diagonal > 0 else 1.0
     removable = int(np.count_nonzero(sk.parents >= 0))
     progress.task("removing joints", removable)
@@ -212,6 +214,7 @@ def _from_animations(doc, sk, pairs, clips, options, progress):
                             quantum=size / (100 * UNITS), progress=progress)
     progress.done()
     error_rel = result.error / size
+    _finite(doc, np.all(np.isfinite(error_rel)))
     # strictly increasing along the removal, so the sidecar reproduces exactly this order
     units = np.zeros(len(result.steps), np.int64)
     last = 0
@@ -226,6 +229,13 @@ def _from_animations(doc, sk, pairs, clips, options, progress):
     counts = np.array([len(j) for j in result.steps], np.int64)
     kept = len(sk) - np.concatenate([[0], np.cumsum(counts)])
     return values, comments, kept, np.concatenate([[0.0], error_rel]), len(surf.skin), diagonal
+
+
+def _finite(doc: Document, ok) -> None:
+    if not ok:
+        raise InputError("playing the animations gives positions that are not finite numbers "
+                         "(values too large for float32, or NaN)", doc.name,
+                         hint="run `skellod validate` for the problems of the file")
 
 
 def _suggest_lods(kept: np.ndarray, error_rel: np.ndarray, levels, n: int) -> list[tuple[int, float]]:

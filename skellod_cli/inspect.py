@@ -14,7 +14,7 @@ import numpy as np
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.character import load_config, mirror_pairs, resolve_sidecar
 from skellod_cli.config import Config
-from skellod_cli.errors import ConfigError
+from skellod_cli.errors import ConfigError, SkellodError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
@@ -76,12 +76,16 @@ def gltf_extensions(gltf: dict) -> set[str]:
 
 def pairs_of(doc: Document, sk: Skeleton | None) -> np.ndarray:
     """(P, 2) mirror pairs; none when there is no skeleton or its inverse bind matrices are
-    compressed (their positions confirm the pairs)."""
+    compressed or unreadable (their positions confirm the pairs)."""
     skins = doc.json.get("skins", [])
+    none = np.zeros((0, 2), np.int64)
     if sk is None or not all(doc.has_data(s["inverseBindMatrices"]) for s in skins
                              if "inverseBindMatrices" in s):
-        return np.zeros((0, 2), np.int64)
-    return mirror_pairs(doc, sk)
+        return none
+    try:
+        return mirror_pairs(doc, sk)
+    except SkellodError:  # unreadable matrices (NaN): inspect still shows the rest
+        return none
 
 
 def _sidecar_ranks(config: Config, sk: Skeleton, pairs: np.ndarray) -> dict:

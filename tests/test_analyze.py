@@ -142,3 +142,28 @@ def test_clip_and_curve(tmp_path, capsys):
     assert rows[0] == "bones,error,error_rel"
     assert len(rows) - 1 == len(report["curve"]["bones"])
     assert report["frames"] < 200  # one clip, not all three
+
+
+def _hostile_cases():
+    import hostile_corpus as hc
+
+    return hc.cases()
+
+
+@pytest.mark.parametrize("case", _hostile_cases(), ids=lambda c: c.name)
+def test_hostile_input_fails_cleanly_or_gives_a_sidecar(case, tmp_path, capsys):
+    from hostile_harness import leftovers, run_cli, snapshot, watching
+    from test_hostile import materialize
+
+    asset = materialize(case, tmp_path)
+    target = tmp_path / "out.yaml"
+    before = snapshot(asset)
+    with watching(tmp_path / "root" / "outside", tmp_path / "outside") as opened:
+        code, _, err = run_cli(capsys, "analyze", asset / case.input, "-o", target, "--fps", "5")
+    assert code in (0, 2, 3), (case.name, code, err[-500:])
+    assert "Traceback" not in err
+    assert snapshot(asset) == before and not opened and not leftovers(tmp_path)
+    if code == 0:
+        assert config.load(target).rules
+    else:
+        assert not target.exists() and err.startswith("skellod: error: ")

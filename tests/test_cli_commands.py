@@ -16,6 +16,7 @@ MANIFEST = ROOT / "sample_assets" / "humanoid" / "out" / "humanoid.skellod.json"
 def test_verify_passes_on_the_committed_example(capsys):
     run = skellod(capsys, "verify", HUMANOID, MANIFEST, "--json")
     assert run.code == 0, run.err
+    assert run.err == ""  # no progress when the output is machine-readable (or piped)
     report = json.loads(run.out)
     assert [lod["level"] for lod in report["lods"]] == [0, 1, 2]
     assert report["lods"][0]["error_rel"] <= 1e-5
@@ -89,3 +90,15 @@ def test_batch_builds_every_character_and_reports_failures(capsys, tmp_path):
     assert failed["error"].startswith("skellod: error: broken.glb:")
     ok = skellod(capsys, "batch", src / "a", "-o", out / "again")
     assert ok.code == 0 and "1 of 1" in ok.out
+
+
+def test_progress_shows_only_on_a_terminal_without_json(monkeypatch):
+    import sys
+
+    from skellod_cli import cli, progress
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert isinstance(cli._progress(False), progress.StderrProgress)
+    assert cli._progress(True) is progress.SILENT
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert cli._progress(False) is progress.SILENT

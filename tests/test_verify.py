@@ -14,6 +14,7 @@ from conftest import distinct_sidecar, sample
 from gltf_builder import Builder
 
 from skellod_cli import anim, pipeline, verify
+from skellod_cli import progress as progress_mod
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import read
 
@@ -419,3 +420,29 @@ def test_the_two_causes_are_measured_apart(simplified, name):
     # the same bones and the same triangles as those two LODs: the same two parts
     assert both["error_bones_rel"] == pytest.approx(bones_only["error_rel"], abs=1e-6)
     assert both["error_mesh_rel"] == pytest.approx(mesh_only["error_mesh_rel"], abs=1e-6)
+
+
+class Recorder(progress_mod.Progress):
+    def __init__(self):
+        self.tasks: list[list] = []
+
+    def task(self, label, total=None):
+        self.tasks.append([label, total, 0, set()])
+
+    def advance(self, units=1, detail=None):
+        self.tasks[-1][2] += units
+        self.tasks[-1][3].add(detail)
+
+
+def test_verify_and_the_curve_report_progress_per_lod_and_clip(built):
+    asset, manifest = built("Fox.glb")
+    options = verify.VerifyOptions(clips=("Walk", "Run"), fps=10)
+    shown = Recorder()
+    report = verify.run(asset, manifest, options, shown)
+    frames = sum(c["frames"] for c in report["lods"][0]["clips"])
+    label, total, done, details = shown.tasks[-1]
+    assert label == "verifying" and total == done == frames * len(report["lods"])
+    assert {"Walk: LOD0", "Run: LOD3"} <= details
+    shown = Recorder()
+    verify.error_curve(asset, manifest, options, shown)
+    assert shown.tasks[-1][:3] == ["error curve", frames, frames]

@@ -16,7 +16,6 @@ an artist can see where removing bones starts to hurt.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import io
 import json
@@ -305,9 +304,6 @@ class NodePair:
     source: np.ndarray                  # (W,) input vertex (in the node's mesh) of each LOD vertex
     correspondence: deviation.Correspondence
     mesh_alone: deviation.Correspondence  # the same, on the input's vertices (see on_source)
-    moving: deviation.Correspondence    # the same without the kept vertices
-    kept_alone: deviation.Correspondence     # each kept input vertex as itself
-    dropped_alone: deviation.Correspondence  # each dropped input vertex as itself
     lod: NodePoser | None               # the LOD's skin on the LOD's vertices; None when its
                                         # influences are the bones' at the source vertices
     bones: NodePoser                    # the LOD's skin on the input's vertices
@@ -342,9 +338,6 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
                for p, b in enumerate(lod_prims) if _vertex_count(lod, b))
     return NodePair(node=node, source=source, correspondence=corr,
                     mesh_alone=deviation.on_source(corr, source),
-                    moving=dataclasses.replace(corr, kept=corr.kept[:0], kept_lod=corr.kept[:0]),
-                    kept_alone=deviation.identity(corr.kept),
-                    dropped_alone=deviation.identity(corr.dropped),
                     lod=None if same else NodePoser(lod, node),
                     bones=NodePoser(doc, node, bones, skin_doc=lod))
 
@@ -651,24 +644,28 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
     unset = np.ones(frames, bool)
     for pair in pairs:
         original = full[pair.node]
+        corr = pair.correspondence
         moved = pair.bones.pose(pose, world, origin, lod_world)
-        kept = deviation.deviation_planar(pair.kept_alone, original, moved)
-        bones = np.maximum(bones, np.maximum(kept.error, deviation.deviation_planar(
-            pair.dropped_alone, original, moved).error))
+        kept, dropped = deviation.displacements_planar(original, moved,
+                                                       [corr.kept, corr.dropped])
+        bones = np.maximum(bones, np.maximum(kept.error, dropped.error))
         if pair.lod is None:
             # the LOD's vertices are `moved` at their sources: its kept vertices measured the
-            # same as the bones alone, so only the moving correspondences remain to follow
-            parts = [kept, deviation.deviation_planar(pair.moving, original, moved[pair.source])]
+            # same as the bones alone, and the rest follows the correspondence on the input's
+            # vertices, posed by the LOD's skin (the total) and by the input's (the mesh alone)
+            moving, alone = deviation.deviations_planar(pair.mesh_alone, original,
+                                                        [moved, original])
+            parts = [kept, moving]
         else:
-            parts = [deviation.deviation_planar(pair.correspondence, original,
+            parts = [deviation.deviation_planar(corr, original,
                                                 pair.lod.pose(lod_pose, lod_world, origin))]
+            alone = deviation.deviation_planar(pair.mesh_alone, original, original)
         for dev in parts:
             for f in np.flatnonzero((dev.error > total) | unset):
                 where[f] = (pair.node, int(dev.vertex[f]), dev.point[f] + origin[f])
             unset[:] = False
             total = np.maximum(total, dev.error)
-        mesh = np.maximum(mesh, deviation.deviation_planar(pair.mesh_alone, original,
-                                                           original).error)
+        mesh = np.maximum(mesh, alone.error)
     f = int(np.argmax(total)) if frames else 0
     if frames and (total[f] > worst.error or worst.time is None):
         worst.error = float(total[f])

@@ -219,15 +219,20 @@ def deviation_planar(corr: Correspondence, src_posed: np.ndarray, lod_posed: np.
     memory traffic): a vertex's frames are contiguous per coordinate, so following a
     correspondence gathers whole rows and distances are plain vector arithmetic. Frames are
     measured a few at a time, so the temporaries stay in the processor's cache."""
-    if (src_posed.ndim != 3 or lod_posed.ndim != 3 or src_posed.shape[1:] != lod_posed.shape[1:]
-            or src_posed.shape[1] != 3):
-        raise ValueError("src_posed and lod_posed must be (V, 3, T) and (W, 3, T) at the same T")
-    frames = src_posed.shape[2]
-    error = np.zeros(frames)
-    kind = np.zeros(frames, np.int8)
-    vertex = np.zeros(frames, np.int64)
-    point = np.zeros((frames, 3))
-    direction = np.zeros((frames, 3))
+    return deviations_planar(corr, src_posed, [lod_posed])[0]
+
+
+def deviations_planar(corr: Correspondence, src_posed: np.ndarray, lods: list[np.ndarray]
+                      ) -> list[Deviation]:
+    """`deviation_planar` of one original against several posings of the same LOD vertices
+    (each (W, 3, T)): the original's side of every correspondence is gathered once."""
+    frames = src_posed.shape[2] if src_posed.ndim == 3 else -1
+    for lod in lods:
+        if (src_posed.ndim != 3 or lod.ndim != 3 or src_posed.shape[1:] != lod.shape[1:]
+                or src_posed.shape[1] != 3):
+            raise ValueError("src_posed and lod_posed must be (V, 3, T) and (W, 3, T) at the "
+                             "same T")
+    worst = [_Worst(frames) for _ in lods]
     sample_vertex = (corr.sample_src[np.arange(len(corr.sample_src)),
                                      np.argmax(corr.sample_src_weights, axis=1)]
                      if len(corr.sample_src) else np.zeros(0, np.int64))
@@ -236,45 +241,95 @@ def deviation_planar(corr: Correspondence, src_posed: np.ndarray, lod_posed: np.
         t = slice(start, min(frames, start + step))
         # gathering rows of a contiguous array copies whole rows; of a strided view, element-wise
         src = np.ascontiguousarray(src_posed[:, :, t])
-        lod = np.ascontiguousarray(lod_posed[:, :, t])
+        chunk = [np.ascontiguousarray(lod[:, :, t]) for lod in lods]
         for k, names in ((KEPT, corr.kept), (DROPPED, corr.dropped), (SAMPLE, sample_vertex)):
             if not len(names):
                 continue
-            a, b = _corresponding(k, corr, src, lod)
-            diff = b - a
-            d2 = diff[:, 0] * diff[:, 0]
-            d2 += diff[:, 1] * diff[:, 1]
-            d2 += diff[:, 2] * diff[:, 2]
-            top = d2.max(axis=0).astype(np.float64)
-            frame = np.arange(t.start, t.stop)
-            better = (np.sqrt(top) > error[frame]) | np.isnan(top)
-            if not better.any():
-                continue
-            cols = np.flatnonzero(better)
-            sub = d2[:, cols]
-            w = np.argmax(np.where(np.isnan(sub), np.inf, sub), axis=0)
-            f = frame[cols]
-            worst = np.sqrt(top[cols])
-            error[f] = np.where(np.isnan(worst), np.inf, worst)
-            kind[f] = k
-            vertex[f] = names[w]
-            point[f] = a[w, :, cols]
-            step_vec = diff[w, :, cols].astype(np.float64)
-            length = np.linalg.norm(step_vec, axis=1, keepdims=True)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                direction[f] = np.where(length > 0, step_vec / length, 0.0)
-    return Deviation(error=error, kind=kind, vertex=vertex, point=point, direction=direction)
+            a = _original_side(k, corr, src)
+            for lod, into in zip(chunk, worst):
+                into.fold(k, names, a, _lod_side(k, corr, lod) - a, t.start)
+    return [w.result() for w in worst]
 
 
-def _corresponding(kind: int, corr: Correspondence, src: np.ndarray, lod: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """The posed original points (m, 3, T) of one kind and the LOD points they correspond to."""
+def displacements_planar(src_posed: np.ndarray, moved: np.ndarray, groups: list[np.ndarray]
+                         ) -> list[Deviation]:
+    """For each group of vertices (K,) int64, the largest distance between src_posed and moved
+    (both (V, 3, T), the same vertices posed twice) at each frame: one pass over every vertex."""
+    if src_posed.shape != moved.shape or src_posed.ndim != 3:
+        raise ValueError("src_posed and moved must both be (V, 3, T)")
+    frames = src_posed.shape[2]
+    worst = [_Worst(frames) for _ in groups]
+    diff = moved - src_posed
+    d2 = diff[:, 0] * diff[:, 0]
+    d2 += diff[:, 1] * diff[:, 1]
+    d2 += diff[:, 2] * diff[:, 2]
+    for rows, into in zip(groups, worst):
+        if len(rows):
+            into.fold_distances(KEPT, rows, _take(d2, rows), src_posed, diff, 0)
+    return [w.result() for w in worst]
+
+
+class _Worst:
+    """The per-frame maxima of a Deviation, folded in a part at a time."""
+
+    def __init__(self, frames: int):
+        self.error = np.zeros(frames)
+        self.kind = np.zeros(frames, np.int8)
+        self.vertex = np.zeros(frames, np.int64)
+        self.point = np.zeros((frames, 3))
+        self.direction = np.zeros((frames, 3))
+
+    def fold(self, k: int, names: np.ndarray, a: np.ndarray, diff: np.ndarray, first: int):
+        """Points a (m, 3, t) of kind k named `names` (m,), off by diff (m, 3, t) from their
+        LOD points, at frames first .. first + t."""
+        d2 = diff[:, 0] * diff[:, 0]
+        d2 += diff[:, 1] * diff[:, 1]
+        d2 += diff[:, 2] * diff[:, 2]
+        self.fold_distances(k, np.arange(len(names)), d2, a, diff, first, names)
+
+    def fold_distances(self, k: int, rows: np.ndarray, d2: np.ndarray, a: np.ndarray,
+                       diff: np.ndarray, first: int, names: np.ndarray | None = None):
+        """d2 (m, t): squared distances of a[rows] (a (n, 3, t), diff the same shape)."""
+        top = d2.max(axis=0).astype(np.float64)
+        frame = np.arange(first, first + d2.shape[1])
+        better = (np.sqrt(top) > self.error[frame]) | np.isnan(top)
+        if not better.any():
+            return
+        cols = np.flatnonzero(better)
+        sub = d2[:, cols]
+        w = rows[np.argmax(np.where(np.isnan(sub), np.inf, sub), axis=0)]
+        f = frame[cols]
+        worst = np.sqrt(top[cols])
+        self.error[f] = np.where(np.isnan(worst), np.inf, worst)
+        self.kind[f] = k
+        self.vertex[f] = w if names is None else names[w]
+        self.point[f] = a[w, :, cols]
+        step = diff[w, :, cols].astype(np.float64)
+        length = np.linalg.norm(step, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.direction[f] = np.where(length > 0, step / length, 0.0)
+
+    def result(self) -> Deviation:
+        return Deviation(error=self.error, kind=self.kind, vertex=self.vertex, point=self.point,
+                         direction=self.direction)
+
+
+def _original_side(kind: int, corr: Correspondence, src: np.ndarray) -> np.ndarray:
+    """The posed original points (m, 3, T) of one kind of correspondence."""
     if kind == KEPT:
-        return _take(src, corr.kept), _take(lod, corr.kept_lod)
+        return _take(src, corr.kept)
     if kind == DROPPED:
-        return _take(src, corr.dropped), _blend(lod, corr.dropped_corners, corr.dropped_weights)
-    return (_blend(src, corr.sample_src, corr.sample_src_weights),
-            _blend(lod, corr.sample_lod, corr.sample_lod_weights))
+        return _take(src, corr.dropped)
+    return _blend(src, corr.sample_src, corr.sample_src_weights)
+
+
+def _lod_side(kind: int, corr: Correspondence, lod: np.ndarray) -> np.ndarray:
+    """The posed LOD points (m, 3, T) the original points of one kind correspond to."""
+    if kind == KEPT:
+        return _take(lod, corr.kept_lod)
+    if kind == DROPPED:
+        return _blend(lod, corr.dropped_corners, corr.dropped_weights)
+    return _blend(lod, corr.sample_lod, corr.sample_lod_weights)
 
 
 def _take(posed: np.ndarray, rows: np.ndarray) -> np.ndarray:

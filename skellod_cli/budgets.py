@@ -121,7 +121,7 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
             chosen = mesh_budget.choose(measure, mesh, spec, options, budget, plan.bones, ceiling)
         else:
             f = min(ceiling, spec.triangles)
-            k = fewest(options, lambda n: measure.bones(n, m) + mesh(f) <= budget) \
+            k = fewest(options, lambda n, m=m, f=f, b=budget: measure.bones(n, m) + mesh(f) <= b) \
                 if spec.bones_auto else plan.bones
             chosen = None if k is None else (k, f, measure.bones(k, m) + mesh(f))
         if chosen is None:

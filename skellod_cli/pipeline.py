@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import budgets
+from skellod_cli import budgets, mesh_lods
 from skellod_cli import manifest as manifest_mod
-from skellod_cli import mesh_lods
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
     Character,

@@ -52,7 +52,7 @@ def test_the_sidecar_reproduces_the_removal_order(humanoid):
 
 def test_the_suggested_lods_meet_their_levels_and_build_accepts_them(humanoid, tmp_path, capsys):
     lods = config.load(humanoid.path).lods
-    assert [l.bones for l in lods] == [b for b, _ in humanoid.lods]
+    assert [spec.bones for spec in lods] == [b for b, _ in humanoid.lods]
     assert all(b < 62 for b, _ in humanoid.lods)
     out = tmp_path / "out"
     assert skellod(capsys, "build", HUMANOID, "-i", humanoid.path, "-o", out).code == 0
@@ -104,7 +104,7 @@ def test_merge_keeps_hand_set_values(tmp_path, capsys):
     rules = {r.key: r.value for r in side.rules}
     assert rules["b_Root_00"] == 500 and rules["*Tail*"] == 0.5
     assert "b_Tail01_012" not in rules and "b_Hip_01" in rules
-    assert [(l.bones, l.max_influences) for l in side.lods] == [(9, 2)]
+    assert [(spec.bones, spec.max_influences) for spec in side.lods] == [(9, 2)]
     assert side.validate.max_bones == 30
 
 

@@ -92,12 +92,14 @@ def analyze(input_path: Path, options: AnalyzeOptions = ANALYZE_DEFAULTS,
         kept, error_rel, frames, diagonal, lods = np.array([len(sk)]), np.zeros(1), 0, 0.0, []
     text = _yaml(doc, sk, values, comments, lods, clips, frames, existing, target)
     config_mod.parse(text, target)  # what analyze writes must load
-    write_files([(target, text.encode())], inputs=doc.source_paths())
+    files = [(target, text.encode())]
     if options.curve is not None:
         from skellod_cli import verify
 
-        verify.write_curve(options.curve, kept, error_rel * (diagonal or 1.0),
-                           [b for b, _ in lods], diagonal or 1.0)
+        files.append((Path(options.curve), verify.curve_bytes(
+            options.curve, kept, error_rel * (diagonal or 1.0),
+            [len(sk)] + [b for b, _ in lods], diagonal or 1.0)))
+    write_files(files, inputs=doc.source_paths())  # the sidecar and the curve, or neither
     return AnalyzeResult(path=target, text=text,
                          importance={sk.names[j]: float(values[j]) for j in range(len(sk))},
                          kept=kept, error_rel=error_rel, lods=lods, frames=frames,

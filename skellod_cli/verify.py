@@ -864,7 +864,12 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
 
 
 def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diagonal: float) -> None:
-    """Write the error curve as .csv (bones,error,error_rel) or a .png plot.
+    """Write the error curve (see `curve_bytes`)."""
+    write_files([(Path(path), curve_bytes(path, ks, errors, lod_bones, diagonal))])
+
+
+def curve_bytes(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diagonal: float) -> bytes:
+    """The error curve as .csv (bones,error,error_rel) or a .png plot, by `path`'s suffix.
 
     ks (J,) int, errors (J,) float64 absolute; lod_bones: bone count of each LOD, marked on the
     plot; diagonal: the size that relative errors divide by.
@@ -877,8 +882,7 @@ def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diago
     if suffix == ".csv":
         rows = ["bones,error,error_rel"]
         rows += [f"{int(k)},{e:.9g},{r:.9g}" for k, e, r in zip(ks, errors, rel)]
-        write_files([(path, ("\n".join(rows) + "\n").encode())])
-        return
+        return ("\n".join(rows) + "\n").encode()
     if suffix != ".png":
         raise UsageError(f"unknown curve format '{path.suffix}'; use .csv or .png")
     try:
@@ -899,4 +903,4 @@ def write_curve(path: Path, ks: np.ndarray, errors: np.ndarray, lod_bones, diago
     axes.grid(True, alpha=0.3)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
-    write_files([(path, buffer.getvalue())])
+    return buffer.getvalue()

@@ -167,3 +167,13 @@ def test_hostile_input_fails_cleanly_or_gives_a_sidecar(case, tmp_path, capsys):
         assert config.load(target).rules
     else:
         assert not target.exists() and err.startswith("skellod: error: ")
+
+
+def test_the_sidecar_and_the_curve_are_written_together_or_not_at_all(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    target = tmp_path / "fox.yaml"
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", target, "--curve",
+                  blocker / "fox.csv")
+    assert_clean_failure(run, 3)
+    assert not target.exists()

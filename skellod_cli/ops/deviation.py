@@ -346,16 +346,20 @@ def _blend(posed: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.nd
     Corners of weight 0 are skipped: edge midpoints have one, closest points on an edge too.
     """
     w = weights.astype(posed.dtype)[:, :, None, None]
-    out = posed[corners[:, 0]]
+    out = np.take(posed, corners[:, 0], axis=0)
     out *= w[:, 0]
+    part = np.empty_like(out)
     for k in (1, 2):
         live = np.flatnonzero(weights[:, k] != 0)
-        if len(live) == len(weights):
-            part = posed[corners[:, k]]
-            part *= w[:, k]
-            out += part
-        elif len(live):
-            part = posed[corners[live, k]]
-            part *= w[live, k]
-            out[live] += part
+        if not len(live):
+            continue
+        if live[-1] - live[0] + 1 == len(live):  # a run, as the edge midpoints after centroids
+            rows = slice(int(live[0]), int(live[-1]) + 1)
+            np.take(posed, corners[rows, k], axis=0, out=part[:len(live)])
+            part[:len(live)] *= w[rows, k]
+            out[rows] += part[:len(live)]
+        else:
+            chosen = np.take(posed, corners[live, k], axis=0)
+            chosen *= w[live, k]
+            out[live] += chosen
     return out

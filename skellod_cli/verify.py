@@ -707,7 +707,10 @@ def _bound(lod: dict, options: VerifyOptions) -> float | None:
         return LOD0_TOLERANCE
     if options.max_error is not None:
         return float(options.max_error)
-    for key in ("max_error", "max_error_allowed"):  # the second in manifests of earlier versions
+    keys = ("max_error", "max_error_allowed")
+    if "max_error_rel" in lod:  # earlier versions measured into `max_error`; their bound is this
+        keys = ("max_error_allowed",)
+    for key in keys:
         value = lod.get(key)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)

@@ -193,6 +193,11 @@ def test_bounds_from_options_and_from_the_manifest(built, tmp_path):
     report = verify.run(asset, edited, verify.VerifyOptions(clips=("0",)))
     assert [lod["max_error"] for lod in report["lods"]] == [verify.LOD0_TOLERANCE, 10.0, None, 1e-9]
     assert [lod["passed"] for lod in report["lods"]] == [True, True, True, False]
+    # a manifest of an earlier `build --verify` held measurements under max_error
+    data["lods"][2].update(max_error=1e-12, max_error_rel=1e-12)
+    edited.write_text(json.dumps(data))
+    report = verify.run(asset, edited, verify.VerifyOptions(clips=("0",)))
+    assert report["lods"][2]["max_error"] is None and report["lods"][2]["passed"]
 
 
 def test_explicit_times_and_render(built):

@@ -306,12 +306,16 @@ class NodePair:
     mesh_alone: deviation.Correspondence  # the same, on the input's vertices (see on_source)
     lod: NodePoser | None               # the LOD's skin on the LOD's vertices; None when its
                                         # influences are the bones' at the source vertices
-    bones: NodePoser                    # the LOD's skin on the input's vertices
+    bones: NodePoser | None             # the LOD's skin on the input's vertices; None when
+                                        # it is the input's own skin (the bones alone are 0)
 
 
 def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
-              max_influences: int | None, lod_name: str) -> NodePair:
-    """Match node `node` of the LOD with the input's: vertices, surfaces and skins."""
+              max_influences: int | None, lod_name: str, same_motion: bool = False) -> NodePair:
+    """Match node `node` of the LOD with the input's: vertices, surfaces and skins.
+
+    same_motion: the LOD's nodes and animations are the input's (see `same_motion_as`).
+    """
     in_prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
     lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
     mine, theirs = node_mesh(doc, node), node_mesh(lod, node)
@@ -339,7 +343,45 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
     return NodePair(node=node, source=source, correspondence=corr,
                     mesh_alone=deviation.on_source(corr, source),
                     lod=None if same else NodePoser(lod, node),
-                    bones=NodePoser(doc, node, bones, skin_doc=lod))
+                    bones=None if same_motion and _skin_unchanged(doc, lod, node, bones)
+                    else NodePoser(doc, node, bones, skin_doc=lod))
+
+
+def _skin_unchanged(doc: Document, lod: Document, node: int, bones: list) -> bool:
+    """Whether the LOD's skin on the input's vertices (`bones`, per primitive) is the input's
+    own: the same joints with the same inverse bind matrices, and at every vertex the same
+    weight on each joint to float32 precision (LOD skins store weights re-quantized)."""
+    s_in, s_lod = doc.json["nodes"][node]["skin"], lod.json["nodes"][node]["skin"]
+    in_joints, lod_joints = doc.json["skins"][s_in]["joints"], lod.json["skins"][s_lod]["joints"]
+    if sorted(in_joints) != sorted(lod_joints):
+        return False
+    entry = {j: e for e, j in enumerate(in_joints)}
+    to_input = np.array([entry[j] for j in lod_joints], np.int64)
+    if not np.array_equal(anim.inverse_bind_matrices(lod, s_lod),
+                          anim.inverse_bind_matrices(doc, s_in)[to_input]):
+        return False
+    prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
+    for p, influence in enumerate(bones):
+        if influence is None:
+            continue
+        joints, weights = anim.influences(doc, prims[p], len(in_joints), f"node {node} primitive {p}")
+        if not _same_weights(joints, weights, to_input[influence[0]], influence[1]):
+            return False
+    return True
+
+
+def _same_weights(ja: np.ndarray, wa: np.ndarray, jb: np.ndarray, wb: np.ndarray) -> bool:
+    """Whether two influence sets (V, I) give every vertex the same weight on each joint."""
+    width = max(ja.shape[1], jb.shape[1])
+
+    def canonical(j, w):
+        j = np.pad(np.where(w > 0, j, -1), ((0, 0), (0, width - j.shape[1])), constant_values=-1)
+        w = np.pad(w, ((0, 0), (0, width - w.shape[1])))
+        order = np.argsort(j, axis=1, kind="stable")
+        return np.take_along_axis(j, order, 1), np.take_along_axis(w, order, 1)
+
+    (ja, wa), (jb, wb) = canonical(ja, wa), canonical(jb, wb)
+    return bool(np.array_equal(ja, jb) and np.all(np.abs(wa - wb) <= 2.0 ** -24))
 
 
 def _same_influences(lod: Document, node: int, p: int, prim: dict, bones, source: np.ndarray
@@ -517,11 +559,12 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name) if nodes else None
     # (2) Fix each LOD's correspondence with the input in the bind pose.
     progress.task("matching LODs to the input", len(lods))
+    same_motion = [same_motion_as(doc, lod) for lod in lods]
     pairs = []
-    for entry, lod, path in zip(manifest["lods"], lods, paths):
+    for entry, lod, path, same in zip(manifest["lods"], lods, paths, same_motion):
         limit = entry.get("max_influences")
         limit = limit if _is_int(limit) and limit > 0 else None
-        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name) for n in nodes])
+        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name, same) for n in nodes])
         progress.advance(1, path.name)
     diagonal = bind_diagonal(doc, nodes)
     # (3) Play each clip once per document, chunk by chunk, and measure every LOD.
@@ -530,7 +573,8 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     progress.task("verifying", sum(len(t) for t in times) * len(lods))
     size = _chunk_frames(sum(int(posers[n].offsets[-1]) for n in nodes))
     with _one_blas_thread():
-        _play(doc, lods, manifest, clips, times, size, nodes, posers, pairs, worst, progress)
+        _play(doc, lods, manifest, clips, times, size, nodes, posers, pairs, same_motion,
+              worst, progress)
     progress.done()
     # (4) Report against each LOD's bound.
     entries = []
@@ -560,10 +604,9 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
 
 
 def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, times: list,
-          size: int, nodes: list[int], posers: dict, pairs: list, worst: list,
-          progress: Progress) -> None:
+          size: int, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool],
+          worst: list, progress: Progress) -> None:
     """Play each clip once per document, `size` frames at a time, and measure every LOD."""
-    same_motion = [same_motion_as(doc, lod) for lod in lods]
     joints = np.unique(np.concatenate([doc.json["skins"][doc.json["nodes"][n]["skin"]]["joints"]
                                        for n in nodes])).astype(np.int64)
     for c, clip in enumerate(clips):
@@ -645,21 +688,28 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
     for pair in pairs:
         original = full[pair.node]
         corr = pair.correspondence
-        moved = pair.bones.pose(pose, world, origin, lod_world)
-        kept, dropped = deviation.displacements_planar(original, moved,
-                                                       [corr.kept, corr.dropped])
-        bones = np.maximum(bones, np.maximum(kept.error, dropped.error))
-        if pair.lod is None:
-            # the LOD's vertices are `moved` at their sources: its kept vertices measured the
-            # same as the bones alone, and the rest follows the correspondence on the input's
-            # vertices, posed by the LOD's skin (the total) and by the input's (the mesh alone)
-            moving, alone = deviation.deviations_planar(pair.mesh_alone, original,
-                                                        [moved, original])
-            parts = [kept, moving]
-        else:
-            parts = [deviation.deviation_planar(corr, original,
-                                                pair.lod.pose(lod_pose, lod_world, origin))]
+        if pair.bones is None:
+            # the input's own skin: the bones alone move nothing, the mesh is the whole error
             alone = deviation.deviation_planar(pair.mesh_alone, original, original)
+            parts = [alone if pair.lod is None else deviation.deviation_planar(
+                corr, original, pair.lod.pose(lod_pose, lod_world, origin))]
+        else:
+            moved = pair.bones.pose(pose, world, origin, lod_world)
+            kept, dropped = deviation.displacements_planar(original, moved,
+                                                           [corr.kept, corr.dropped])
+            bones = np.maximum(bones, np.maximum(kept.error, dropped.error))
+            if pair.lod is None:
+                # the LOD's vertices are `moved` at their sources: its kept vertices measured
+                # the same as the bones alone, and the rest follows the correspondence on the
+                # input's vertices, posed by the LOD's skin (the total) and by the input's (the
+                # mesh alone)
+                moving, alone = deviation.deviations_planar(pair.mesh_alone, original,
+                                                            [moved, original])
+                parts = [kept, moving]
+            else:
+                parts = [deviation.deviation_planar(corr, original,
+                                                    pair.lod.pose(lod_pose, lod_world, origin))]
+                alone = deviation.deviation_planar(pair.mesh_alone, original, original)
         for dev in parts:
             for f in np.flatnonzero((dev.error > total) | unset):
                 where[f] = (pair.node, int(dev.vertex[f]), dev.point[f] + origin[f])

@@ -67,10 +67,14 @@ def print_verify(rows: list[dict]) -> None:
         Column("cpu s", lambda r: num(r.get("cpu_seconds"), ".2f")),
         Column("M vertex-frames/s", lambda r: num(_m(r.get("vertex_frames_per_s")), ".1f")),
         Column("per cpu s", lambda r: num(_m(r.get("vertex_frames_per_cpu_s")), ".1f")),
+        Column("matching cpu s", lambda r: num(r.get("matching_cpu_seconds"), ".2f")),
+        Column("playing: per cpu s", lambda r: num(_m(r.get("play_vertex_frames_per_cpu_s")),
+                                                   ".1f")),
         Column("peak RSS +MB", lambda r: num(r.get("peak_rss_growth_mb"), ".1f")),
     ], rows))
     print(f"  vertex-frames: skinned input vertices x frames x LODs (goal {GOAL / 1e6:.0f} M/s "
-          "on one core); seconds include matching every LOD to the input.")
+          "on one core), in millions; seconds include matching every LOD to the input\n"
+          "  (its bind-pose correspondences), which 'playing' leaves out.")
     print_notes(rows)
 
 

@@ -5,7 +5,8 @@
 Vertex-frames are the input's skinned vertices times the frames played times the LODs measured:
 each one is a vertex skinned for every LOD, its bones-alone and mesh-alone figures, and its
 share of the surface correspondences followed. Peak RSS growth is measured as in
-build_probe.py.
+build_probe.py. The CPU time of matching each LOD to the input (the bind-pose correspondences)
+is reported apart from that of playing.
 """
 
 from __future__ import annotations
@@ -22,8 +23,25 @@ from skellod_cli import anim, verify
 from skellod_cli.gltf_io import read
 
 
+def timed_matching() -> list[float]:
+    """Wrap verify's matching of LOD nodes so its CPU time can be told from playing's."""
+    spent = [0.0]
+    pair_node = verify.pair_node
+
+    def timed(*args, **kwargs):
+        start = time.process_time()
+        try:
+            return pair_node(*args, **kwargs)
+        finally:
+            spent[0] += time.process_time() - start
+
+    verify.pair_node = timed
+    return spent
+
+
 def main(argv: list[str]) -> None:
     source, manifest = Path(argv[0]), Path(argv[1])
+    matching = timed_matching()
     doc = read(source)
     nodes = anim.skinned_nodes(doc)
     vertices = sum(int(verify.node_mesh_offsets(doc, n)[-1]) for n in nodes)
@@ -37,10 +55,12 @@ def main(argv: list[str]) -> None:
     peak = build_probe.status_mb("VmHWM") if exact else build_probe.ru_maxrss_mb()
     frames = sum(c["frames"] for c in report["lods"][0]["clips"])
     work = vertices * frames * len(report["lods"])
+    play_cpu = max(cpu - matching[0], 1e-9)
     print(json.dumps({
         "vertices": vertices, "frames": frames, "lods": len(report["lods"]),
         "seconds": seconds, "cpu_seconds": cpu,
-        "vertex_frames_per_s": work / seconds, "vertex_frames_per_cpu_s": work / cpu,
+        "matching_cpu_seconds": matching[0], "vertex_frames_per_s": work / seconds,
+        "vertex_frames_per_cpu_s": work / cpu, "play_vertex_frames_per_cpu_s": work / play_cpu,
         "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss",
         "errors_rel": [lod["error_rel"] for lod in report["lods"]],
     }))

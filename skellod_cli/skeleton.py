@@ -40,16 +40,7 @@ class Skeleton:
     @property
     def depth(self) -> np.ndarray:
         """(J,) int64 number of joint ancestors of each joint."""
-        depth = np.zeros(len(self), np.int64)
-        for i in range(len(self)):  # parents-first, so one forward pass suffices
-            if self.parents[i] != NO_PARENT:
-                depth[i] = depth[self.parents[i]] + 1
-        return depth
-
-    def children_counts(self) -> np.ndarray:
-        """(J,) int64 number of child joints."""
-        mask = self.parents >= 0
-        return np.bincount(self.parents[mask], minlength=len(self)).astype(np.int64)
+        return depths(self.parents)
 
     def skin_parents(self, skin: int) -> np.ndarray:
         """(J_s,) parent of each entry of skin `skin` among that skin's own joints, or -1.
@@ -58,8 +49,7 @@ class Skeleton:
         goes, and what makes a joint one of the skin's roots.
         """
         joints = self.skins[skin]
-        local = np.full(len(self), -1, np.int64)
-        local[joints] = np.arange(len(joints))
+        local = inverse_permutation(joints, len(self))
         out = np.full(len(joints), -1, np.int64)
         for k, j in enumerate(joints):
             p = self.parents[j]
@@ -67,6 +57,47 @@ class Skeleton:
                 p = self.parents[p]
             out[k] = local[p] if p != NO_PARENT else -1
         return out
+
+
+def depths(parents: np.ndarray) -> np.ndarray:
+    """(J,) int64 number of ancestors of each joint; parents (J,) parents-first, so one forward
+    pass suffices."""
+    depth = np.zeros(len(parents), np.int64)
+    for i, p in enumerate(parents):
+        if p != NO_PARENT:
+            depth[i] = depth[p] + 1
+    return depth
+
+
+def over_subtrees(values: np.ndarray, parents: np.ndarray, combine) -> np.ndarray:
+    """(J,) each joint's value combined with its whole subtree's, e.g. `combine=np.add` sums it.
+
+    values (J,); parents (J,) int64 parents-first, so one backward pass carries every child's
+    result into its parent before the parent passes it on.
+    """
+    out = np.array(values, copy=True)
+    for i in range(len(parents) - 1, 0, -1):
+        p = parents[i]
+        if p != NO_PARENT:
+            out[p] = combine(out[p], out[i])
+    return out
+
+
+def inverse_permutation(new_to_old: np.ndarray, size: int | None = None) -> np.ndarray:
+    """(size,) int64 position of each index in `new_to_old` (k,), -1 for indices it leaves out.
+
+    `size` defaults to k, where the result is the inverse permutation (old_to_new).
+    """
+    out = np.full(len(new_to_old) if size is None else size, -1, np.int64)
+    out[new_to_old] = np.arange(len(new_to_old))
+    return out
+
+
+def permuted_parents(parents: np.ndarray, new_to_old: np.ndarray,
+                     old_to_new: np.ndarray) -> np.ndarray:
+    """(J,) int64 parent position of each joint taken in `new_to_old` order; roots stay roots."""
+    old_parent = parents[new_to_old]
+    return np.where(old_parent >= 0, old_to_new[np.maximum(old_parent, 0)], NO_PARENT)
 
 
 def joint_name(node: dict, index: int) -> str:
@@ -123,10 +154,7 @@ def from_gltf(gltf: dict, file: str) -> Skeleton:
     order = _stable_topological(union_parent)
     if len(order) != len(union):
         raise InputError("joint hierarchy has a cycle", file)
-    position = np.empty(len(union), np.int64)
-    position[order] = np.arange(len(union))
-    parents = np.where(union_parent[order] >= 0, position[np.maximum(union_parent[order], 0)],
-                       NO_PARENT)
+    parents = permuted_parents(union_parent, order, inverse_permutation(order))
     assert np.all(parents < np.arange(len(order))), "skeleton is not parents-first"
     node_of = np.asarray(union, np.int64)[order]
     joint_of_node = {int(n): i for i, n in enumerate(node_of)}

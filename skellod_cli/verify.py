@@ -29,10 +29,10 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
+from skellod_cli.gltf_io.influences import influence_sets
 from skellod_cli.ops import deviation, runtime, skinning
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import reduce as reduce_mod
-from skellod_cli.ops.weights import influence_sets
 from skellod_cli.progress import SILENT, Progress
 
 NAME = "verify"
@@ -865,7 +865,7 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
         doc = read(Path(input_path), options.resource_root)
         skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
         order = _order_from_manifest(manifest, skeleton, name)
-    r = runtime.rig(doc, skeleton, order)
+    r = runtime.rig(skeleton, order, anim.first_skin_ibms(doc, skeleton))
     n = len(r)
     nodes = anim.skinned_nodes(doc)
     # Each skin's vertices depend only on which of its joints and their ancestors are animated.

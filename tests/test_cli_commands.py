@@ -98,7 +98,7 @@ def test_progress_shows_only_on_a_terminal_without_json(monkeypatch):
     from skellod_cli import cli, progress
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
-    assert isinstance(cli._progress(False), progress.StderrProgress)
-    assert cli._progress(True) is progress.SILENT
+    assert isinstance(cli._progress(False, False), progress.StderrProgress)
+    assert cli._progress(False, True) is progress.SILENT
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
-    assert cli._progress(False) is progress.SILENT
+    assert cli._progress(False, False) is progress.SILENT

@@ -18,16 +18,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from skellod_cli import anim
+from skellod_cli import anim, transform
 from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.character import mirror_pairs
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.atomic import write_files
+from skellod_cli.gltf_io.influences import influence_sets
 from skellod_cli.init import _comment, _quoted, suggest
 from skellod_cli.inspect import influence_summary, tree_order
-from skellod_cli.ops import mirror, removal, runtime
+from skellod_cli.ops import mirror, removal
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import weights as weights_mod
 from skellod_cli.progress import SILENT, Progress
@@ -144,8 +145,8 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
     frame of `clips`, and the size (bind-pose diagonal) deviations are relative to."""
     from skellod_cli import verify
 
-    ibm = runtime.first_skin_ibms(doc, sk)
-    bind = anim.affine_inverse(ibm)
+    ibm = anim.first_skin_ibms(doc, sk)
+    bind = transform.affine_inverse(ibm)
     nodes = anim.skinned_nodes(doc)
     # (1) Vertices: each influence's point in the bind space of the first skin's matrices.
     rest = anim.sample_locals(doc, None)
@@ -157,7 +158,7 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
         morph = anim.morph_weights(doc, n, rest)
         for p, prim in enumerate(doc.json["meshes"][doc.json["nodes"][n]["mesh"]]["primitives"]):
             attrs = prim["attributes"]
-            if "POSITION" not in attrs or not weights_mod.influence_sets(attrs):
+            if "POSITION" not in attrs or not influence_sets(attrs):
                 continue
             x = anim.primitive_points(doc, prim, morph)[0]
             j, w = anim.influences(doc, prim, len(skin_joints), f"node {n} primitive {p}")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skellod_cli import mesh_budget
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.errors import ConfigError
 from skellod_cli.ops import order as order_mod
@@ -87,16 +88,19 @@ def fewest(candidates: list[int], within) -> int | None:
     return candidates[lo]
 
 
-def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
-            ) -> tuple[list[LodPlan], list[Choice]]:
-    """Plans with every budget's bones (and triangles) chosen, and what each budget chose."""
+def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT,
+            deformation_for=None) -> tuple[list[LodPlan], list[Choice]]:
+    """Plans with every budget's bones (and triangles) chosen, and what each budget chose.
+
+    `deformation_for(ch)` gives the poses build weighs the simplifier with, so the triangles a
+    budget measures are simplified as build will simplify them.
+    """
     budgeted = [p for p in plans if p.spec is not None and p.spec.budget]
     if not budgeted:
         return plans, []
-    from skellod_cli import mesh_budget
-
     measure = _Measure(ch, progress)
-    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, FPS)
+    deform = deformation_for(ch) if deformation_for is not None else None
+    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, FPS, deform)
     options = counts(ch.order)
     out, choices, problems = [], [], []
     ceiling = 1.0  # LODs are nested: none has more triangles than the one before
@@ -118,7 +122,7 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
             out.append(plan)
             continue
         if spec.triangles_auto:
-            chosen = mesh_budget.choose(measure, mesh, spec, options, budget, plan.bones, ceiling)
+            chosen = choose(measure, mesh, spec, options, budget, plan.bones, ceiling)
         else:
             f = min(ceiling, spec.triangles)
             k = fewest(options, lambda n, m=m, f=f, b=budget: measure.bones(n, m) + mesh(f) <= b) \
@@ -141,3 +145,22 @@ def resolve(ch: Character, plans: list[LodPlan], progress: Progress = SILENT
         raise ConfigError(problems, ch.config.file,
                           hint="raise max_error, or allow more max_influences")
     return out, choices
+
+
+def choose(measure: _Measure, mesh: mesh_budget.MeshMeasure, spec, options: list[int],
+           budget: float, bones_given: int, ceiling: float) -> tuple[int, float, float] | None:
+    """(bones, triangle fraction, combined error) for a budget that chooses the triangles, at
+    most `ceiling` (the LOD before's fraction: LODs are nested); None when even every bone and
+    the ceiling's triangles exceed it."""
+    m = spec.max_influences
+    k = bones_given
+    if spec.bones_auto:
+        k = fewest(options, lambda n: measure.bones(n, m) <= BONES_SHARE * budget) or options[-1]
+    bones = measure.bones(k, m)
+    if bones + mesh(ceiling) > budget:
+        return None
+    f = mesh_budget.fewest_triangles(mesh_budget.ladder(ceiling),
+                                     lambda x: bones + mesh(x) <= budget)
+    if spec.bones_auto:
+        k = fewest(options, lambda n: measure.bones(n, m) + mesh(f) <= budget)
+    return k, f, measure.bones(k, m) + mesh(f)

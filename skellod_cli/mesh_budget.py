@@ -34,11 +34,10 @@ class MeshMeasure:
     under the error model with every joint animated; each fraction simplified and measured once.
     """
 
-    def __init__(self, ch, size: float, clips: list[int], fps: float):
-        from skellod_cli.pipeline import deformation_for
-
+    def __init__(self, ch, size: float, clips: list[int], fps: float, deform=None):
+        """`deform` is the posed-positions function build weighs the simplifier with."""
         self.ch, self.size = ch, size
-        self.deform = deformation_for(ch)
+        self.deform = deform
         self.cache: dict[float, float] = {1.0: 0.0}
         doc = ch.doc
         self.nodes = anim.skinned_nodes(doc)
@@ -109,23 +108,3 @@ def fewest_triangles(rungs: list[float], within) -> float:
     while lo + 1 < len(rungs) and within(rungs[lo + 1]):
         lo += 1
     return rungs[lo]
-
-
-def choose(measure, mesh: MeshMeasure, spec, options: list[int], budget: float, bones_given: int,
-           ceiling: float) -> tuple[int, float, float] | None:
-    """(bones, triangle fraction, combined error) for a budget that chooses the triangles, at
-    most `ceiling` (the LOD before's fraction: LODs are nested); None when even every bone and
-    the ceiling's triangles exceed it."""
-    from skellod_cli.budgets import BONES_SHARE, fewest
-
-    m = spec.max_influences
-    k = bones_given
-    if spec.bones_auto:
-        k = fewest(options, lambda n: measure.bones(n, m) <= BONES_SHARE * budget) or options[-1]
-    bones = measure.bones(k, m)
-    if bones + mesh(ceiling) > budget:
-        return None
-    f = fewest_triangles(ladder(ceiling), lambda x: bones + mesh(x) <= budget)
-    if spec.bones_auto:
-        k = fewest(options, lambda n: measure.bones(n, m) + mesh(f) <= budget)
-    return k, f, measure.bones(k, m) + mesh(f)

@@ -75,7 +75,8 @@ def test_a_budget_alone_chooses_bones_and_triangles(tmp_path):
     # minimal on each axis: a rung fewer triangles, or a pair boundary fewer bones, exceeds it
     ch = pipeline.load_character(HUMANOID, side)
     measure = budgets._Measure(ch, budgets.SILENT)
-    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, budgets.FPS)
+    mesh = mesh_budget.MeshMeasure(ch, measure.size, measure.clips, budgets.FPS,
+                                   pipeline.deformation_for(ch))
     f, k = lod["triangle_fraction"], lod["bones"]
     assert measure.bones(k, 4) + mesh(f) == pytest.approx(lod["budget"]["bound_rel"], rel=1e-6)
     rungs = mesh_budget.ladder()

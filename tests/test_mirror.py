@@ -16,7 +16,8 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import LodSpec
 from skellod_cli.gltf_io import read
 from skellod_cli.ops import mirror
-from skellod_cli.ops.order import bone_count, pair_boundary, sort
+from skellod_cli.ops.order import pair_boundary, sort
+from skellod_cli.sidecar import bone_count
 
 HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
 

@@ -76,7 +76,7 @@ class Reference:
             mask = np.zeros(len(self.sk), bool)
             mask[list(kept)] = True
             order = sort(np.where(mask, 2.0, 1.0), self.sk.parents)
-            r = runtime.rig(self.doc, self.sk, order)
+            r = runtime.rig(self.sk, order, anim.first_skin_ibms(self.doc, self.sk))
             local = runtime.joint_locals(self.world, r.nodes, r.parents)
             base = runtime.joint_bases(self.world, r.nodes, r.parents)
             played = self.world.copy()

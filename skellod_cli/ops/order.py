@@ -6,9 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli.config import LodSpec
-from skellod_cli.errors import ConfigError
-from skellod_cli.skeleton import NO_PARENT
+from skellod_cli.skeleton import depths, inverse_permutation, permuted_parents
 
 
 @dataclass(frozen=True)
@@ -29,15 +27,6 @@ class Order:
     partner: np.ndarray | None = None
 
 
-def depths(parents: np.ndarray) -> np.ndarray:
-    """(J,) int64 joint ancestors of each joint of a parents-first forest (one forward pass)."""
-    depth = np.zeros(len(parents), np.int64)
-    for i, p in enumerate(parents):
-        if p != NO_PARENT:
-            depth[i] = depth[p] + 1
-    return depth
-
-
 def sort(effective: np.ndarray, parents: np.ndarray, pairs: np.ndarray | None = None) -> Order:
     """Joints by effective importance, descending; ties shallower first, then mirror pairs side
     by side (left before right), then by input position.
@@ -55,10 +44,8 @@ def sort(effective: np.ndarray, parents: np.ndarray, pairs: np.ndarray | None = 
     group[pairs[:, 0]] = group[pairs[:, 1]] = np.minimum(pairs[:, 0], pairs[:, 1])
     side[pairs[:, 1]] = 1
     new_to_old = np.lexsort((np.arange(n), side, group, depths(parents), -effective)).astype(np.int64)
-    old_to_new = np.empty(n, np.int64)
-    old_to_new[new_to_old] = np.arange(n)
-    old_parent = parents[new_to_old]
-    new_parents = np.where(old_parent >= 0, old_to_new[np.maximum(old_parent, 0)], NO_PARENT)
+    old_to_new = inverse_permutation(new_to_old)
+    new_parents = permuted_parents(parents, new_to_old, old_to_new)
     assert np.all(new_parents < np.arange(n)), "order is not parents-first"
     eff = effective[new_to_old]
     assert np.all(np.diff(eff) <= 0), "order is not sorted by effective importance"
@@ -67,22 +54,6 @@ def sort(effective: np.ndarray, parents: np.ndarray, pairs: np.ndarray | None = 
     partner[old_to_new[pairs[:, 1]]] = old_to_new[pairs[:, 0]]
     return Order(new_to_old=new_to_old, old_to_new=old_to_new, parents=new_parents, effective=eff,
                  partner=partner)
-
-
-def bone_count(spec: LodSpec, order: Order, file: str | None) -> int:
-    """How many leading joints of the order LOD `spec` keeps (1..J).
-
-    A count or a percentage is rounded down so that no mirror pair is cut in two.
-    """
-    n = len(order.new_to_old)
-    if spec.threshold is not None:
-        return max(1, int(np.count_nonzero(order.effective >= spec.threshold)))
-    if spec.percent is not None:
-        return pair_boundary(order, max(1, int(np.floor(spec.percent * n / 100.0 + 0.5))))
-    problem = bones_problem(spec, n)
-    if problem:
-        raise ConfigError([problem], file)
-    return pair_boundary(order, spec.bones)
 
 
 def pair_boundary(order: Order, k: int) -> int:
@@ -98,13 +69,6 @@ def pair_boundary(order: Order, k: int) -> int:
     if len(whole):
         return int(whole[-1])
     return int(np.flatnonzero(reach < np.arange(1, len(partner) + 1))[0]) + 1
-
-
-def bones_problem(spec: LodSpec, n: int) -> tuple[int, str] | None:
-    """(line, text) when a LOD's bone count cannot be cut from a skeleton of n joints."""
-    if spec.bones is not None and not 1 <= spec.bones <= n:
-        return spec.line, f"bones: {spec.bones} is out of range; the skeleton has {n} joints"
-    return None
 
 
 def threshold_exact(order: Order, k: int) -> bool:

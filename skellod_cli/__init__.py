@@ -40,6 +40,7 @@ _EXPORTS = {
     "InitResult": "skellod_cli.init:InitResult",
     "AnalyzeOptions": "skellod_cli.analyze:AnalyzeOptions",
     "ANALYZE_DEFAULTS": "skellod_cli.analyze:ANALYZE_DEFAULTS",
+    "AnalyzeResult": "skellod_cli.analyze:AnalyzeResult",
     "SkellodError": "skellod_cli.errors:SkellodError",
     "InputError": "skellod_cli.errors:InputError",
     "ConfigError": "skellod_cli.errors:ConfigError",

@@ -69,6 +69,15 @@ class AnalyzeResult:
     curve: Path | None = None
     notes: list[str] = field(default_factory=list)
 
+    def to_json(self) -> dict:
+        """What `skellod analyze --json` prints."""
+        return {"file": str(self.path), "importance": self.importance,
+                "lods": [{"bones": b, "max_error": level} for b, level in self.lods],
+                "curve": {"bones": self.kept.tolist(), "error_rel": self.error_rel.tolist()},
+                "frames": self.frames, "diagonal": self.diagonal,
+                "mirror_pairs": [list(p) for p in self.pairs], "notes": self.notes,
+                **({"curve_file": str(self.curve)} if self.curve else {})}
+
 
 def analyze(input_path: Path, options: AnalyzeOptions = ANALYZE_DEFAULTS,
             progress: Progress = SILENT) -> AnalyzeResult:

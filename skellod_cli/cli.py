@@ -273,10 +273,12 @@ def init(input_path, out_path, force, resource_root, as_json):
 @click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the deviation against the joints kept, as .png (needs "
                    "skellod[plot]) or .csv.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print nothing but errors (and --json output): no progress, notices or summary.")
 @resource_root_option
 @json_option
 @common
-def analyze(input_path, out_path, clips, fps, merge, force, curve, resource_root, as_json):
+def analyze(input_path, out_path, clips, fps, merge, force, curve, quiet, resource_root, as_json):
     """Compute importances from the character's animations and write them as a sidecar.
 
     Removes joints one at a time, always the one that moves the skinned surface least over
@@ -290,24 +292,18 @@ def analyze(input_path, out_path, clips, fps, merge, force, curve, resource_root
       skellod analyze Fox.glb --merge                # keeps hand-set values in Fox.skellod.yaml
     """
     from skellod_cli import analyze as analyze_mod
-    from skellod_cli import progress as progress_mod
 
     defaults = analyze_mod.ANALYZE_DEFAULTS
     options = analyze_mod.AnalyzeOptions(
         out=out_path, clips=tuple(clips), fps=fps if fps is not None else defaults.fps,
         merge=merge, force=force, curve=curve, resource_root=resource_root)
-    shown = progress_mod.StderrProgress() if sys.stderr.isatty() and not as_json \
-        else progress_mod.SILENT
-    result = analyze_mod.analyze(input_path, options, shown)
-    for note in result.notes:
+    result = analyze_mod.analyze(input_path, options, _progress(quiet, as_json))
+    for note in [] if quiet else result.notes:
         _note(note)
     if as_json:
-        _emit_json({"file": str(result.path), "importance": result.importance,
-                    "lods": [{"bones": b, "max_error": level} for b, level in result.lods],
-                    "curve": {"bones": result.kept.tolist(), "error_rel": result.error_rel.tolist()},
-                    "frames": result.frames, "diagonal": result.diagonal,
-                    "mirror_pairs": [list(p) for p in result.pairs],
-                    **({"curve_file": str(result.curve)} if result.curve else {})})
+        _emit_json(result.to_json())
+        return
+    if quiet:
         return
     click.echo(f"wrote {result.path}: {len(result.importance)} joints from {result.frames} "
                f"frames, {len(result.pairs)} mirror pair(s)")

@@ -177,3 +177,23 @@ def test_the_sidecar_and_the_curve_are_written_together_or_not_at_all(tmp_path, 
                   blocker / "fox.csv")
     assert_clean_failure(run, 3)
     assert not target.exists()
+
+
+def test_the_python_api_runs_analyze(tmp_path):
+    import skellod_cli
+
+    result = skellod_cli.analyze(str(sample("Fox.glb")),
+                                 skellod_cli.AnalyzeOptions(out=str(tmp_path / "fox.yaml")))
+    assert isinstance(result, skellod_cli.AnalyzeResult)
+    assert result.path == tmp_path / "fox.yaml" and result.path.exists()
+
+
+def test_quiet_prints_nothing_and_json_prints_the_result(tmp_path, capsys):
+    run = skellod(capsys, "analyze", sample("skin-multiple-sets.gltf"), "-o", tmp_path / "a.yaml",
+                  "-q")
+    assert run.code == 0 and run.out == "" and run.err == ""
+    run = skellod(capsys, "analyze", sample("Fox.glb"), "-o", tmp_path / "b.yaml", "--json")
+    import json
+
+    report = json.loads(run.out)
+    assert report["file"] == str(tmp_path / "b.yaml") and len(report["mirror_pairs"]) == 7

@@ -110,7 +110,8 @@ def test_verbose_prints_stage_timings(capsys, tmp_path):
     assert run.code == 0, run.err
     lines = [ln.split() for ln in run.err.splitlines() if ln.endswith(" s")]
     stages = [parts[1] for parts in lines]
-    assert stages == ["read", "order", "rebind", "reduce", "simplify", "write", "verify", "total"]
+    assert stages == ["read", "order", "budgets", "rebind", "reduce", "simplify", "write", "verify",
+                      "total"]
     seconds = [float(parts[2]) for parts in lines]
     assert all(s >= 0 for s in seconds) and seconds[-1] == pytest.approx(sum(seconds[:-1]), abs=0.01)
     assert seconds[stages.index("verify")] > 0

@@ -180,11 +180,11 @@ def test_the_sidecar_and_the_curve_are_written_together_or_not_at_all(tmp_path, 
 
 
 def test_the_python_api_runs_analyze(tmp_path):
-    import skellod_cli
+    import skellod
 
-    result = skellod_cli.analyze(str(sample("Fox.glb")),
-                                 skellod_cli.AnalyzeOptions(out=str(tmp_path / "fox.yaml")))
-    assert isinstance(result, skellod_cli.AnalyzeResult)
+    result = skellod.analyze(str(sample("Fox.glb")),
+                             skellod.AnalyzeOptions(out=str(tmp_path / "fox.yaml")))
+    assert isinstance(result, skellod.AnalyzeResult)
     assert result.path == tmp_path / "fox.yaml" and result.path.exists()
 
 

@@ -607,6 +607,8 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
           size: int, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool],
           worst: list, progress: Progress) -> None:
     """Play each clip once per document, `size` frames at a time, and measure every LOD."""
+    if not nodes:  # skins that deform no mesh: no vertex moves, nothing to measure
+        return
     joints = np.unique(np.concatenate([doc.json["skins"][doc.json["nodes"][n]["skin"]]["joints"]
                                        for n in nodes])).astype(np.int64)
     for c, clip in enumerate(clips):

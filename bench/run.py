@@ -8,7 +8,8 @@ Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 anim
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
 5 bytes per LOD file against the input, 6 verify speed (vertex-frames per second of skinning
-and the error model) and memory, 7 analyze (sampling the clips and the greedy removal order).
+and the error model) and memory, analyze: sampling the clips and the greedy removal order,
+batch: `skellod batch` over every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -33,6 +34,7 @@ from pathlib import Path
 
 import analyze_bench
 import anim_bench
+import batch_bench
 import numpy as np
 import surface
 import verify_bench
@@ -709,20 +711,48 @@ def run_verify(settings: Settings, tmp: Path, results: dict) -> None:
 
 
 def run_analyze(settings: Settings, tmp: Path, results: dict) -> None:
-    heading("7. analyze: sampling the clips and the greedy removal order")
+    heading("analyze: sampling the clips and the greedy removal order")
     results["analyze"] = analyze_bench.bench_analyze()
     analyze_bench.print_rows(results["analyze"])
 
 
+def run_batch(settings: Settings, tmp: Path, results: dict) -> None:
+    def sidecar(asset: Path, path: Path) -> None:
+        write_sidecar(path, read(asset), BUILD_LODS, distinct=True)
+
+    rows, single = batch_bench.bench_batch(sample_characters(), tmp / "batch", sidecar)
+    results["batch"], results["batch_single_build_peak_rss_mb"] = rows, single
+    print_batch(rows, single)
+
+
+def print_batch(rows: list[dict], single: float) -> None:
+    heading(f"batch (skellod batch over {rows[0]['files']} sample characters, LODs {fmt_lods()}; "
+            "wall seconds of one process each)")
+    first = rows[0]["seconds"]
+    print(table([
+        Column("run", lambda r: r["run"]),
+        Column("built", lambda r: str(r["ok"])),
+        Column("up to date", lambda r: str(r["skipped"])),
+        Column("failed", lambda r: str(r["failed"])),
+        Column("seconds", lambda r: num(r["seconds"], ".2f")),
+        Column("of -j 1", lambda r: num(r["seconds"] / first, ".2f")),
+        Column("peak RSS MB", lambda r: num(r["peak_rss_mb"], ".0f")),
+    ], rows))
+    print(f"  peak RSS MB: of the largest build process (of the batch process itself when it "
+          f"had one character or none\n  to build); the largest single `skellod build` of one "
+          f"of them in its own process peaks at {single:.0f} MB.")
+
+
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_verify, "7": run_analyze}
+            "6": run_verify, "analyze": run_analyze, "batch": run_batch}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and poses")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the numbers here")
-    parser.add_argument("--sections", default=",".join(SECTIONS), help="which sections, e.g. 1,4")
+    parser.add_argument("--sections", default=",".join(SECTIONS),
+                        help=f"which sections, e.g. 1,4 (of {', '.join(SECTIONS)})")
     args = parser.parse_args(argv)
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     if unknown := [s for s in chosen if s not in SECTIONS]:

@@ -43,11 +43,11 @@ class LodPlan:
 
 def load_character(input_path: Path, importance: Path | None = None,
                    resource_root: Path | None = None, config: Config | None = None,
-                   doc: Document | None = None) -> Character:
+                   doc: Document | None = None, profile_root: Path | None = None) -> Character:
     """Read the asset (unless `doc` is it, already read) and the sidecar, resolve importances,
-    sort the joints."""
+    sort the joints. Folder profiles are searched up to `profile_root`."""
     doc = doc if doc is not None else read(input_path, resource_root)
-    config = config or load_config(Path(input_path), importance, strict=False)
+    config = config or load_config(Path(input_path), importance, strict=False, root=profile_root)
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
     values = resolve_sidecar(config, skeleton)
     effective = importance_mod.effective(values, skeleton.parents)
@@ -55,9 +55,9 @@ def load_character(input_path: Path, importance: Path | None = None,
     order = order_mod.sort(effective, skeleton.parents, pairs)
     notes = []
     if config.path is None:
-        notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) found: every "
-                     "joint has importance 1, so the order is the input's parents-first order; "
-                     "`skellod init` writes one")
+        notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) or folder "
+                     f"profile ({config_mod.PROFILE}) found: every joint has importance 1, so "
+                     "the order is the input's parents-first order; `skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
                      effective=effective, order=order, notes=notes, pairs=pairs)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import signal
 import sys
@@ -58,7 +60,8 @@ def resource_root_option(func):
 
 def importance_option(func):
     return click.option("-i", "--importance", type=click.Path(dir_okay=False, path_type=Path),
-                        help="Sidecar YAML (default: <stem>.skellod.yaml beside the input).")(func)
+                        help="Sidecar YAML, used alone (default: <stem>.skellod.yaml beside the "
+                             "input over the nearest folder profile skellod.yaml).")(func)
 
 
 def verbosity(verbose_help: str):
@@ -110,40 +113,69 @@ def cli():
     """
 
 
+# build's options, declared once: `build` and `batch` both take them, as one BuildOptions
+BUILD_OPTIONS = {
+    "importance": importance_option,
+    "format": click.option(
+        "--format", "format", type=click.Choice(["glb", "gltf"]), default=None,
+        help="glb (default; a .vrm input keeps .vrm), or gltf for .gltf + .bin."),
+    "chain": click.option(
+        "--chain", is_flag=True, default=None,
+        help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex buffer, "
+             "linked with MSFT_lod."),
+    "verify": click.option(
+        "--verify", is_flag=True, default=None,
+        help="Play every clip on the written LODs and record each LOD's error in the manifest."),
+    "simplifier": click.option(
+        "--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
+        default=None,
+        help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
+             "meshoptimizer when installed. fast-simplification needs no compiler but ignores "
+             "normals and skinning, so limbs deform worse and errors are larger."),
+    "lock_borders": click.option(
+        "--lock-borders", is_flag=True, default=None,
+        help="Keep open mesh borders exactly, so separate pieces that meet at a border cannot "
+             "crack; coarse LODs may then stay above their triangle target."),
+    "keep_animations": click.option(
+        "--keep-animations", is_flag=True, default=None,
+        help="Keep every animation channel in every LOD. By default LOD files drop the "
+             "channels of joints that move nothing the LOD draws."),
+    "textures": click.option(
+        "--textures", type=click.Choice(["embed", "reference"]), default=None,
+        help="embed (default): every output holds its images. reference: write each image "
+             "once beside the outputs, as <stem>.image<i>.<ext>, and refer to it."),
+    "resource_root": resource_root_option,
+}
+
+
+def build_options(func):
+    """Adds BUILD_OPTIONS to a command, which receives them as one BuildOptions named
+    `build_options`: `build` and `batch` share them, so the two cannot drift apart."""
+
+    @functools.wraps(func)
+    def command(*args, **kwargs):
+        from skellod_cli.pipeline import BuildOptions
+
+        given = {name: kwargs.pop(name) for name in BUILD_OPTIONS}
+        kwargs["build_options"] = BuildOptions(**{k: v for k, v in given.items()
+                                                  if v is not None})
+        return func(*args, **kwargs)
+
+    for option in reversed(BUILD_OPTIONS.values()):
+        command = option(command)
+    return command
+
+
 @cli.command()
 @INPUT
-@importance_option
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: the current folder).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb (default; a .vrm input keeps .vrm), or gltf for .gltf + .bin.")
-@click.option("--chain", is_flag=True,
-              help="Also write <stem>.lods.glb: every LOD in one file on one shared vertex "
-                   "buffer, linked with MSFT_lod.")
-@click.option("--verify", "run_verify", is_flag=True,
-              help="Play every clip on the written LODs and record each LOD's error in the "
-                   "manifest.")
-@click.option("--simplifier", type=click.Choice(["auto", "meshoptimizer", "fast-simplification"]),
-              default=None,
-              help="Mesh simplifier for LODs with `triangles` below 1. auto (default) uses "
-                   "meshoptimizer when installed. fast-simplification needs no compiler but "
-                   "ignores normals and skinning, so limbs deform worse and errors are larger.")
-@click.option("--lock-borders", is_flag=True,
-              help="Keep open mesh borders exactly, so separate pieces that meet at a border "
-                   "cannot crack; coarse LODs may then stay above their triangle target.")
-@click.option("--keep-animations", is_flag=True,
-              help="Keep every animation channel in every LOD. By default LOD files drop the "
-                   "channels of joints that move nothing the LOD draws.")
-@click.option("--textures", type=click.Choice(["embed", "reference"]), default=None,
-              help="embed (default): every output holds its images. reference: write each image "
-                   "once beside the outputs, as <stem>.image<i>.<ext>, and refer to it.")
-@resource_root_option
+@build_options
 @verbosity("Also print the seconds each stage took (read, order, rebind, reduce, simplify, "
            "write, verify) on stderr.")
 @json_option
 @common
-def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, lock_borders,
-          keep_animations, textures, resource_root, quiet, verbose, as_json):
+def build(input_path, build_options, out_dir, quiet, verbose, as_json):
     """Reorder the joints by importance and write every LOD plus the manifest.
 
     Writes OUT/<stem>.lod<N>.glb for LOD0 (every joint) and each LOD of the sidecar, and
@@ -156,23 +188,12 @@ def build(input_path, importance, out_dir, fmt, chain, run_verify, simplifier, l
       skellod build Fox.glb -o out/ --format gltf --json
       skellod build Fox.glb -o out/ -v    # per-stage timings on stderr
     """
-    from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions
+    from skellod_cli.pipeline import BUILD_DEFAULTS
     from skellod_cli.pipeline import build as run_build
 
     _check_verbosity(quiet, verbose)
 
-    options = BuildOptions(
-        out_dir=out_dir or BUILD_DEFAULTS.out_dir,
-        importance=importance,
-        format=fmt or BUILD_DEFAULTS.format,
-        resource_root=resource_root,
-        chain=chain,
-        verify=run_verify,
-        simplifier=simplifier or BUILD_DEFAULTS.simplifier,
-        lock_borders=lock_borders,
-        keep_animations=keep_animations,
-        textures=textures or BUILD_DEFAULTS.textures,
-    )
+    options = dataclasses.replace(build_options, out_dir=out_dir or BUILD_DEFAULTS.out_dir)
     result = run_build(input_path, options, _progress(quiet, as_json))
     if not quiet:
         for w in result.warnings:
@@ -211,8 +232,8 @@ def _size(n: int) -> str:
 def inspect(input_path, importance, resource_root, as_json):
     """Print the joint tree, skins, influences and animations of a character.
 
-    With a sidecar (given or found beside the input) each joint also shows its importance,
-    effective importance and position in the new order.
+    With a sidecar (given, found beside the input, or a folder profile skellod.yaml above it)
+    each joint also shows its importance, effective importance and position in the new order.
 
     \b
     Example:
@@ -421,49 +442,64 @@ def validate(paths, importance, max_bones, max_influences, max_depth, profile, f
 @cli.command()
 @click.argument("paths", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              required=True, help="Output folder; each input's outputs go to the same relative "
-                                  "folder below it.")
-@click.option("-j", "--jobs", type=click.IntRange(min=0), default=0,
-              help="Worker processes (default: one per CPU).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb (default), or gltf for .gltf + .bin.")
-@click.option("--chain", is_flag=True, help="Also write each character's LOD chain file.")
-@click.option("--verify", "run_verify", is_flag=True, help="Verify every LOD written.")
+              required=True, help="Output folder; a character found at FOLDER/a/b.glb writes "
+                                  "its outputs to OUT/a/.")
+@build_options
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=None,
+              help="Characters built at once, each in a process of its own; 0 (default) "
+                   "means one per CPU.")
+@click.option("--force", is_flag=True,
+              help="Rebuild every character, also those whose outputs are up to date.")
+@click.option("--fail-fast", is_flag=True,
+              help="Stop at the first failure: characters not started yet are cancelled.")
+@click.option("--shard", default=None, metavar="I/N",
+              help="Build only shard I of N (1-based), picked by a hash of each character's "
+                   "path, so N machines can share one library and one output folder.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the builds on a Dask distributed cluster (tcp://host:8786) instead of "
+                   "local processes; needs skellod[dask] and the same paths on every worker.")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write the JSON report (per character: status, error, "
+                                 "outputs, timings, LODs) to this file.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print nothing but errors (and --json output): no progress bar or summary.")
 @json_option
 @common
-def batch(paths, out_dir, jobs, fmt, chain, run_verify, as_json):
-    """Build every character in the given folders (recursively), in parallel.
+def batch(paths, out_dir, build_options, jobs, force, fail_fast, shard, scheduler, report_path,
+          quiet, as_json):
+    """Build every character in the given folders (recursively) and files.
 
-    Each character uses its own sidecar (<stem>.skellod.yaml beside it). Exit 0 when every
-    character built, 1 when some failed; a failed character leaves no output.
+    Each character is built as `build` would, with its sidecar (<stem>.skellod.yaml) over the
+    nearest folder profile (skellod.yaml) up to the folder given. Characters whose outputs are
+    up to date are skipped. Exit 0 when every character built or was up to date, 1 when any
+    failed; a failed character leaves no output and does not stop the others.
 
     \b
     Example:
-      skellod batch characters/ -o build/lods
-      skellod batch a.glb b.glb props/ -o out/ -j 4 --json > report.json
+      skellod batch characters/ -o build/lods --report build/report.json
+      skellod batch characters/ -o build/lods --shard 2/4
+      skellod batch characters/ -o build/lods --scheduler tcp://scheduler:8786
     """
     from skellod_cli import batch as batch_mod
 
-    options = batch_mod.BatchOptions(out_dir=out_dir, jobs=jobs,
-                                     format=fmt or batch_mod.BATCH_DEFAULTS.format,
-                                     chain=chain, verify=run_verify)
-
-    def progress(done, total, result):
-        if not as_json:
-            state = "ok" if result["ok"] else "FAILED"
-            click.echo(f"[{done}/{total}] {state}  {result['file']}", err=True)
-
-    report = batch_mod.run(list(paths), options, progress)
+    options = batch_mod.BatchOptions(
+        build=dataclasses.replace(build_options, out_dir=out_dir),
+        jobs=batch_mod.BATCH_DEFAULTS.jobs if jobs is None else jobs,
+        force=force,
+        fail_fast=fail_fast,
+        shard=batch_mod.parse_shard(shard) if shard else None,
+        scheduler=scheduler,
+        report=report_path,
+    )
+    result = batch_mod.run(list(paths), options, _progress(quiet, as_json))
+    for f in result.files:
+        if f.error:
+            click.echo(f.error, err=True)
     if as_json:
-        _emit_json(report)
-    else:
-        for f in report["files"]:
-            if not f["ok"]:
-                click.echo(f["error"], err=True)
-        s = report["summary"]
-        click.echo(f"{s['ok']} of {s['files']} character(s) built into {out_dir}"
-                   + (f"; {s['failed']} failed" if s["failed"] else ""))
-    sys.exit(1 if report["summary"]["failed"] else 0)
+        _emit_json(result.to_json())
+    elif not quiet:
+        click.echo(batch_mod.render(result, out_dir), nl=False)
+    sys.exit(result.exit_code)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -7,8 +7,16 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli.config import Config, ValidateTargets
-from skellod_cli.errors import InputError, SkellodError, Unsupported, UsageError, did_you_mean
+from skellod_cli.config import Config, ValidateTargets, load
+from skellod_cli.errors import (
+    ConfigError,
+    InputError,
+    SkellodError,
+    UnreadableConfig,
+    Unsupported,
+    UsageError,
+    did_you_mean,
+)
 from skellod_cli.gltf_io.reader import SUFFIXES
 from skellod_cli.rules import Problem
 from skellod_cli.rules import data as data_rules
@@ -198,7 +206,15 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:
     """The sidecar's Config, found as build finds it (DEFAULT when there is none); its problems
     of content are reported."""
-    config = load_config(fc.path, fc.options.importance, strict=False)  # UnreadableConfig: exit 2
+    try:
+        config = load_config(fc.path, fc.options.importance, strict=False)
+    except UnreadableConfig:
+        raise  # exit 2
+    except ConfigError as exc:  # a folder profile is checked on its own, and whole
+        profile = Path(exc.file)
+        fc.mark("sidecar-invalid")
+        sidecar.report(fc, sidecar_rules.content_problems(load(profile, strict=False)), profile)
+        return None, profile
     if config.path is None:
         return config, None
     fc.mark("sidecar-invalid")

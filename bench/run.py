@@ -7,9 +7,10 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
-5 bytes per LOD file against the input, 6 how build's memory and time grow with the size of a
-synthetic character, batch: `skellod batch` over every sample character with one and two
-workers, and reruns.
+5 bytes per LOD file against the input, 6 verify speed (vertex-frames per second of skinning
+and the error model) and memory, 7 how build's memory and time grow with the size of a synthetic
+character, analyze: sampling the clips and the greedy removal order, batch: `skellod batch` over
+every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -32,11 +33,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import analyze_bench
 import anim_bench
 import batch_bench
 import big_character
 import numpy as np
 import surface
+import verify_bench
 
 from skellod_cli import anim, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
@@ -77,7 +80,7 @@ ERROR_CAPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 COUNT_TOLERANCE = 0.02   # gltfpack's triangle count counts as matched within 2 % of skellod's
 BISECTIONS = 4           # runs refining the cap between one that stops short and one past it
 
-# Section 6: synthetic characters of these many triangles (bench/big_character.py), and goals:
+# Section 7: synthetic characters of these many triangles (bench/big_character.py), and goals:
 # the largest one's peak resident set under PEAK_GOAL times its file size, its build time at
 # most GROWTH_GOAL times the first one's.
 SCALING_SIZES = (200_000, 1_000_000)
@@ -91,7 +94,7 @@ class Settings:
     frames: int             # section 3: frames played per character
     playback_repeats: int   # section 3: best of this many runs
     poses: int              # section 4: animation times compared per character
-    scaling_sizes: tuple[int, ...] = SCALING_SIZES  # section 6: triangles of the synthetic ones
+    scaling_sizes: tuple[int, ...] = SCALING_SIZES  # section 7: triangles of the synthetic ones
 
 
 FULL = Settings(read_runs=7, build_repeats=3, frames=300, playback_repeats=3, poses=8)
@@ -631,7 +634,7 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
               f"{num(s['median_matched'], '.3f')} over {s['matched_counts']})")
 
 
-# --- 6. scaling -----------------------------------------------------------------------------
+# --- 7. scaling -----------------------------------------------------------------------------
 
 
 def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
@@ -661,7 +664,7 @@ def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
 
 
 def print_scaling(rows: list[dict]) -> None:
-    heading("6. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
+    heading("7. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
             "influences, one clip; LODs 50%/0.5 and 25%/0.25, chain=True; a fresh process each)")
     first = next((r for r in rows if "best_seconds" in r), None)
 
@@ -787,6 +790,17 @@ def run_sizes(settings: Settings, tmp: Path, results: dict) -> None:
     print_sizes(results["sizes"])
 
 
+def run_verify(settings: Settings, tmp: Path, results: dict) -> None:
+    results["verify"] = verify_bench.bench_verify(tmp / "verify")
+    verify_bench.print_verify(results["verify"])
+
+
+def run_analyze(settings: Settings, tmp: Path, results: dict) -> None:
+    heading("analyze: sampling the clips and the greedy removal order")
+    results["analyze"] = analyze_bench.bench_analyze()
+    analyze_bench.print_rows(results["analyze"])
+
+
 def run_batch(settings: Settings, tmp: Path, results: dict) -> None:
     def sidecar(asset: Path, path: Path) -> None:
         write_sidecar(path, read(asset), BUILD_LODS, distinct=True)
@@ -815,7 +829,7 @@ def print_batch(rows: list[dict], single: float) -> None:
 
 
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_scaling, "batch": run_batch}
+            "6": run_verify, "7": run_scaling, "analyze": run_analyze, "batch": run_batch}
 
 
 def main(argv: list[str] | None = None) -> int:

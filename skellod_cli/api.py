@@ -12,6 +12,7 @@ from pathlib import Path
 
 from skellod_cli import validate as validate_mod
 from skellod_cli import verify as verify_mod
+from skellod_cli.progress import SILENT, Progress
 
 
 @dataclass
@@ -46,9 +47,10 @@ class VerifyResult:
 
 
 def verify(input_path: str | Path, manifest_path: str | Path,
-           options: verify_mod.VerifyOptions = verify_mod.VERIFY_DEFAULTS) -> VerifyResult:
+           options: verify_mod.VerifyOptions = verify_mod.VERIFY_DEFAULTS,
+           progress: Progress = SILENT) -> VerifyResult:
     """Play every clip on the input and on each LOD of the manifest; see `VerifyResult`."""
-    return VerifyResult(verify_mod.run(Path(input_path), Path(manifest_path), options))
+    return VerifyResult(verify_mod.run(Path(input_path), Path(manifest_path), options, progress))
 
 
 @dataclass

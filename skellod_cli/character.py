@@ -13,6 +13,7 @@ from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.config import Config, LodSpec
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.ops import importance as importance_mod
+from skellod_cli.ops import mirror
 from skellod_cli.ops import order as order_mod
 from skellod_cli.rules.sidecar import resolve_sidecar
 from skellod_cli.sidecar import load_config
@@ -30,6 +31,7 @@ class Character:
     effective: np.ndarray           # (J,) float64 per input joint
     order: order_mod.Order
     notes: list[str] = field(default_factory=list)
+    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))  # (P, 2) input joints
 
 
 @dataclass(frozen=True)
@@ -49,20 +51,35 @@ def load_character(input_path: Path, importance: Path | None = None,
     skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
     values = resolve_sidecar(config, skeleton)
     effective = importance_mod.effective(values, skeleton.parents)
-    order = order_mod.sort(effective, skeleton.parents)
+    pairs = mirror_pairs(doc, skeleton)
+    order = order_mod.sort(effective, skeleton.parents, pairs)
     notes = []
     if config.path is None:
         notes.append(f"no sidecar ({config_mod.sidecar_for(Path(input_path)).name}) or folder "
                      f"profile ({config_mod.PROFILE}) found: every joint has importance 1, so "
                      "the order is the input's parents-first order; `skellod init` writes one")
     return Character(doc=doc, config=config, skeleton=skeleton, importance=values,
-                     effective=effective, order=order, notes=notes)
+                     effective=effective, order=order, notes=notes, pairs=pairs)
+
+
+def bind_positions(doc: Document, skeleton: Skeleton) -> np.ndarray:
+    """(J, 3) float64 bind-pose position of each joint, from its first skin's inverse bind matrix."""
+    from skellod_cli import anim, transform
+
+    return transform.affine_inverse(anim.first_skin_ibms(doc, skeleton))[:, :3, 3]
+
+
+def mirror_pairs(doc: Document, skeleton: Skeleton) -> np.ndarray:
+    """(P, 2) int64 (left, right) mirror pairs of input joints, confirmed by bind positions."""
+    return mirror.pairs(skeleton.names, skeleton.parents, bind_positions(doc, skeleton))
 
 
 def plan_lods(ch: Character) -> list[LodPlan]:
     """LOD0 (every joint) and one plan per sidecar LOD, with its bone count resolved."""
     plans = [LodPlan(level=0, bones=len(ch.skeleton), spec=None)]
     for level, spec in enumerate(ch.config.lods, start=1):
-        plans.append(LodPlan(level=level, bones=sidecar.bone_count(spec, ch.order, ch.config.file),
-                             spec=spec))
+        # a budget's bone count is chosen later, by measuring (see budgets.py)
+        bones = len(ch.skeleton) if spec.bones_auto else sidecar.bone_count(
+            spec, ch.order, ch.config.file)
+        plans.append(LodPlan(level=level, bones=bones, spec=spec))
     return plans

@@ -209,8 +209,8 @@ def build(input_path, build_options, out_dir, quiet, verbose, as_json):
     click.echo(f"{input_path.name}: {len(m['joints'])} joints in {len(m['skins'])} skin(s)")
     for lod in m["lods"]:
         exact = "" if lod["threshold_exact"] else " (threshold tied)"
-        if "max_error_rel" in lod:
-            exact += f"  error {100 * lod['max_error_rel']:.3g}%"
+        if "error_rel" in lod:
+            exact += f"  error {100 * lod['error_rel']:.3g}%"
         click.echo(f"  LOD{lod['level']}: {lod['bones']:>4} bones  {lod['triangles']:>7} triangles  "
                    f"{lod['max_influences']} influences  threshold {lod['importance_threshold']}"
                    f"{exact}  {_size(lod['bytes'])}  -> {Path(options.out_dir) / lod['file']}")
@@ -280,6 +280,61 @@ def init(input_path, out_path, force, resource_root, as_json):
 
 
 @cli.command()
+@INPUT
+@click.option("-o", "--out", "out_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Where to write the YAML (default: <stem>.skellod.yaml beside the input).")
+@click.option("--clip", "clips", multiple=True, metavar="NAME|INDEX",
+              help="Clip to play (repeatable); default every clip.")
+@click.option("--fps", type=float, default=None,
+              help="Samples per second, plus every key time (default 30).")
+@click.option("--merge", is_flag=True,
+              help="Keep the existing sidecar's values, lods and validate targets; fill in the "
+                   "joints it does not set.")
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the deviation against the joints kept, as .png (needs "
+                   "skellod[plot]) or .csv.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print nothing but errors (and --json output): no progress, notices or summary.")
+@resource_root_option
+@json_option
+@common
+def analyze(input_path, out_path, clips, fps, merge, force, curve, quiet, resource_root, as_json):
+    """Compute importances from the character's animations and write them as a sidecar.
+
+    Removes joints one at a time, always the one that moves the skinned surface least over
+    every sampled frame (mirror pairs together); a joint's importance is the deviation, in
+    percent of the size, at which it goes. Suggests LODs at 0.5 %, 1 % and 2 % error.
+
+    \b
+    Example:
+      skellod analyze Fox.glb                        # writes Fox.skellod.yaml
+      skellod analyze Fox.glb --clip Run --curve fox.png --force
+      skellod analyze Fox.glb --merge                # keeps hand-set values in Fox.skellod.yaml
+    """
+    from skellod_cli import analyze as analyze_mod
+
+    defaults = analyze_mod.ANALYZE_DEFAULTS
+    options = analyze_mod.AnalyzeOptions(
+        out=out_path, clips=tuple(clips), fps=fps if fps is not None else defaults.fps,
+        merge=merge, force=force, curve=curve, resource_root=resource_root)
+    result = analyze_mod.analyze(input_path, options, _progress(quiet, as_json))
+    for note in [] if quiet else result.notes:
+        _note(note)
+    if as_json:
+        _emit_json(result.to_json())
+        return
+    if quiet:
+        return
+    click.echo(f"wrote {result.path}: {len(result.importance)} joints from {result.frames} "
+               f"frames, {len(result.pairs)} mirror pair(s)")
+    for bones, level in result.lods:
+        click.echo(f"  {bones:>4} bones within {100 * level:g}% of the size")
+    if result.curve is not None:
+        click.echo(f"deviation curve -> {result.curve}")
+
+
+@cli.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
 @click.argument("manifest", type=click.Path(path_type=Path))
 @click.option("--clip", "clips", multiple=True, metavar="NAME|INDEX",
@@ -288,7 +343,7 @@ def init(input_path, out_path, force, resource_root, as_json):
               "(default 30).")
 @click.option("--times", default=None, metavar="T1,T2,...", help="Explicit sample times in seconds.")
 @click.option("--max-error", type=float, default=None,
-              help="Allowed deviation as a fraction of the bind-pose diagonal (default: each "
+              help="Allowed error as a fraction of the bind-pose diagonal (default: each "
                    "LOD's max_error from the sidecar; LOD0 is always held to 1e-5).")
 @click.option("--curve", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the error against every bone count, as .png or .csv.")
@@ -320,9 +375,10 @@ def verify(input_path, manifest, clips, fps, times, max_error, curve, resource_r
         max_error=max_error,
         resource_root=resource_root,
     )
-    report = verify_mod.run(input_path, manifest, options)
+    shown = _progress(False, as_json)
+    report = verify_mod.run(input_path, manifest, options, shown)
     if curve is not None:
-        ks, errors = verify_mod.error_curve(input_path, manifest, options)
+        ks, errors = verify_mod.error_curve(input_path, manifest, options, shown)
         lod_bones = [lod["bones"] for lod in report["lods"]]
         verify_mod.write_curve(curve, ks, errors, lod_bones, report["diagonal"])
         report["curve"] = str(curve)

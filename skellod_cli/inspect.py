@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from skellod_cli import skeleton as skeleton_mod
+from skellod_cli.character import mirror_pairs
 from skellod_cli.config import Config
-from skellod_cli.errors import ConfigError
+from skellod_cli.errors import ConfigError, SkellodError
 from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.influences import read_joints, read_weights, skinned_primitives
 from skellod_cli.ops import importance as importance_mod
@@ -90,7 +91,8 @@ def report(input_path: Path, importance: Path | None = None,
     warnings = list(doc.warnings)
     skinned = bool(doc.json.get("skins"))
     sk = skeleton_mod.from_gltf(doc.json, doc.name) if skinned else None
-    ranks = _sidecar_ranks(config, sk) if config.path is not None and sk is not None else None
+    pairs = pairs_of(doc, sk)
+    ranks = _sidecar_ranks(config, sk, pairs) if config.path is not None and sk is not None else None
     if config.path is not None and sk is None:
         if config.problems:
             raise ConfigError(list(config.problems), config.file)
@@ -107,6 +109,7 @@ def report(input_path: Path, importance: Path | None = None,
         "profile": str(config.profile) if config.profile is not None else None,
         "joints": joints,
         "roots": int(np.count_nonzero(sk.parents < 0)) if sk is not None else 0,
+        "mirror_pairs": [{"left": sk.names[a], "right": sk.names[b]} for a, b in pairs],
         "skins": _skins(doc),
         "influences": {str(k): v for k, v in summary["histogram"].items()},
         "animations": _animations(doc, sk),
@@ -123,11 +126,25 @@ def gltf_extensions(gltf: dict) -> set[str]:
     return {e for key in ("extensionsUsed", "extensionsRequired") for e in gltf.get(key, [])}
 
 
-def _sidecar_ranks(config: Config, sk: Skeleton) -> dict:
+def pairs_of(doc: Document, sk: Skeleton | None) -> np.ndarray:
+    """(P, 2) mirror pairs; none when there is no skeleton or its inverse bind matrices are
+    compressed or unreadable (their positions confirm the pairs)."""
+    skins = doc.json.get("skins", [])
+    none = np.zeros((0, 2), np.int64)
+    if sk is None or not all(doc.has_data(s["inverseBindMatrices"]) for s in skins
+                             if "inverseBindMatrices" in s):
+        return none
+    try:
+        return mirror_pairs(doc, sk)
+    except SkellodError:  # unreadable matrices (NaN): inspect still shows the rest
+        return none
+
+
+def _sidecar_ranks(config: Config, sk: Skeleton, pairs: np.ndarray) -> dict:
     """Importance, effective importance and new position of each joint."""
     values = resolve_sidecar(config, sk)
     effective = importance_mod.effective(values, sk.parents)
-    order = order_mod.sort(effective, sk.parents)
+    order = order_mod.sort(effective, sk.parents, pairs)
     return {"importance": values, "effective": effective, "position": order.old_to_new}
 
 
@@ -253,6 +270,12 @@ def render(rep: dict) -> str:
             if "importance" in j:
                 extra += f", {j['importance']} / {j['effective_importance']}, #{j['position']}"
             lines.append(label + extra)
+    if rep.get("mirror_pairs"):
+        lines.append("")
+        lines.append(f"mirror pairs ({len(rep['mirror_pairs'])})")
+        width = max(len(p["left"]) for p in rep["mirror_pairs"])
+        for p in rep["mirror_pairs"]:
+            lines.append(f"  {p['left']:<{width}}  <->  {p['right']}")
     lines.append("")
     lines.append("skins")
     for s in rep["skins"]:

@@ -42,10 +42,24 @@ def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
     if plan.spec is not None:
         entry["triangle_fraction"] = plan.spec.triangles
         if plan.spec.max_error is not None:
-            entry["max_error_allowed"] = plan.spec.max_error
+            entry["max_error"] = plan.spec.max_error
         if plan.spec.screen_coverage is not None:
             entry["screen_coverage"] = plan.spec.screen_coverage
     return entry
+
+
+def budget_entry(plan, choices) -> dict:
+    """What an error budget chose for this LOD and the bound it met, or nothing."""
+    choice = next((c for c in choices if c.level == plan.level), None)
+    if choice is None:
+        return {}
+    spec = plan.spec
+    return {"budget": {"max_error": spec.max_error,
+                       "bones": "auto" if spec.bones_auto else "given",
+                       "triangles": "auto" if spec.triangles_auto else "given",
+                       # bones-only error plus mesh error: what the choice was held to
+                       "bound_rel": round(choice.error_rel, 8),
+                       "bones_rel": round(choice.error_bones_rel, 8)}}
 
 
 def drawn_counts(out: Output) -> tuple[int, int]:

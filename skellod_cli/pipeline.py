@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli import budgets, mesh_lods
 from skellod_cli import manifest as manifest_mod
-from skellod_cli import mesh_lods
 from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
@@ -53,7 +53,7 @@ BUILD_DEFAULTS = BuildOptions()
 
 
 # the stages `BuildResult.timings` reports, in the order they run
-STAGES = ("read", "order", "rebind", "reduce", "simplify", "write", "verify")
+STAGES = ("read", "order", "budgets", "rebind", "reduce", "simplify", "write", "verify")
 
 
 @dataclass
@@ -62,6 +62,7 @@ class BuildResult:
     files: list[Path]                  # every file written, the manifest among them
     warnings: list[str]
     # seconds per stage (keys of STAGES): read the input; order (sidecar, skeleton, sort);
+    # budgets (measuring the LODs that give only max_error; 0 without them);
     # rebind (LOD0's skins in the new order); reduce (the reduced-bone skins of the other LODs);
     # simplify (mesh LODs); write (encode and commit the files); verify (0 without --verify)
     timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
@@ -117,7 +118,8 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
                             profile_root=options.profile_root)
         problems = repairs.input_problems(ch.doc)
     warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
-    plans = plan_lods(ch)
+    with _timed(timings, "budgets"):
+        plans, choices = budgets.resolve(ch, plan_lods(ch), progress, deformation_for)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
                                          lock_border=options.lock_borders)
@@ -156,6 +158,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         if plan.level == 0:
             warnings.extend(out.warnings)
         lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        lods[-1].update(manifest_mod.budget_entry(plan, choices))
         lods[-1]["bytes"] = sum(len(data) for _, data in encoded)
         progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
     manifest = manifest_mod.manifest(ch, input_path, lods)
@@ -179,10 +182,10 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
     progress.task("writing files")
     with _timed(timings, "write"):
         write_files(files, inputs=inputs)
-    if options.verify:
+    if options.verify or choices:  # a budget's LODs always record the error they measure
         progress.task("verifying")
         with _timed(timings, "verify"):
-            _record_errors(input_path, manifest_path, manifest, options, warnings)
+            _record_errors(input_path, manifest_path, manifest, options, warnings, progress)
     progress.done()
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings,
                        timings=timings, problems=problems)
@@ -211,18 +214,18 @@ def recorded_options(options: BuildOptions) -> dict:
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,
-                   warnings: list[str]) -> None:
+                   warnings: list[str], progress: Progress = SILENT) -> None:
     """Play every clip on what was written and store each LOD's error in the manifest."""
     from skellod_cli import verify
 
     report = verify.run(input_path, manifest_path,
-                        verify.VerifyOptions(resource_root=options.resource_root))
+                        verify.VerifyOptions(resource_root=options.resource_root), progress)
     for lod, measured in zip(manifest["lods"], report["lods"]):
-        lod["max_error"] = measured["max_error"]
-        lod["max_error_rel"] = measured["max_error_rel"]
+        for key in ("error", "error_rel", "error_bones_rel", "error_mesh_rel"):
+            lod[key] = measured[key]
         if not measured["passed"]:
-            warnings.append(f"LOD{lod['level']}: deviation {measured['max_error_rel']:.3g} of the "
-                            f"size is over its bound {measured.get('allowed')}")
+            warnings.append(f"LOD{lod['level']}: error {100 * measured['error_rel']:.3g}% of the "
+                            f"size is over its bound {100 * measured['max_error']:.3g}%")
     manifest["verify"] = {"diagonal": report["diagonal"], "passed": report["passed"]}
     write_files([(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())])
 

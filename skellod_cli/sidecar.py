@@ -84,16 +84,19 @@ def resolve_importance(config: Config, skeleton: Skeleton) -> np.ndarray:
 
 
 def bone_count(spec: LodSpec, order: order_mod.Order, file: str | None) -> int:
-    """How many leading joints of the order LOD `spec` keeps (1..J)."""
+    """How many leading joints of the order LOD `spec` keeps (1..J).
+
+    A count or a percentage is rounded down so that no mirror pair is cut in two.
+    """
     n = len(order.new_to_old)
     if spec.threshold is not None:
         return max(1, int(np.count_nonzero(order.effective >= spec.threshold)))
     if spec.percent is not None:
-        return max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
+        return order_mod.pair_boundary(order, max(1, int(np.floor(spec.percent * n / 100.0 + 0.5))))
     problem = bones_problem(spec, n)
     if problem:
         raise ConfigError([problem], file)
-    return spec.bones
+    return order_mod.pair_boundary(order, spec.bones)
 
 
 def bones_problem(spec: LodSpec, n: int) -> tuple[int, str] | None:

@@ -16,10 +16,13 @@ MANIFEST = SAMPLES / "humanoid" / "out" / "humanoid.skellod.json"
 def test_verify_passes_on_the_committed_example(capsys):
     run = skellod(capsys, "verify", HUMANOID, MANIFEST, "--json")
     assert run.code == 0, run.err
+    assert run.err == ""  # no progress when the output is machine-readable (or piped)
     report = json.loads(run.out)
     assert [lod["level"] for lod in report["lods"]] == [0, 1, 2]
-    assert report["lods"][0]["max_error_rel"] <= 1e-5
-    assert report["lods"][1]["max_error"] <= report["lods"][2]["max_error"]
+    assert report["lods"][0]["error_rel"] <= 1e-5
+    assert report["lods"][1]["error"] <= report["lods"][2]["error"]
+    for lod in report["lods"]:
+        assert {"error", "error_rel", "error_bones_rel", "error_mesh_rel", "max_error"} <= set(lod)
     assert {c["clip"] for c in report["lods"][1]["clips"]} == {"Walk", "Wave"}
 
 
@@ -48,8 +51,10 @@ def test_build_verify_records_errors(capsys, tmp_path):
     assert run.code == 0, run.err
     manifest = json.loads((tmp_path / "humanoid.skellod.json").read_text())
     assert manifest["verify"]["passed"]
-    assert all("max_error_rel" in lod for lod in manifest["lods"])
-    assert manifest["lods"][0]["max_error_rel"] <= 1e-5
+    for lod in manifest["lods"]:
+        assert {"error", "error_rel", "error_bones_rel", "error_mesh_rel"} <= set(lod)
+    assert manifest["lods"][0]["error_rel"] <= 1e-5
+    assert "_SKELLOD_SOURCE" not in (tmp_path / "humanoid.lod2.glb").read_bytes().decode("latin-1")
 
 
 def test_validate_formats_and_exit_codes(capsys, tmp_path):
@@ -88,3 +93,15 @@ def test_batch_builds_every_character_and_reports_failures(capsys, tmp_path):
     assert failed["error"].startswith("skellod: error: broken.glb:")
     ok = skellod(capsys, "batch", src / "a", "-o", out / "again")
     assert ok.code == 0 and "1 of 1" in ok.out
+
+
+def test_progress_shows_only_on_a_terminal_without_json(monkeypatch):
+    import sys
+
+    from skellod_cli import cli, progress
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert isinstance(cli._progress(False, False), progress.StderrProgress)
+    assert cli._progress(False, True) is progress.SILENT
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert cli._progress(False, False) is progress.SILENT

@@ -76,6 +76,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                              "default_importance"),
     "importance-inversion": (WARNING, None, "a joint is more important than its parent, which "
                                             "pulls the parent (and maybe more) into LODs"),
+    "mirror-split": (WARNING, None, "the sidecar gives the two sides of a mirror pair different "
+                                    "importance, so a cut can keep one side only"),
     "lod-bones-out-of-range": (ERROR, None, "a LOD's bone count exceeds the skeleton, or its "
                                             "importance threshold selects no joint"),
     "lod-not-decreasing": (WARNING, None, "a LOD keeps as many bones as the LOD before it, or "

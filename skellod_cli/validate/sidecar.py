@@ -41,7 +41,8 @@ def importance(fc, config: Config, sidecar: Path, sk) -> None:
     complete = not missing.any()
     order = None
     if complete:
-        order = order_mod.sort(importance_mod.effective(values, sk.parents), sk.parents)
+        effective = importance_mod.effective(values, sk.parents)
+        order = order_mod.sort(effective, sk.parents, mirror_split(fc, effective, sk, sidecar))
     lods = _lods(fc, config, sidecar, sk, order) if config.lods else []
     rule_lines = _rule_lines(config, sk)
     for c in range(len(sk)):
@@ -66,6 +67,26 @@ def importance(fc, config: Config, sidecar: Path, sk) -> None:
                f"as the child{lod_text}",
                ptr("nodes", child), line=rule_lines[c], sidecar=side)
 
+def mirror_split(fc, effective: np.ndarray, sk, sidecar: Path) -> np.ndarray:
+    """Warns for each mirror pair whose sides differ in effective importance; the pairs."""
+    from skellod_cli.character import mirror_pairs
+    from skellod_cli.errors import SkellodError
+    from skellod_cli.ops import mirror
+
+    fc.mark("mirror-split")
+    try:
+        pairs = mirror_pairs(fc.doc, sk)
+    except SkellodError:  # unreadable inverse bind matrices are reported by their own rule
+        return np.zeros((0, 2), np.int64)
+    for a, b in mirror.split_pairs(pairs, effective):
+        fc.add("mirror-split", f"{sidecar.name}: mirror pair {node_text(fc.gltf, int(sk.nodes[a]))} "
+               f"and {node_text(fc.gltf, int(sk.nodes[b]))} have effective importance "
+               f"{effective[a]:g} and {effective[b]:g}; a bone-count cut between them rounds "
+               "down past both, so give them the same value",
+               ptr("nodes", int(sk.nodes[a])), sidecar=str(sidecar))
+    return pairs
+
+
 def _lods(fc, config: Config, sidecar: Path, sk, order) -> list[tuple[str, float]]:
     """LOD checks; returns (label, importance threshold) per LOD whose threshold is known."""
     fc.mark("lod-not-decreasing")
@@ -82,10 +103,12 @@ def _lods(fc, config: Config, sidecar: Path, sk, order) -> list[tuple[str, float
             k = spec.bones
         elif spec.percent is not None:
             k = max(1, int(np.floor(spec.percent * n / 100.0 + 0.5)))
-        elif order is None:
+        elif order is None or spec.bones_auto:  # a budget's count is measured by build
             k = None  # a threshold needs every joint's importance
         else:
             k = int(np.count_nonzero(order.effective >= spec.threshold))
+        if order is not None and k is not None and spec.threshold is None:
+            k = order_mod.pair_boundary(order, k)  # as build cuts: mirror pairs stay whole
         counts.append(k)
         if order is not None and k is not None:
             threshold = spec.threshold if spec.threshold is not None else order.effective[k - 1]

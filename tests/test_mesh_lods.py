@@ -139,7 +139,7 @@ def test_simplified_lods_hold_no_vertex_twice(chained, name):
     src = Gltf(asset)
     for lod in result.manifest["lods"][1:]:
         g = Gltf(folder / lod["file"])
-        for p_in, p_out in simplified_pairs(src, g):
+        for p_in, p_out, _ in simplified_pairs(src, g):
             rows = vertex_rows(g, p_out)
             assert len(np.unique(rows)) == len(rows)
             # and each is an input vertex, matched by content alone (skin data is rebound)

@@ -325,8 +325,7 @@ def _skinned_float32(doc, node: int, pose, world: np.ndarray) -> list[np.ndarray
 def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
     """Positions of each skinned primitive's vertices in a few poses sampled from the animations.
 
-    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations;
-    it gives each primitive's poses once (then None), so they need not be kept for the build.
+    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
     """
     from skellod_cli import anim
 
@@ -355,7 +354,7 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
                 posed.setdefault((m, p), []).extend(points)
 
     def attributes(mesh: int, prim: int) -> np.ndarray | None:
-        frames = posed.pop((mesh, prim), None)  # handed out once: a big mesh's poses are large
+        frames = posed.get((mesh, prim))
         if not frames:
             return None
         return np.concatenate(frames, axis=1, dtype=np.float32)

@@ -8,17 +8,18 @@ import dataclasses
 from skellod_cli import mesh_lods
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.gltf_io.writer import Output
-from skellod_cli.skins import rebind_skins
+from skellod_cli.skins import SkinResult, rebind_skins
 
 
 def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshPlan,
-                 outputs: list[tuple[Output, dict]], mesh_options: mesh_lods.MeshOptions) -> Output:
+                 outputs: list[tuple[Output, SkinResult]],
+                 mesh_options: mesh_lods.MeshOptions) -> Output:
     """One document holding every LOD: LOD0's nodes as in the input, and for each mesh node one
     node per coarser LOD (linked with MSFT_lod), whose primitives read prefixes of LOD0's
     vertex buffers and use that LOD's reduced skin."""
     chain = Output(ch.doc)
-    stats0 = rebind_skins(chain, ch, plans[0], [])
-    mesh_lods.apply(chain, mesh_plan, 0, stats0["mesh_source"],
+    skinned = rebind_skins(chain, ch, plans[0], [])
+    mesh_lods.apply(chain, mesh_plan, 0, skinned.mesh_source,
                     dataclasses.replace(mesh_options, source_attribute=False))
     gltf = chain.json
     skin_copies: dict[tuple[int, int], int] = {}
@@ -27,11 +28,11 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
         if "mesh" not in node:
             continue
         ids = []
-        for plan, (out_k, stats_k) in zip(plans[1:], outputs[1:]):
+        for plan, (out_k, skinned_k) in zip(plans[1:], outputs[1:]):
             k = plan.level
             node_k = out_k.json["nodes"][n]
             mesh_k = out_k.json["meshes"][node_k["mesh"]]
-            m_in = stats_k["mesh_source"].get(node_k["mesh"], node_k["mesh"])
+            m_in = skinned_k.mesh_source.get(node_k["mesh"], node_k["mesh"])
             base = gltf["meshes"][node["mesh"]]
             new_mesh = {key: copy.deepcopy(v) for key, v in mesh_k.items() if key != "primitives"}
             new_mesh["primitives"] = [

@@ -21,8 +21,9 @@ def number(x: float) -> float | int:
     return int(x) if x.is_integer() and abs(x) < 2**53 else x
 
 
-def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
-    """One `lods` entry: bones, threshold, what is drawn, and the mesh stage's statistics."""
+def lod_entry(ch, plan, name: str, out: Output, skinned, meshed) -> dict:
+    """One `lods` entry: bones, threshold, what is drawn, and what the skin stage (a
+    `skins.SkinResult`) and the mesh stage (a `mesh_lods.MeshResult`) report."""
     triangles, vertices = drawn_counts(out)
     k = plan.bones
     entry = {
@@ -33,11 +34,11 @@ def lod_entry(ch, plan, name: str, out: Output, stats: dict) -> dict:
         "threshold_exact": order_mod.threshold_exact(ch.order, k),
         "triangles": triangles,
         "vertices": vertices,
-        "max_influences": stats["max_influences"],
+        "max_influences": skinned.max_influences,
     }
-    if stats.get("primitives"):
-        entry["simplifier_error"] = round(stats["simplifier_error"], 8)
-        entry["primitives"] = stats["primitives"]
+    if meshed.primitives:
+        entry["simplifier_error"] = round(meshed.simplifier_error, 8)
+        entry["primitives"] = meshed.primitives
     if plan.spec is not None:
         entry["triangle_fraction"] = plan.spec.triangles
         if plan.spec.max_error is not None:

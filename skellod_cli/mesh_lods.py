@@ -187,15 +187,24 @@ def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshO
     return np.ascontiguousarray(np.concatenate(columns, axis=1)), np.asarray(weights, np.float32)
 
 
+@dataclass
+class MeshResult:
+    """What the mesh stage wrote into one LOD's output."""
+
+    simplifier_error: float = 0.0    # the largest simplifier error of any primitive
+    # per simplified input primitive: mesh, primitive, triangles, vertices, error (the manifest's)
+    primitives: list[dict] = field(default_factory=list)
+
+
 def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, int],
-          options: MeshOptions = MESH_DEFAULTS) -> dict:
-    """Give every simplified primitive of `out` its LOD `level` prefix. Returns manifest stats.
+          options: MeshOptions = MESH_DEFAULTS) -> MeshResult:
+    """Give every simplified primitive of `out` its LOD `level` prefix.
 
     mesh_source maps each output mesh to the input mesh it was copied from.
     """
-    stats = {"simplifier_error": 0.0, "primitives": []}
+    result = MeshResult()
     if mesh_plan.fractions[level] >= 1.0 and level > 0:
-        return stats
+        return result
     cache: dict[tuple, int] = {}
     for m_out, mesh in enumerate(out.json.get("meshes", [])):
         m_in = mesh_source.get(m_out, m_out)
@@ -223,13 +232,13 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
                 # float, as glTF allows no 32-bit integer attributes; exact below 2**24 vertices
                 prim["attributes"][SOURCE_ATTRIBUTE] = out.add_accessor(
                     select.astype(np.float32), 5126, "SCALAR")
-            stats["simplifier_error"] = max(stats["simplifier_error"], float(lay.errors[level]))
+            result.simplifier_error = max(result.simplifier_error, float(lay.errors[level]))
             if m_out == m_in:
-                stats["primitives"].append({"mesh": m_in, "primitive": p,
+                result.primitives.append({"mesh": m_in, "primitive": p,
                                             "triangles": int(lay.indices[level].size // 3),
                                             "vertices": int(n_k),
                                             "error": round(float(lay.errors[level]), 8)})
-    return stats
+    return result
 
 
 def _used_prefix(lay: simplify.VipmLayout) -> int:

@@ -132,12 +132,13 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
     for plan in plans:
         out = Output(ch.doc)
         with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
-            stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+            skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+        meshed = mesh_lods.MeshResult()
         if plan.level > 0:
             with _timed(timings, "simplify"):
-                stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
-                                             mesh_options))
-        outputs.append((out, stats))
+                meshed = mesh_lods.apply(out, mesh_plan, plan.level, skinned.mesh_source,
+                                         mesh_options)
+        outputs.append((out, skinned))
         if plan.level > 0 and not options.keep_animations:
             prune_animations(out, ch)
         name = f"{stem}.lod{plan.level}.{suffix}"
@@ -146,7 +147,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         files += encoded
         if plan.level == 0:
             warnings.extend(out.warnings)
-        lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        lods.append(manifest_mod.lod_entry(ch, plan, name, out, skinned, meshed))
         lods[-1]["bytes"] = sum(len(data) for _, data in encoded)
         progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
     manifest = manifest_mod.manifest(ch, input_path, lods)

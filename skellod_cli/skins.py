@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,12 +17,17 @@ from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.ops.rebind import SkinLod, skin_lod
 
 
-def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> dict:
-    """Rewrite every skin and the JOINTS_n/WEIGHTS_n of every primitive it deforms.
+@dataclass
+class SkinResult:
+    """What the skin stage wrote into one LOD's output."""
 
-    Returns statistics: the largest influence count written, and `mesh_source`, the input mesh
-    of every output mesh that was rebound.
-    """
+    max_influences: int = 0          # the largest influence count of any rebound primitive
+    # the input mesh of every output mesh that was rebound (a copy when skins needed two remaps)
+    mesh_source: dict[int, int] = field(default_factory=dict)
+
+
+def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str]) -> SkinResult:
+    """Rewrite every skin and the JOINTS_n/WEIGHTS_n of every primitive it deforms."""
     gltf = out.json
     skins = [skin_lod(ch.skeleton, ch.order, s, plan.bones) for s in range(len(ch.skeleton.skins))]
     # (1) Skins: joints and inverse bind matrices in the output order.
@@ -39,7 +45,7 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
     # (2) Meshes: one copy per distinct remap, so a mesh shared by two skins is never corrupted.
     copies: dict[tuple[int, bytes], int] = {}
     used_meshes: set[int] = set()
-    stats = {"max_influences": 0, "mesh_source": {}}
+    result = SkinResult()
     shared: dict[tuple, dict[str, int]] = {}
     for node in gltf.get("nodes", []):
         if "mesh" not in node or "skin" not in node:
@@ -50,10 +56,10 @@ def rebind_skins(out: Output, ch: Character, plan: LodPlan, warnings: list[str])
             target = m if m not in used_meshes else _copy_mesh(gltf, ch.doc.json, m)
             used_meshes.add(m)
             copies[key] = target
-            stats["mesh_source"][target] = m
-            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, stats, shared)
+            result.mesh_source[target] = m
+            _rebind_mesh(out, ch, plan, target, s, skins[s], warnings, result, shared)
         node["mesh"] = copies[key]
-    return stats
+    return result
 
 
 def affine(ibm: np.ndarray) -> tuple[np.ndarray, int]:
@@ -94,7 +100,7 @@ def _copy_mesh(gltf: dict, source: dict, m: int) -> int:
 
 
 def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod: SkinLod,
-                 warnings: list[str], stats: dict, shared: dict) -> None:
+                 warnings: list[str], result: SkinResult, shared: dict) -> None:
     """Rebind the primitives of output mesh m; `shared` maps (input accessors, remap) to the
     output accessors already written, so primitives that shared skin data still share it."""
     doc = ch.doc
@@ -139,7 +145,7 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
         # (3) Merge, keep the strongest, renormalize in the stored type.
         w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else FLOAT
         cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
-        stats["max_influences"] = max(stats["max_influences"], limit)
+        result.max_influences = max(result.max_influences, limit)
         # 8-bit joint indices cannot address more than 256 joints
         j_type = UNSIGNED_SHORT if len(lod.entries) > 256 else j_acc["componentType"]
         stored = reduce_mod.stored_weights(cleaned, w_type)

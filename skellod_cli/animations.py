@@ -14,6 +14,7 @@ import numpy as np
 
 from skellod_cli import anim, transform
 from skellod_cli.character import Character
+from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import prune, runtime
 
@@ -121,8 +122,8 @@ def _constant_channel(out: Output, animation: dict, node: int, span: tuple[float
     rotation = np.tile(np.asarray(out.json["nodes"][node].get("rotation", [0, 0, 0, 1]),
                                   np.float32), (len(times), 1))
     samplers = animation.setdefault("samplers", [])
-    samplers.append({"input": out.add_accessor(times[:, None], 5126, "SCALAR"),
-                     "output": out.add_accessor(rotation, 5126, "VEC4"),
+    samplers.append({"input": out.add_accessor(times[:, None], FLOAT, "SCALAR"),
+                     "output": out.add_accessor(rotation, FLOAT, "VEC4"),
                      "interpolation": "LINEAR"})
     return {"sampler": len(samplers) - 1, "target": {"node": node, "path": "rotation"}}
 

@@ -7,6 +7,7 @@ import dataclasses
 
 from skellod_cli import mesh_lods
 from skellod_cli.character import Character, LodPlan
+from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.skins import SkinResult, rebind_skins
 
@@ -48,7 +49,7 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
                     skin = copy.deepcopy(out_k.json["skins"][node_k["skin"]])
                     if "inverseBindMatrices" in skin:
                         skin["inverseBindMatrices"] = chain.add_accessor(
-                            out_k.values(skin["inverseBindMatrices"]), 5126, "MAT4")
+                            out_k.values(skin["inverseBindMatrices"]), FLOAT, "MAT4")
                     gltf["skins"].append(skin)
                     skin_copies[key] = len(gltf["skins"]) - 1
                 lod_node["skin"] = skin_copies[key]

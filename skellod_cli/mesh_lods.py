@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from skellod_cli.components import FLOAT, UNSIGNED_INT, UNSIGNED_SHORT
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
@@ -231,7 +232,7 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
             if options.source_attribute and level > 0:
                 # float, as glTF allows no 32-bit integer attributes; exact below 2**24 vertices
                 prim["attributes"][SOURCE_ATTRIBUTE] = out.add_accessor(
-                    select.astype(np.float32), 5126, "SCALAR")
+                    select.astype(np.float32), FLOAT, "SCALAR")
             result.simplifier_error = max(result.simplifier_error, float(lay.errors[level]))
             if m_out == m_in:
                 result.primitives.append({"mesh": m_in, "primitive": p,
@@ -249,5 +250,5 @@ def _used_prefix(lay: simplify.VipmLayout) -> int:
 
 def _indices(out: Output, indices: np.ndarray, vertex_count: int) -> int:
     if vertex_count <= 65535:
-        return out.add_accessor(indices.astype(np.uint16), 5123, "SCALAR")
-    return out.add_accessor(indices.astype(np.uint32), 5125, "SCALAR")
+        return out.add_accessor(indices.astype(np.uint16), UNSIGNED_SHORT, "SCALAR")
+    return out.add_accessor(indices.astype(np.uint32), UNSIGNED_INT, "SCALAR")

@@ -6,6 +6,7 @@ import json
 import os
 import shutil
 
+import glb
 import pytest
 from clitools import assert_clean_failure, digest, skellod
 from conftest import ROOT, sample
@@ -192,25 +193,15 @@ def test_debug_shows_a_traceback(capsys, tmp_path):
 
 def test_vrm_input_keeps_its_extension(capsys, tmp_path):
     """A .vrm is a GLB with a VRM extension: read as such, written as .vrm, extension kept."""
-    import struct
-
-    raw = FOX.read_bytes()
-    n = struct.unpack_from("<I", raw, 12)[0]
-    gltf = json.loads(raw[20:20 + n])
-    rest = raw[20 + n:]
+    gltf, binary = glb.unpack(FOX.read_bytes())
     gltf["extensionsUsed"] = ["VRMC_vrm"]
     gltf["extensions"] = {"VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": {
         "hips": {"node": 4}, "head": {"node": 8}}}}}
-    text = json.dumps(gltf).encode()
-    text += b" " * (-len(text) % 4)
-    body = struct.pack("<II", len(text), 0x4E4F534A) + text + rest
     vrm = tmp_path / "fox.vrm"
-    vrm.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
+    vrm.write_bytes(glb.pack(json.dumps(gltf).encode(), binary))
     run = skellod(capsys, "build", vrm, "-o", tmp_path / "out")
     assert run.code == 0, run.err
     out = tmp_path / "out" / "fox.lod0.vrm"
-    data = out.read_bytes()
-    m = struct.unpack_from("<I", data, 12)[0]
-    written = json.loads(data[20:20 + m])
+    written, _ = glb.unpack(out.read_bytes())
     assert written["extensions"] == gltf["extensions"]
     assert written["extensionsUsed"] == ["VRMC_vrm"]

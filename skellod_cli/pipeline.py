@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from skellod_cli import anim, mesh_lods
 from skellod_cli import manifest as manifest_mod
-from skellod_cli import mesh_lods
 from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
@@ -273,8 +273,6 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
 
     Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
     """
-    from skellod_cli import anim
-
     doc = ch.doc
     clips = doc.json.get("animations", [])
     if not clips:

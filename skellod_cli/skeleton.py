@@ -8,6 +8,7 @@ a stable topological sort of the skins' joint lists, so `parents[i] < i` for eve
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,8 +168,6 @@ def from_gltf(gltf: dict, file: str) -> Skeleton:
 
 def _stable_topological(parent: np.ndarray) -> np.ndarray:
     """Order of a forest given by `parent`, parents first, otherwise keeping index order."""
-    import heapq
-
     children: list[list[int]] = [[] for _ in range(len(parent))]
     ready = []
     for i, p in enumerate(parent):

@@ -19,7 +19,8 @@ from skellod_cli.gltf_io import Document, read
 from skellod_cli.gltf_io.influences import read_joints, read_weights, skinned_primitives
 from skellod_cli.ops import importance as importance_mod
 from skellod_cli.ops import order as order_mod
-from skellod_cli.sidecar import load_config, resolve_sidecar
+from skellod_cli.rules.sidecar import resolve_sidecar
+from skellod_cli.sidecar import load_config
 from skellod_cli.skeleton import Skeleton
 
 MODES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip", 4: "triangles",

@@ -723,3 +723,28 @@ def _joints_outside_scenes(gltf: dict, parent: list[int]) -> list[str]:
             listed = ", ".join(map(str, outside[:5])) + (" ..." if len(outside) > 5 else "")
             notes.append(f"skin {s}: {len(outside)} joint(s) are in no scene (node {listed})")
     return notes
+
+
+def accessor_refs(gltf: dict):
+    """Every place that names an accessor, as (container, key) pairs, so one remap reaches all."""
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            attrs = prim.get("attributes", {})
+            for name in attrs:
+                yield attrs, name
+            if "indices" in prim:
+                yield prim, "indices"
+            for target in prim.get("targets", []):
+                for name in target:
+                    yield target, name
+    for skin in gltf.get("skins", []):
+        if "inverseBindMatrices" in skin:
+            yield skin, "inverseBindMatrices"
+    for anim in gltf.get("animations", []):
+        for sampler in anim.get("samplers", []):
+            yield sampler, "input"
+            yield sampler, "output"
+    for node in gltf.get("nodes", []):
+        inst = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {}).get("attributes", {})
+        for name in inst:
+            yield inst, name

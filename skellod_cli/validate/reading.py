@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
 from skellod_cli.errors import InputError, SkellodError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
@@ -116,8 +117,8 @@ def _patch_for_checks(gltf: dict) -> bool:
 
 
 # (component type, normalized) that glTF allows for the influence attributes.
-INFLUENCE_FORMATS = {"JOINTS": {(5121, False), (5123, False)},
-                      "WEIGHTS": {(5126, False), (5121, True), (5123, True)}}
+INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)},
+                      "WEIGHTS": {(FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True)}}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:

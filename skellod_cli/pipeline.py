@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import anim, mesh_lods
+from skellod_cli import anim, mesh_lods, verify
 from skellod_cli import manifest as manifest_mod
 from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
@@ -192,8 +192,6 @@ def _resolved(options: BuildOptions) -> BuildOptions:
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,
                    warnings: list[str]) -> None:
     """Play every clip on what was written and store each LOD's error in the manifest."""
-    from skellod_cli import verify
-
     report = verify.run(input_path, manifest_path,
                         verify.VerifyOptions(resource_root=options.resource_root))
     for lod, measured in zip(manifest["lods"], report["lods"]):

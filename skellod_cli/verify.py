@@ -23,6 +23,7 @@ import numpy as np
 
 from skellod_cli import anim
 from skellod_cli import skeleton as skeleton_mod
+from skellod_cli.character import Character
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
@@ -375,13 +376,11 @@ def error_curve(input_path: Path, manifest, options: VerifyOptions = VERIFY_DEFA
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Largest vertex deviation of the runtime loop at every bone count.
 
-    `manifest` is a manifest path, a manifest dict, or the input's `pipeline.Character`.
+    `manifest` is a manifest path, a manifest dict, or the input's `character.Character`.
     For k = 1..J the input mesh is skinned with `runtime.update_count(k)` world matrices (skin
     roots pinned, as the LOD skins keep them) and compared with the full pose over the clips.
     Returns ks (J,) int64 and max_error (J,) float64 in the asset's units.
     """
-    from skellod_cli.pipeline import Character  # pipeline calls verify; import it lazily
-
     _check_options(options)
     if isinstance(manifest, Character):
         doc, skeleton, order = manifest.doc, manifest.skeleton, manifest.order

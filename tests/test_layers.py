@@ -72,3 +72,22 @@ def test_math_and_constants_import_only_numpy(name):
 
 def test_only_the_command_line_imports_click():
     assert sorted(n for n, deps in GRAPH.items() if "click" in deps) == ["skellod_cli.cli"]
+
+
+def test_no_import_cycle_between_modules():
+    state: dict[str, int] = {}  # 1 on the current path, 2 done
+    cycles = []
+
+    def visit(name, path):
+        state[name] = 1
+        for dep in sorted(d for d in GRAPH[name] if d in GRAPH):
+            if state.get(dep) == 1:
+                cycles.append(path[path.index(dep):] + [dep])
+            elif dep not in state:
+                visit(dep, path + [dep])
+        state[name] = 2
+
+    for name in sorted(GRAPH):
+        if name not in state:
+            visit(name, [name])
+    assert cycles == []

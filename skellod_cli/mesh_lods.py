@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from skellod_cli.components import UNSIGNED_INT, UNSIGNED_SHORT
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
@@ -263,15 +264,24 @@ def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshO
     return out, np.asarray(weights, np.float32)
 
 
+@dataclass
+class MeshResult:
+    """What the mesh stage wrote into one LOD's output."""
+
+    simplifier_error: float = 0.0    # the largest simplifier error of any primitive
+    # per simplified input primitive: mesh, primitive, triangles, vertices, error (the manifest's)
+    primitives: list[dict] = field(default_factory=list)
+
+
 def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, int],
-          options: MeshOptions = MESH_DEFAULTS) -> dict:
-    """Give every simplified primitive of `out` its LOD `level` prefix. Returns manifest stats.
+          options: MeshOptions = MESH_DEFAULTS) -> MeshResult:
+    """Give every simplified primitive of `out` its LOD `level` prefix.
 
     mesh_source maps each output mesh to the input mesh it was copied from.
     """
-    stats = {"simplifier_error": 0.0, "primitives": []}
+    result = MeshResult()
     if mesh_plan.fractions[level] >= 1.0 and level > 0:
-        return stats
+        return result
     cache: dict[tuple, int] = {}
     for m_out, mesh in enumerate(out.json.get("meshes", [])):
         m_in = mesh_source.get(m_out, m_out)
@@ -295,13 +305,13 @@ def apply(out: Output, mesh_plan: MeshPlan, level: int, mesh_source: dict[int, i
                 for name in list(target):
                     target[name] = take(target[name])
             prim["indices"] = _indices(out, lay.indices[level], n_k)
-            stats["simplifier_error"] = max(stats["simplifier_error"], float(lay.errors[level]))
+            result.simplifier_error = max(result.simplifier_error, float(lay.errors[level]))
             if m_out == m_in:
-                stats["primitives"].append({"mesh": m_in, "primitive": p,
+                result.primitives.append({"mesh": m_in, "primitive": p,
                                             "triangles": int(lay.indices[level].size // 3),
                                             "vertices": int(n_k),
                                             "error": round(float(lay.errors[level]), 8)})
-    return stats
+    return result
 
 
 def _used_prefix(lay: simplify.VipmLayout) -> int:
@@ -312,5 +322,5 @@ def _used_prefix(lay: simplify.VipmLayout) -> int:
 
 def _indices(out: Output, indices: np.ndarray, vertex_count: int) -> int:
     if vertex_count <= 65535:
-        return out.add_accessor(indices.astype(np.uint16), 5123, "SCALAR")
-    return out.add_accessor(indices.astype(np.uint32), 5125, "SCALAR")
+        return out.add_accessor(indices.astype(np.uint16), UNSIGNED_SHORT, "SCALAR")
+    return out.add_accessor(indices.astype(np.uint32), UNSIGNED_INT, "SCALAR")

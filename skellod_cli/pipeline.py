@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import budgets, mesh_lods
+from skellod_cli import anim, budgets, mesh_lods, verify
 from skellod_cli import manifest as manifest_mod
 from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
@@ -143,12 +143,13 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
     for plan in plans:
         out = Output(ch.doc)
         with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
-            stats = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+            skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+        meshed = mesh_lods.MeshResult()
         if plan.level > 0:
             with _timed(timings, "simplify"):
-                stats.update(mesh_lods.apply(out, mesh_plan, plan.level, stats["mesh_source"],
-                                             mesh_options))
-        outputs.append((out, stats))
+                meshed = mesh_lods.apply(out, mesh_plan, plan.level, skinned.mesh_source,
+                                         mesh_options)
+        outputs.append((out, skinned))
         if plan.level > 0 and not options.keep_animations:
             prune_animations(out, ch)
         name = f"{stem}.lod{plan.level}.{suffix}"
@@ -157,7 +158,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         files += encoded
         if plan.level == 0:
             warnings.extend(out.warnings)
-        lods.append(manifest_mod.lod_entry(ch, plan, name, out, stats))
+        lods.append(manifest_mod.lod_entry(ch, plan, name, out, skinned, meshed))
         lods[-1].update(manifest_mod.budget_entry(plan, choices))
         lods[-1]["bytes"] = sum(len(data) for _, data in encoded)
         progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
@@ -216,8 +217,6 @@ def recorded_options(options: BuildOptions) -> dict:
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,
                    warnings: list[str], progress: Progress = SILENT) -> None:
     """Play every clip on what was written and store each LOD's error in the manifest."""
-    from skellod_cli import verify
-
     report = verify.run(input_path, manifest_path,
                         verify.VerifyOptions(resource_root=options.resource_root), progress)
     for lod, measured in zip(manifest["lods"], report["lods"]):
@@ -327,8 +326,6 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
 
     Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
     """
-    from skellod_cli import anim
-
     doc = ch.doc
     clips = doc.json.get("animations", [])
     if not clips:

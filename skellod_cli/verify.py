@@ -335,15 +335,16 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
         raise InputError(f"node {node}: {exc}", lod_name) from None
     bones = lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name)
     # A LOD built from this input holds, at each vertex, the influences the bones alone give its
-    # source vertex: then its posed vertices are those, and need no skinning of their own.
+    # source vertex: with the input's motion its posed vertices are those, and need no skinning
+    # of their own.
     same = all(_same_influences(lod, node, p, b, bones[p], source[theirs.offsets[p]:
                                                                  theirs.offsets[p + 1]]
                                 - mine.offsets[p])
                for p, b in enumerate(lod_prims) if _vertex_count(lod, b))
     return NodePair(node=node, source=source, correspondence=corr,
                     mesh_alone=deviation.on_source(corr, source),
-                    lod=None if same else NodePoser(lod, node),
-                    bones=None if same_motion and _skin_unchanged(doc, lod, node, bones)
+                    lod=None if same and same_motion else NodePoser(lod, node),
+                    bones=None if _skin_unchanged(doc, lod, node, bones)
                     else NodePoser(doc, node, bones, skin_doc=lod))
 
 
@@ -694,7 +695,8 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
             parts = [alone if pair.lod is None else deviation.deviation_planar(
                 corr, original, pair.lod.pose(lod_pose, lod_world, origin))]
         else:
-            moved = pair.bones.pose(pose, world, origin, lod_world)
+            # the skin alone: the LOD's joints and weights, moved as the input's clips move them
+            moved = pair.bones.pose(pose, world, origin)
             kept, dropped = deviation.displacements_planar(original, moved,
                                                            [corr.kept, corr.dropped])
             bones = np.maximum(bones, np.maximum(kept.error, dropped.error))

@@ -29,7 +29,8 @@ from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.gltf_io.writer import Output, image_data, to_glb, to_gltf
 from skellod_cli.ops import simplify
 from skellod_cli.progress import SILENT, Progress
-from skellod_cli.skins import common_root_warnings, rebind_skins
+from skellod_cli.rules import Problem, repairs
+from skellod_cli.skins import rebind_skins
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,7 @@ class BuildResult:
     # rebind (LOD0's skins in the new order); reduce (the reduced-bone skins of the other LODs);
     # simplify (mesh LODs); write (encode and commit the files); verify (0 without --verify)
     timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+    problems: list[Problem] = field(default_factory=list)  # the input's, repaired or carried over
 
     @property
     def manifest_path(self) -> Path:
@@ -111,7 +113,8 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
     progress.task("ordering joints")
     with _timed(timings, "order"):
         ch = load_character(input_path, options.importance, options.resource_root, doc=doc)
-    warnings = list(ch.notes) + ch.doc.warnings + common_root_warnings(ch)
+        problems = repairs.input_problems(ch.doc)
+    warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
     plans = plan_lods(ch)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
@@ -175,7 +178,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
             _record_errors(input_path, manifest_path, manifest, options, warnings, progress)
     progress.done()
     return BuildResult(manifest=manifest, files=[p for p, _ in files], warnings=warnings,
-                       timings=timings)
+                       timings=timings, problems=problems)
 
 
 def _resolved(options: BuildOptions) -> BuildOptions:

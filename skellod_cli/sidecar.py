@@ -25,21 +25,6 @@ def load_config(input_path: Path, importance: Path | None, strict: bool = True) 
     return config_mod.load(candidate, strict) if candidate.exists() else config_mod.DEFAULT
 
 
-def resolve_sidecar(config: Config, skeleton: Skeleton) -> np.ndarray:
-    """Per-joint importance; every problem of the sidecar against this skeleton at once."""
-    problems = list(config.problems)
-    problems += [p for spec in config.lods
-                 if (p := bones_problem(spec, len(skeleton))) is not None]
-    try:
-        values = resolve_importance(config, skeleton)
-    except ConfigError as exc:
-        problems = exc.problems + problems
-        raise ConfigError(sorted(problems, key=lambda p: p[0] or 0), config.file, exc.hint) from None
-    if problems:
-        raise ConfigError(problems, config.file)
-    return values
-
-
 def resolve_importance(config: Config, skeleton: Skeleton) -> np.ndarray:
     """(J,) float64 importance of each joint.
 

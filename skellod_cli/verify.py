@@ -608,15 +608,16 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
           size: int, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool],
           worst: list, progress: Progress) -> None:
     """Play each clip once per document, `size` frames at a time, and measure every LOD."""
-    joints = np.unique(np.concatenate([doc.json["skins"][doc.json["nodes"][n]["skin"]]["joints"]
-                                       for n in nodes])).astype(np.int64)
+    joints = np.unique(np.concatenate([[]] + [doc.json["skins"][doc.json["nodes"][n]["skin"]]
+                                              ["joints"] for n in nodes])).astype(np.int64)
     for c, clip in enumerate(clips):
         for chunk in _chunks(len(times[c]), size):
             t = times[c][chunk]
             pose = anim.sample_locals(doc, clip, t)
             world = anim.world_matrices(doc, pose)
             # every posed point is relative to the joints' centre, where float32 is precise
-            origin = world[:, joints][:, :, :3, 3].mean(axis=1)
+            origin = (world[:, joints][:, :, :3, 3].mean(axis=1) if len(joints)
+                      else np.zeros((len(t), 3)))
             full = {n: posers[n].pose(pose, world, origin) for n in nodes}
             for i, lod in enumerate(lods):
                 if same_motion[i]:

@@ -1,4 +1,4 @@
-"""Section 6 of `make bench`: how fast `verify` plays and measures LODs, and its memory.
+"""The verify section of `make bench`: how fast `verify` plays and measures LODs, and its memory.
 
 Each character is built with LODs (all bones, half the triangles), (all bones, a quarter),
 (half the bones, half the triangles), then verified over every clip at 30 frames per second in
@@ -55,7 +55,7 @@ def bench_verify(tmp: Path) -> list[dict]:
 def print_verify(rows: list[dict]) -> None:
     from run import Column, heading, num, print_notes, table
 
-    heading("6. Verify (every clip at 30 fps, LOD0 plus LODs "
+    heading("verify (every clip at 30 fps, LOD0 plus LODs "
             + ", ".join(f"{b} bones/{t} triangles" for b, t in LODS)
             + "; each character in its own process, one BLAS thread)")
     print(table([

@@ -46,6 +46,7 @@ class BuildOptions:
     lock_borders: bool = False         # keep open mesh borders exactly (no cracks between pieces)
     keep_animations: bool = False      # keep every channel in every LOD, even those moving nothing
     textures: str = "embed"            # "embed" images in each file, or "reference" one copy beside
+    profile_root: Path | None = None   # highest folder searched for a folder profile (skellod.yaml)
 
 
 BUILD_DEFAULTS = BuildOptions()
@@ -112,7 +113,8 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         doc = read(input_path, options.resource_root)
     progress.task("ordering joints")
     with _timed(timings, "order"):
-        ch = load_character(input_path, options.importance, options.resource_root, doc=doc)
+        ch = load_character(input_path, options.importance, options.resource_root, doc=doc,
+                            profile_root=options.profile_root)
         problems = repairs.input_problems(ch.doc)
     warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
     plans = plan_lods(ch)
@@ -167,8 +169,9 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         manifest["chain_file"] = chain_name
         manifest["chain_bytes"] = sum(len(data) for _, data in encoded)
     manifest_path = options.out_dir / f"{stem}.skellod.json"
+    manifest["build"] = manifest_mod.provenance(input_path, ch, recorded_options(options), files)
     files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
-    inputs = ch.doc.source_paths() + ([ch.config.path] if ch.config.path else [])
+    inputs = ch.doc.source_paths() + list(ch.config.sources)
     progress.task("writing files")
     with _timed(timings, "write"):
         write_files(files, inputs=inputs)
@@ -183,9 +186,24 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
 
 def _resolved(options: BuildOptions) -> BuildOptions:
     """Paths given as strings (as scripts do) become Paths."""
-    fixes = {name: Path(value) for name in ("out_dir", "importance", "resource_root")
+    fixes = {name: Path(value) for name in ("out_dir", "importance", "resource_root",
+                                            "profile_root")
              if isinstance(value := getattr(options, name), str)}
     return dataclasses.replace(options, **fixes) if fixes else options
+
+
+# where outputs go and where inputs are found do not change what is written
+UNRECORDED = ("out_dir", "importance", "resource_root", "profile_root")
+
+
+def recorded_options(options: BuildOptions) -> dict:
+    """The options that shape the outputs and differ from the defaults, as JSON values."""
+    out = {}
+    for f in dataclasses.fields(BuildOptions):
+        value = getattr(options, f.name)
+        if f.name not in UNRECORDED and value != getattr(BUILD_DEFAULTS, f.name):
+            out[f.name] = str(value) if isinstance(value, Path) else value
+    return out
 
 
 def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, options: BuildOptions,

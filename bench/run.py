@@ -7,9 +7,9 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
-5 bytes per LOD file against the input, 6 verify speed (vertex-frames per second of skinning
-and the error model) and memory, analyze: sampling the clips and the greedy removal order,
-batch: `skellod batch` over every sample character with one and two workers, and reruns.
+5 bytes per LOD file against the input, verify: verify speed (vertex-frames per second of
+skinning and the error model) and memory, analyze: sampling the clips and the greedy removal
+order, batch: `skellod batch` over every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -744,7 +744,7 @@ def print_batch(rows: list[dict], single: float) -> None:
 
 
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_verify, "analyze": run_analyze, "batch": run_batch}
+            "verify": run_verify, "analyze": run_analyze, "batch": run_batch}
 
 
 def main(argv: list[str] | None = None) -> int:

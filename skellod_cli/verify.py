@@ -336,15 +336,16 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
         raise InputError(f"node {node}: {exc}", lod_name) from None
     bones = lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name)
     # A LOD built from this input holds, at each vertex, the influences the bones alone give its
-    # source vertex: then its posed vertices are those, and need no skinning of their own.
+    # source vertex: with the input's motion its posed vertices are those, and need no skinning
+    # of their own.
     same = all(_same_influences(lod, node, p, b, bones[p], source[theirs.offsets[p]:
                                                                  theirs.offsets[p + 1]]
                                 - mine.offsets[p])
                for p, b in enumerate(lod_prims) if _vertex_count(lod, b))
     return NodePair(node=node, source=source, correspondence=corr,
                     mesh_alone=deviation.on_source(corr, source),
-                    lod=None if same else NodePoser(lod, node),
-                    bones=None if same_motion and _skin_unchanged(doc, lod, node, bones)
+                    lod=None if same and same_motion else NodePoser(lod, node),
+                    bones=None if _skin_unchanged(doc, lod, node, bones)
                     else NodePoser(doc, node, bones, skin_doc=lod))
 
 
@@ -610,15 +611,16 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
     """Play each clip once per document, `size` frames at a time, and measure every LOD."""
     if not nodes:  # skins that deform no mesh: no vertex moves, nothing to measure
         return
-    joints = np.unique(np.concatenate([doc.json["skins"][doc.json["nodes"][n]["skin"]]["joints"]
-                                       for n in nodes])).astype(np.int64)
+    joints = np.unique(np.concatenate([[]] + [doc.json["skins"][doc.json["nodes"][n]["skin"]]
+                                              ["joints"] for n in nodes])).astype(np.int64)
     for c, clip in enumerate(clips):
         for chunk in _chunks(len(times[c]), size):
             t = times[c][chunk]
             pose = anim.sample_locals(doc, clip, t)
             world = anim.world_matrices(doc, pose)
             # every posed point is relative to the joints' centre, where float32 is precise
-            origin = world[:, joints][:, :, :3, 3].mean(axis=1)
+            origin = (world[:, joints][:, :, :3, 3].mean(axis=1) if len(joints)
+                      else np.zeros((len(t), 3)))
             full = {n: posers[n].pose(pose, world, origin) for n in nodes}
             for i, lod in enumerate(lods):
                 if same_motion[i]:
@@ -697,7 +699,8 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
             parts = [alone if pair.lod is None else deviation.deviation_planar(
                 corr, original, pair.lod.pose(lod_pose, lod_world, origin))]
         else:
-            moved = pair.bones.pose(pose, world, origin, lod_world)
+            # the skin alone: the LOD's joints and weights, moved as the input's clips move them
+            moved = pair.bones.pose(pose, world, origin)
             kept, dropped = deviation.displacements_planar(original, moved,
                                                            [corr.kept, corr.dropped])
             bones = np.maximum(bones, np.maximum(kept.error, dropped.error))

@@ -7,10 +7,10 @@
 Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 animation playback,
 4 mesh simplification against gltfpack (npm, pinned in package.json): the deviation of each
 simplified character from the original, both posed by skellod's player at several times,
-5 bytes per LOD file against the input, 6 verify speed (vertex-frames per second of skinning
-and the error model) and memory, 7 how build's memory and time grow with the size of a synthetic
-character, analyze: sampling the clips and the greedy removal order, batch: `skellod batch` over
-every sample character with one and two workers, and reruns.
+5 bytes per LOD file against the input, 6 how build's memory and time grow with the size of a
+synthetic character, verify: verify speed (vertex-frames per second of skinning and the error
+model) and memory, analyze: sampling the clips and the greedy removal order, batch: `skellod
+batch` over every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -80,7 +80,7 @@ ERROR_CAPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 COUNT_TOLERANCE = 0.02   # gltfpack's triangle count counts as matched within 2 % of skellod's
 BISECTIONS = 4           # runs refining the cap between one that stops short and one past it
 
-# Section 7: synthetic characters of these many triangles (bench/big_character.py), and goals:
+# Section 6: synthetic characters of these many triangles (bench/big_character.py), and goals:
 # the largest one's peak resident set under PEAK_GOAL times its file size, its build time at
 # most GROWTH_GOAL times the first one's.
 SCALING_SIZES = (200_000, 1_000_000)
@@ -94,7 +94,7 @@ class Settings:
     frames: int             # section 3: frames played per character
     playback_repeats: int   # section 3: best of this many runs
     poses: int              # section 4: animation times compared per character
-    scaling_sizes: tuple[int, ...] = SCALING_SIZES  # section 7: triangles of the synthetic ones
+    scaling_sizes: tuple[int, ...] = SCALING_SIZES  # section 6: triangles of the synthetic ones
 
 
 FULL = Settings(read_runs=7, build_repeats=3, frames=300, playback_repeats=3, poses=8)
@@ -634,7 +634,7 @@ def print_simplify(rows: list[dict], trips: list[dict], summ: list[dict],
               f"{num(s['median_matched'], '.3f')} over {s['matched_counts']})")
 
 
-# --- 7. scaling -----------------------------------------------------------------------------
+# --- 6. scaling -----------------------------------------------------------------------------
 
 
 def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
@@ -664,7 +664,7 @@ def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
 
 
 def print_scaling(rows: list[dict]) -> None:
-    heading("7. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
+    heading("6. Build scaling (synthetic skinned tube, bench/big_character.py: normals, UVs, 4 "
             "influences, one clip; LODs 50%/0.5 and 25%/0.25, chain=True; a fresh process each)")
     first = next((r for r in rows if "best_seconds" in r), None)
 
@@ -829,7 +829,7 @@ def print_batch(rows: list[dict], single: float) -> None:
 
 
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_verify, "7": run_scaling, "analyze": run_analyze, "batch": run_batch}
+            "6": run_scaling, "verify": run_verify, "analyze": run_analyze, "batch": run_batch}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skellod_cli.ops import simplify as S
+from skellod_cli.ops import surface
 
 FOX = sample("Fox.glb")
 
@@ -431,7 +432,7 @@ def test_random_chains(fractions, backend):
 def test_point_triangle_distance_matches_sampling():
     rng = np.random.default_rng(7)
     q, a, b, c = (rng.normal(size=(200, 3)) for _ in range(4))
-    got = S._point_triangle_distance(q, a, b, c)
+    got = surface.point_triangle_distance(q, a, b, c)
     u, v = np.meshgrid(np.linspace(0, 1, 81), np.linspace(0, 1, 81))
     keep = u + v <= 1
     u, v = u[keep], v[keep]

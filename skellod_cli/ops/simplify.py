@@ -53,6 +53,8 @@ from itertools import pairwise
 
 import numpy as np
 
+from skellod_cli.ops.surface import point_triangle_distance
+
 BACKENDS = ("auto", "almeshopt", "meshoptimizer", "fast-simplification")
 # the cores "auto" tries, best first (see the README's simplifier table)
 PREFERRED = ("almeshopt", "meshoptimizer")
@@ -757,45 +759,9 @@ def _collapse_error(p: np.ndarray, root: np.ndarray, tris: np.ndarray) -> float:
     pair = np.repeat(np.arange(moved.size), count)
     offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
     tri = tris[by_vertex[np.repeat(start, count) + offset] // 3]
-    d = _point_triangle_distance(p[moved[pair]], p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]])
+    d = point_triangle_distance(p[moved[pair]], p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]])
     np.minimum.at(best, pair, d)
     return float(best.max())
-
-
-def _point_triangle_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
-    """(m,) distance from points q (m, 3) to triangles (a, b, c), each (m, 3) float64.
-
-    The closest point by Voronoi region of the triangle (Ericson, Real-Time Collision Detection).
-    """
-    ab, ac, aq = b - a, c - a, q - a
-    bq, cq = q - b, q - c
-    d1, d2 = np.einsum("ij,ij->i", ab, aq), np.einsum("ij,ij->i", ac, aq)
-    d3, d4 = np.einsum("ij,ij->i", ab, bq), np.einsum("ij,ij->i", ac, bq)
-    d5, d6 = np.einsum("ij,ij->i", ab, cq), np.einsum("ij,ij->i", ac, cq)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        inv = 1.0 / (va + vb + vc)
-        face = a + ab * (vb * inv)[:, None] + ac * (vc * inv)[:, None]
-    closest = np.select(
-        [
-            ((d1 <= 0) & (d2 <= 0))[:, None],
-            ((d3 >= 0) & (d4 <= d3))[:, None],
-            ((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None],
-            ((d6 >= 0) & (d5 <= d6))[:, None],
-            ((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None],
-            ((va <= 0) & (d4 >= d3) & (d5 >= d6))[:, None],
-        ],
-        [a, b, a + ab * t_ab[:, None], c, a + ac * t_ac[:, None], b + (c - b) * t_bc[:, None]],
-        face,
-    )
-    # a degenerate triangle can leave NaN; its corners are still points of the surface
-    corner = np.minimum(np.linalg.norm(q - a, axis=1), np.minimum(np.linalg.norm(bq, axis=1),
-                                                                   np.linalg.norm(cq, axis=1)))
-    d = np.linalg.norm(q - closest, axis=1)
-    return np.where(np.isfinite(d), np.minimum(d, corner), corner)
 
 
 def _unweld(mesh: _Mesh, cur: np.ndarray, wout: np.ndarray) -> np.ndarray:

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.ops.simplify import _point_triangle_distance
-
 PAIR_CHUNK = 2_000_000   # point-triangle pairs evaluated at once (a few hundred MB of temporaries)
 MAX_CELL_ENTRIES = 20_000_000  # (triangle, cell) registrations one grid may hold
 REACH = 1.0              # first search radius (and grid cell), in typical triangle sizes
@@ -50,6 +48,14 @@ def nearest_triangles(points: np.ndarray, corners: np.ndarray) -> tuple[np.ndarr
     return best, which
 
 
+def point_triangle_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray
+                            ) -> np.ndarray:
+    """(m,) float64 distance from points q (m, 3) to triangles (a, b, c), each (m, 3) float64."""
+    w = closest_barycentric(q, a, b, c)
+    closest = w[:, :1] * a + w[:, 1:2] * b + w[:, 2:] * c
+    return np.linalg.norm(q - closest, axis=1)
+
+
 def closest_barycentric(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(m, 3) float64 barycentric coordinates of the point of triangle (a, b, c) closest to q.
 
@@ -67,8 +73,8 @@ def closest_barycentric(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
         t_ac = d2 / (d2 - d6)
         t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         inv = 1.0 / (va + vb + vc)
+        face = np.stack([1.0 - (vb + vc) * inv, vb * inv, vc * inv], axis=1)
     one, zero = np.ones_like(d1), np.zeros_like(d1)
-    face = np.stack([1.0 - (vb + vc) * inv, vb * inv, vc * inv], axis=1)
     out = np.select(
         [
             ((d1 <= 0) & (d2 <= 0))[:, None],
@@ -176,7 +182,7 @@ def _nearest(points: np.ndarray, corners: np.ndarray, candidates: np.ndarray,
         keep = np.einsum("ij,ij->i", gap, gap) <= np.minimum(upper, best)[q] ** 2
         q, t = q[keep], t[keep]
         c = corners[t]
-        d = _point_triangle_distance(points[q], c[:, 0], c[:, 1], c[:, 2])
+        d = point_triangle_distance(points[q], c[:, 0], c[:, 1], c[:, 2])
         _group_min(best, which, q, d, t)
     return best, which
 

@@ -230,8 +230,8 @@ def build_one(task: Task, options: BuildOptions) -> CharacterResult:
 
 
 def _lod_stats(lod: dict) -> dict:
-    keys = ("level", "file", "bones", "triangles", "vertices", "max_influences", "max_error",
-            "max_error_rel")
+    keys = ("level", "file", "bones", "triangles", "vertices", "max_influences", "bytes",
+            "max_error", "error", "error_rel", "error_bones_rel", "error_mesh_rel")
     return {k: lod[k] for k in keys if k in lod}
 
 

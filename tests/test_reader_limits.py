@@ -134,11 +134,11 @@ def test_init_writes_names_yaml_reads_back(tmp_path, capsys):
 
 def test_resource_root_widens_what_uris_may_reach(tmp_path, capsys):
     gltf, binary = hc.rig()
-    (tmp_path / "shared").mkdir()
-    (tmp_path / "shared" / "a.bin").write_bytes(binary)
+    (tmp_path / "common").mkdir()
+    (tmp_path / "common" / "a.bin").write_bytes(binary)
     (tmp_path / "asset").mkdir()
     path = tmp_path / "asset" / "a.gltf"
-    path.write_bytes(hc.external(gltf, "../shared/a.bin"))
+    path.write_bytes(hc.external(gltf, "../common/a.bin"))
     code, _, err = run_cli(capsys, "inspect", path)
     assert code == 2 and "outside the asset folder" in err and "--resource-root" in err
     code, _, err = run_cli(capsys, "inspect", path, "--resource-root", tmp_path)

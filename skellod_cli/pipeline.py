@@ -6,7 +6,7 @@ import dataclasses
 import json
 import time
 import urllib.parse
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,13 +118,14 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
                             profile_root=options.profile_root)
         problems = repairs.input_problems(ch.doc)
     warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
+    poses = _sampled_once(deformation_for)
     with _timed(timings, "budgets"):
-        plans, choices = budgets.resolve(ch, plan_lods(ch), progress, deformation_for)
+        plans, choices = budgets.resolve(ch, plan_lods(ch), progress, poses)
     fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
                                          lock_border=options.lock_borders)
     with _timed(timings, "simplify"), _backend_notice(warnings):
-        deformation = deformation_for(ch) if any(f < 1.0 for f in fractions) else None
+        deformation = poses(ch) if any(f < 1.0 for f in fractions) else None
         try:
             mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation, progress)
         except ImportError as exc:  # a simplifier asked for by name is not installed
@@ -319,6 +320,18 @@ def _skinned_float32(doc, node: int, pose, world: np.ndarray) -> list[np.ndarray
                                                 weights[block], matrices)
         out.append(frames)
     return out
+
+
+def _sampled_once(sample: Callable[[Character], mesh_lods.Deformation | None]):
+    """`sample`, run at most once: budgets and the simplifier weigh the same poses."""
+    done: dict[str, mesh_lods.Deformation | None] = {}
+
+    def once(ch: Character) -> mesh_lods.Deformation | None:
+        if "poses" not in done:
+            done["poses"] = sample(ch)
+        return done["poses"]
+
+    return once
 
 
 def deformation_for(ch: Character) -> mesh_lods.Deformation | None:

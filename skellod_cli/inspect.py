@@ -99,8 +99,8 @@ def report(input_path: Path, importance: Path | None = None,
         warnings.append(f"{config.file} is not used: the file has no skins")
     summary = influence_summary(doc, sk)
     if summary["skipped"]:
-        warnings.append(f"{summary['skipped']} skinned primitive(s) hold compressed data; their "
-                        "influences are not counted")
+        warnings.append(f"{summary['skipped']} skinned primitive(s) hold compressed data or "
+                        "data in a buffer without a uri; their influences are not counted")
     joints = _joints(sk, summary["totals"], ranks) if sk is not None else []
     used = gltf_extensions(doc.json)
     return {

@@ -179,8 +179,9 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     """Read and check a glTF asset. Raises InputError (exit 2) on anything malformed.
 
     With `strict` False a broken node graph (cycle, two parents) is kept in `problems` instead.
-    With `allow_compressed` a Draco or meshopt file is read (for reports); its compressed
-    accessors then cannot be decoded (`Document.has_data`).
+    With `allow_compressed` a file is read for reports: a Draco or meshopt file, or one whose
+    used accessors lie in a buffer declared without data (valid glTF, so `inspect` must read
+    it); those accessors then cannot be decoded (`Document.has_data`).
     """
     path = Path(path)
     name = path.name
@@ -206,7 +207,8 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
     image_paths = _image_paths(gltf, path, root, name)
     graph, layout = structure.check_all(gltf, buffers, name, strict)
-    _refuse_used_missing_data(gltf, layout, is_glb, name)
+    if not allow_compressed:
+        _refuse_used_missing_data(gltf, layout, is_glb, name)
     return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
                     problems=graph, layout=layout, image_paths=image_paths,
                     buffer_paths=buffer_paths)

@@ -1098,12 +1098,13 @@ def buffers_without_data() -> list[Case]:
              "skins": [{"inverseBindMatrices": 0, "joints": [1, 2, 3], "skeleton": 0}]}
     out.append(_json_case("valid-skin-ibm-without-data", "valid", json.dumps(zeros).encode(),
                           {**SKINNED_OK, "validate": {1}, "verify": {0, 1}}, valid=True))
-    # used, a buffer without data is an error: refused with its reason
+    # used, a buffer without data is read by the reports and refused, with its reason, by
+    # what needs the data
     used = copy.deepcopy(g)
     del used["buffers"][0]
     used["buffers"] = [{"byteLength": len(b)}]
     out.append(_json_case("gltf-used-buffer-without-uri", "data", json.dumps(used).encode(),
-                          MALFORMED, ("has no uri",)))
+                          BUILD_ONLY, ("has no uri",)))
     return out
 
 

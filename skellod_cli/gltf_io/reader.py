@@ -117,7 +117,7 @@ class Document:
         """Why accessor `index` has no bytes: compressed, or in a buffer declared without data."""
         missing = _missing_data(self.json, index, self.is_glb)
         if missing:
-            return InputError(missing, self.name)
+            return InputError(missing[1], self.name)
         return Unsupported(f"accessor {index} holds compressed data (Draco or meshopt), which "
                            "skellod cannot decode", self.name,
                            hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
@@ -207,8 +207,7 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
     image_paths = _image_paths(gltf, path, root, name)
     graph, layout = structure.check_all(gltf, buffers, name, strict)
-    if not allow_compressed:
-        _refuse_used_missing_data(gltf, layout, is_glb, name)
+    _refuse_used_missing_data(gltf, layout, is_glb, name, reports=allow_compressed)
     return Document(path=path, json=gltf, buffers=buffers, root=root, is_glb=is_glb,
                     problems=graph, layout=layout, image_paths=image_paths,
                     buffer_paths=buffer_paths)
@@ -236,8 +235,12 @@ def _split_glb(raw: bytes, name: str) -> tuple[bytes, bytes | None]:
         if start + chunk_length > length:
             raise InputError(f"GLB chunk at byte {offset} claims {chunk_length} bytes, only "
                              f"{length - start} remain", name)
+        if chunk_length % 4 and start + chunk_length < length:
+            # the length includes the padding, so the next chunk header would be misread
+            raise InputError(f"GLB chunk at byte {offset} has length {chunk_length}, not a "
+                             "multiple of 4", name)
         chunks.append((chunk_type, raw[start:start + chunk_length]))
-        offset = start + chunk_length + (-chunk_length % 4 if start + chunk_length < length else 0)
+        offset = start + chunk_length
     if not chunks or chunks[0][0] != CHUNK_JSON:
         raise InputError("GLB does not start with a JSON chunk", name)
     if not chunks[0][1].strip(b" \t\r\n\0"):
@@ -317,20 +320,25 @@ def _refuse_unsupported(gltf: dict, name: str) -> None:
                               hint="decompress first, e.g. `gltf-transform copy` or `gltfpack -noq`")
 
 
-def _refuse_used_missing_data(gltf: dict, layout: Layout, is_glb: bool, name: str) -> None:
-    """A buffer without data is valid while nothing uses an accessor that reads it."""
+def _refuse_used_missing_data(gltf: dict, layout: Layout, is_glb: bool, name: str,
+                              reports: bool = False) -> None:
+    """A buffer without data is valid while nothing uses an accessor that reads it.
+
+    For `reports` only a GLB whose buffer 0 lacks its binary chunk is refused (a truncated
+    file); a buffer without a uri is valid glTF, and a report needs no accessor data.
+    """
     if not layout.no_data:
         return
     used = {holder[key] for holder, key in structure.accessor_refs(gltf)}
     for index in sorted(layout.no_data & used):
         missing = _missing_data(gltf, index, is_glb)
-        if missing:
-            raise InputError(missing, name)
+        if missing and (not reports or (is_glb and missing[0] == 0)):
+            raise InputError(missing[1], name)
 
 
-def _missing_data(gltf: dict, index: int, is_glb: bool) -> str | None:
-    """Why accessor `index` of a checked tree cannot be read, when a buffer it reads was declared
-    without data (no uri, and not the GLB binary chunk); None otherwise."""
+def _missing_data(gltf: dict, index: int, is_glb: bool) -> tuple[int, str] | None:
+    """(buffer, why) accessor `index` of a checked tree cannot be read, when a buffer it reads
+    was declared without data (no uri, and not the GLB binary chunk); None otherwise."""
     acc = gltf["accessors"][index]
     sparse = acc.get("sparse", {})
     for v in (acc.get("bufferView"), sparse.get("indices", {}).get("bufferView"),
@@ -340,8 +348,8 @@ def _missing_data(gltf: dict, index: int, is_glb: bool) -> str | None:
         b = gltf["bufferViews"][v]["buffer"]
         buf = gltf["buffers"][b]
         if "uri" not in buf and not _is_fallback(buf):
-            chunk = " and there is no GLB binary chunk" if is_glb else ""
-            return f"accessor {index} reads buffer {b}, which has no uri{chunk}"
+            chunk = " and there is no GLB binary chunk" if is_glb and b == 0 else ""
+            return b, f"accessor {index} reads buffer {b}, which has no uri{chunk}"
     return None
 
 

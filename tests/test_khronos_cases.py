@@ -1,0 +1,352 @@
+"""The kinds of file the Khronos glTF-Validator's own test suite holds, rebuilt in code.
+
+Each case is a small document of one category of that suite (accessors without data, skins
+without meshes, joints without a common root, unused buffers without a uri, custom
+properties, pointer animations, quantized positions, GLB container faults...). Every command
+runs on it in-process and must give an exit code from SPEC.md, never a traceback, write nothing
+when it fails and leave the input as it was. A file the Khronos validator finds valid must be
+read by `inspect`; a file it rejects gets one clear `skellod: error:` line where it is refused.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from glb import pack
+from hostile_harness import leftovers, run_cli, snapshot
+
+from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
+from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC
+
+ASSET = {"version": "2.0"}
+# What SPEC.md allows each command to answer on any input.
+SPEC_CODES = {"inspect": {0, 2}, "validate": {0, 1, 2}, "validate --strict": {0, 1, 2},
+              "build": {0, 2, 3}, "init": {0, 2, 3}, "analyze": {0, 2, 3}}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One input file and what `inspect` and `build` must answer (None: any SPEC code).
+
+    valid   the Khronos validator reports no error, so `inspect` must read it
+    words   text the error line of a refusing `inspect` or `build` must contain
+    extra   more files beside the input (name -> bytes)
+    """
+
+    name: str
+    data: bytes
+    suffix: str = ".gltf"
+    inspect: int | None = 0
+    build: int | None = 2
+    valid: bool = False
+    words: tuple[str, ...] = ()
+    extra: dict = field(default_factory=dict)
+
+
+def _doc(**parts) -> bytes:
+    return json.dumps({"asset": ASSET, **parts}).encode()
+
+
+def _positions(count: int = 3) -> dict:
+    return {"type": "VEC3", "componentType": FLOAT, "count": count,
+            "min": [0, 0, 0], "max": [1, 1, 1]}
+
+
+def _skinned_without_data(**nodes_and_more) -> bytes:
+    """A skinned triangle whose accessors have no buffer view (all zeros, as glTF defines)."""
+    parts = {"meshes": [{"primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 1,
+                                                         "WEIGHTS_0": 2}}]}],
+             "accessors": [_positions(),
+                           {"type": "VEC4", "componentType": UNSIGNED_SHORT, "count": 3},
+                           {"type": "VEC4", "componentType": FLOAT, "count": 3}],
+             "skins": [{"joints": [0]}]}
+    parts.update(nodes_and_more)
+    return _doc(**parts)
+
+
+def _scale_clip(**node) -> dict:
+    """An animation scaling node 0 from accessors without data, and that node."""
+    return {"animations": [{"samplers": [{"input": 0, "output": 1}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}]}],
+            "accessors": [{"type": "SCALAR", "componentType": FLOAT, "count": 2, "min": [0],
+                           "max": [1]}, {"type": "VEC3", "componentType": FLOAT, "count": 2}],
+            "nodes": [{"extras": {"value": "not empty"}, **node}]}
+
+
+def _glb(json_bytes: bytes, chunks: list[tuple[int, bytes]] | None = None,
+         length: int | None = None, version: int = 2) -> bytes:
+    """A GLB with the given JSON and chunks, and a header that may lie about its length."""
+    body = struct.pack("<II", len(json_bytes), CHUNK_JSON) + json_bytes
+    for kind, data in chunks or []:
+        body += struct.pack("<II", len(data), kind) + data
+    total = 12 + len(body) if length is None else length
+    return struct.pack("<III", GLB_MAGIC, version, total) + body
+
+
+def _padded(text: bytes) -> bytes:
+    return text + b" " * (-len(text) % 4)
+
+
+def valid_cases() -> list[Case]:
+    """Files the Khronos validator accepts (no error in its report)."""
+    ibm_zeros = _doc(nodes=[{"children": [1]}, {"children": [2, 3]}, {}, {}],
+                     accessors=[{"type": "MAT4", "componentType": FLOAT, "count": 3}],
+                     skins=[{"inverseBindMatrices": 0, "joints": [1, 2, 3], "skeleton": 0}])
+    sparse_unused = _doc(
+        accessors=[{"bufferView": 0, "type": "VEC3", "componentType": FLOAT, "count": 4,
+                    "min": [0, 0, 0], "max": [1, 1, 1], "normalized": False,
+                    "sparse": {"count": 2, "indices": {"bufferView": 1, "byteOffset": 24,
+                                                       "componentType": UNSIGNED_BYTE},
+                               "values": {"bufferView": 1}}}],
+        bufferViews=[{"buffer": 0, "byteLength": 48},
+                     {"buffer": 0, "byteOffset": 48, "byteLength": 26}],
+        buffers=[{"byteLength": 74}])
+    morphs = _doc(nodes=[{"weights": [0.5], "mesh": 0}, {"mesh": 1}],
+                  meshes=[{"primitives": [{"attributes": {"POSITION": 0},
+                                           "targets": [{"POSITION": 1}]}], "weights": [w]}
+                          for w in (0.1, 0.2)],
+                  accessors=[_positions(), _positions()])
+    pointer = {"path": "pointer", "extensions": {"KHR_animation_pointer": {
+        "pointer": "/materials/0/pbrMetallicRoughness/roughnessFactor"}}}
+    pointer_clip = _doc(extensionsUsed=["KHR_animation_pointer"],
+                        materials=[{"pbrMetallicRoughness": {}}],
+                        accessors=[{"count": 2, "type": "SCALAR", "componentType": FLOAT,
+                                    "min": [0], "max": [1]},
+                                   {"count": 2, "type": "SCALAR", "componentType": FLOAT}],
+                        animations=[{"channels": [{"target": pointer, "sampler": 0}],
+                                     "samplers": [{"input": 0, "output": 1}]}])
+    quantized = _doc(extensionsUsed=["KHR_mesh_quantization"],
+                     extensionsRequired=["KHR_mesh_quantization"],
+                     accessors=[{"type": "VEC3", "componentType": UNSIGNED_BYTE, "normalized": True,
+                                 "count": 3, "min": [0, 0, 0], "max": [255, 255, 255]}],
+                     meshes=[{"primitives": [{"attributes": {"POSITION": 0}}]}])
+    textured = _doc(meshes=[{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1,
+                                                            "_CUSTOM_ATTR": 1},
+                                             "material": 0}]}],
+                    accessors=[_positions(), {"type": "VEC2", "componentType": FLOAT, "count": 3}],
+                    materials=[{"normalTexture": {"index": 0, "texCoord": 0}}], textures=[{}])
+    node_valid = _skinned_without_data(
+        nodes=[{"camera": 0, "mesh": 0, "skin": 0, "children": [1]},
+               {"scale": [1, 1, 1], "rotation": [0, 0, 0, 1], "translation": [0, 0, 0]}],
+        cameras=[{"type": "perspective", "perspective": {"znear": 0.1, "yfov": 1.5}}],
+        skins=[{"joints": [1]}])
+    external = _doc(buffers=[{"uri": "valid.bin", "byteLength": 16},
+                             {"uri": "data:application/octet-stream;base64,AA==", "byteLength": 1}])
+    glb_placeholder = _padded(_doc(buffers=[{"byteLength": 4}]))
+    glb_data_uri = _padded(_doc(buffers=[{"byteLength": 4, "uri": "data:application/octet-stream;"
+                                          "base64," + base64.b64encode(bytes(4)).decode()}]))
+    minimal = _padded(_doc())
+    return [
+        Case("skin-ibm-without-data", ibm_zeros, build=0, valid=True),
+        Case("skin-joints-without-common-root", _doc(nodes=[{}, {}], skins=[{"joints": [0, 1]}]),
+             build=0, valid=True),
+        Case("skin-custom-property", _doc(nodes=[{}], skins=[{"joints": [0], "customProperty": True}]),
+             build=0, valid=True),
+        Case("skin-joints-in-no-scene", _skinned_without_data(
+            nodes=[{"children": [1]}, {}, {"skin": 0, "mesh": 0}], skins=[{"joints": [0, 1]}],
+            scenes=[{"nodes": [2]}]), build=0, valid=True),
+        Case("skin-ignored-local-transform", _skinned_without_data(
+            nodes=[{}, {"skin": 0, "mesh": 0, "translation": [1, 2, 3]}]), build=0, valid=True),
+        Case("skin-without-skinned-mesh", _doc(
+            nodes=[{"mesh": 0, "skin": 0}, {}], skins=[{"joints": [1]}],
+            meshes=[{"primitives": [{"attributes": {"POSITION": 0}}]}],
+            accessors=[_positions()]), build=0, valid=True),
+        Case("node-camera-mesh-skin", node_valid, build=0, valid=True),
+        Case("skinned-mesh-without-skin", _skinned_without_data(nodes=[{"mesh": 0}], skins=[]),
+             words=("no skins",), valid=False),
+        Case("accessor-sparse-in-unused-buffer", sparse_unused, valid=True, words=("no skins",)),
+        Case("animation-without-data", _doc(**_scale_clip()), valid=True, words=("no skins",)),
+        Case("animation-custom-properties", _doc(**_scale_clip(matrix=[
+            2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])), words=("no skins",)),
+        Case("animation-pointer", pointer_clip, valid=True, words=("no skins",)),
+        Case("mesh-morph-weights-override", morphs, valid=True, words=("no skins",)),
+        Case("mesh-quantized-positions", quantized, valid=True, words=("no skins",)),
+        Case("mesh-texture-without-source", textured, valid=True, words=("no skins",)),
+        Case("node-matrix-indecomposable", _doc(nodes=[{"matrix": [1] * 16}]), words=("no skins",)),
+        Case("buffer-external-and-data-uri", external, valid=True, words=("no skins",),
+             extra={"valid.bin": bytes(16)}),
+        Case("asset-only", _doc(), valid=True, words=("no skins",)),
+        Case("scenes-two-none-default", _doc(scenes=[{}, {"nodes": [0]}], nodes=[{}]),
+             valid=True, words=("no skins",)),
+        Case("glb-minimal", _glb(minimal), ".glb", valid=True, words=("no skins",)),
+        Case("glb-placeholder-buffer", _glb(glb_placeholder), ".glb", valid=True,
+             words=("no skins",)),
+        Case("glb-data-uri-buffer", _glb(glb_data_uri), ".glb", valid=True, words=("no skins",)),
+        Case("glb-unknown-chunk", _glb(minimal, [(0x4E4B4E55, b"abcd")]), ".glb", valid=True,
+             words=("no skins",)),
+        Case("glb-extra-data", _glb(minimal) + bytes(8), ".glb", valid=True, words=("no skins",)),
+    ]
+
+
+def data_less_cases() -> list[Case]:
+    """Valid for the Khronos validator, which loads no buffer of a .gltf without a uri: the
+    reports read them, and a build, which needs the data, says which buffer has none."""
+    view = {"buffer": 0, "byteLength": 256}
+    ibm = _doc(skins=[{"inverseBindMatrices": 0, "joints": [0]}], nodes=[{}],
+               accessors=[{"bufferView": 0, "type": "MAT4", "componentType": FLOAT, "count": 1}],
+               bufferViews=[view], buffers=[{"byteLength": 256}])
+    mesh = _doc(meshes=[{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+                accessors=[{**_positions(4), "bufferView": 0},
+                           {"type": "SCALAR", "componentType": 5125, "count": 6,
+                            "bufferView": 1}],
+                bufferViews=[{"buffer": 0, "byteLength": 48},
+                             {"buffer": 0, "byteOffset": 48, "byteLength": 24}],
+                buffers=[{"byteLength": 72}])
+    clip = _scale_clip()
+    clip["accessors"][0]["bufferView"] = 0
+    clip["bufferViews"], clip["buffers"] = [{"buffer": 0, "byteLength": 8}], [{"byteLength": 8}]
+    return [
+        Case("data-less-inverse-bind-matrices", ibm, build=2, valid=True, words=("has no uri",)),
+        Case("data-less-mesh", mesh, build=2, valid=True, words=("has no uri",)),
+        Case("data-less-key-times", _doc(**clip), build=2, valid=True, words=("has no uri",)),
+    ]
+
+
+def invalid_cases() -> list[Case]:
+    """Files the Khronos validator rejects: refused with one line, or read where harmless."""
+    json_text = _padded(_doc())
+    return [
+        Case("skin-empty-joints", _doc(nodes=[{}], skins=[{"joints": []}]), inspect=2,
+             words=("joints must be a non-empty array",)),
+        Case("skin-empty-object", _doc(skins=[{}]), inspect=2, words=("joints",)),
+        Case("skin-unresolved-ibm", _doc(nodes=[{}], skins=[{"inverseBindMatrices": 0,
+                                                             "joints": [0]}]),
+             inspect=2, words=("accessor 0",)),
+        Case("skin-unresolved-joint", _doc(nodes=[{}], skins=[{"joints": [0, 1]}]), inspect=2,
+             words=("node 1",)),
+        Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
+             inspect=2, words=("skeleton",)),
+        Case("skin-ibm-too-few", _doc(nodes=[{}, {}, {}, {"children": [0, 1, 2]}],
+                                      skins=[{"inverseBindMatrices": 0, "joints": [0, 1, 2]}],
+                                      accessors=[{"type": "MAT4", "count": 2,
+                                                  "componentType": FLOAT}]),
+             inspect=2, words=("2 inverse bind matrices for 3 joints",)),
+        Case("skin-ibm-mat3", _doc(nodes=[{}], skins=[{"inverseBindMatrices": 0, "joints": [0]}],
+                                   accessors=[{"type": "MAT3", "count": 1, "componentType": FLOAT}]),
+             inspect=2, words=("float MAT4",)),
+        Case("skin-skeleton-not-a-root", _doc(nodes=[{"children": [1]}, {}, {}],
+                                              skins=[{"joints": [0, 1], "skeleton": 2}]),
+             build=0),
+        Case("mesh-unequal-joints", _skinned_without_data(
+            meshes=[{"primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 1, "WEIGHTS_0": 2,
+                                                    "JOINTS_1": 1}}]}], skins=[]),
+             inspect=2, words=("2 JOINTS attribute(s) but 1 WEIGHTS",)),
+        Case("animation-empty-objects", _doc(animations=[
+            {}, {"channels": [], "samplers": []},
+            {"channels": [{}, {"target": {}}], "samplers": [{}]}]), inspect=2,
+             words=("animation 2 sampler 0",)),
+        Case("animation-duplicate-targets", _doc(**{**_scale_clip(), "animations": [{
+            "samplers": [{"input": 0, "output": 1}],
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}] * 2}]}),
+             words=("no skins",)),
+        Case("buffer-empty-uri", _doc(buffers=[{"uri": "", "byteLength": 4}]), inspect=2,
+             words=("uri",)),
+        Case("asset-version-1", json.dumps({"asset": {"version": "1.0"}}).encode(), inspect=2,
+             words=("1.0",)),
+        Case("glb-bom", _glb(b"\xef\xbb\xbf" + json_text[:-3]), ".glb", inspect=None),
+        Case("glb-chunk-too-big", _glb(json_text)[:-4], ".glb", inspect=2, words=("truncated",)),
+        Case("glb-empty-json-chunk", _glb(b""), ".glb", inspect=2, words=("empty",)),
+        Case("glb-invalid-json", _glb(b"{]  "), ".glb", inspect=2, words=("invalid JSON",)),
+        Case("glb-version-1", _glb(json_text, version=1), ".glb", inspect=2, words=("version",)),
+        Case("glb-length-too-long", _glb(json_text, length=12 + 8 + len(json_text) + 8), ".glb",
+             inspect=2, words=("truncated",)),
+        Case("glb-only-header", struct.pack("<III", GLB_MAGIC, 2, 12), ".glb", inspect=2,
+             words=("GLB",)),
+        Case("glb-only-bin-chunk", struct.pack("<III", GLB_MAGIC, 2, 20) + struct.pack(
+            "<II", 0, CHUNK_BIN), ".glb", inspect=2, words=("JSON chunk",)),
+        Case("glb-truncated-chunk-header", _glb(json_text)[:-len(json_text) - 4], ".glb",
+             inspect=2, words=("truncated",)),
+        Case("glb-zero-chunk-header", struct.pack("<III", GLB_MAGIC, 2, 20) + bytes(8), ".glb",
+             inspect=2, words=("JSON chunk",)),
+        Case("glb-zero-length", struct.pack("<III", GLB_MAGIC, 2, 0), ".glb", inspect=2,
+             words=("GLB",)),
+        Case("glb-empty-file", b"", ".glb", inspect=2, words=("empty",)),
+        Case("glb-bad-magic", b"glTf" + bytes(16), ".glb", inspect=2, words=("magic",)),
+        Case("glb-two-json-chunks", _glb(json_text, [(CHUNK_JSON, json_text)]), ".glb",
+             inspect=None),
+        Case("glb-misplaced-bin-chunk", struct.pack("<III", GLB_MAGIC, 2, 28 + len(json_text))
+             + struct.pack("<II", 0, CHUNK_BIN) + struct.pack("<II", len(json_text), CHUNK_JSON)
+             + json_text, ".glb", inspect=2, words=("JSON chunk",)),
+        Case("glb-unaligned-chunk", _glb(json_text[:-1], [(CHUNK_BIN, bytes(4))]), ".glb",
+             inspect=2, words=("not a multiple of 4",)),
+    ]
+
+
+CASES = valid_cases() + data_less_cases() + invalid_cases()
+COMMANDS = tuple(SPEC_CODES)
+
+
+def _run(case: Case, command: str, tmp: Path, capsys) -> tuple[int, str, str, Path]:
+    asset = tmp / "asset"
+    asset.mkdir(exist_ok=True)
+    input_path = asset / f"a{case.suffix}"
+    input_path.write_bytes(case.data)
+    for name, data in case.extra.items():
+        (asset / name).write_bytes(data)
+    out = tmp / "out"
+    args = {"build": ["-o", out], "analyze": ["-o", out / "a.skellod.yaml"],
+            "init": ["-o", out / "a.skellod.yaml"]}.get(command, [])
+    before = snapshot(asset)
+    code, stdout, stderr = run_cli(capsys, *command.split(), input_path, *args)
+    where = f"{case.name}: skellod {command} exit {code}\n{stderr[-1500:]}"
+    assert code in SPEC_CODES[command], where
+    assert "Traceback" not in stdout + stderr, where
+    assert snapshot(asset) == before, f"{where}\nthe input folder changed"
+    assert not leftovers(tmp), where
+    written = sorted(p.name for p in out.rglob("*")) if out.exists() else []
+    if code and command != "validate --strict" and command != "validate":
+        assert written == [], f"{where}\nfailed but wrote {written}"
+        lines = [ln for ln in stderr.splitlines() if ln.startswith("skellod: error: ")]
+        assert len(lines) == 1 and lines[0].startswith(f"skellod: error: {input_path.name}: "), where
+    return code, stdout, stderr, out
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_every_command_answers_cleanly(case: Case, tmp_path: Path, capsys):
+    for command in COMMANDS:
+        folder = tmp_path / command.replace(" ", "")
+        folder.mkdir()
+        code, stdout, stderr, out = _run(case, command, folder, capsys)
+        expected = {"inspect": case.inspect, "build": case.build}.get(command)
+        if expected is not None:
+            assert code == expected, f"{case.name}: {command} exit {code}\n{stderr}"
+        if code and command in ("inspect", "build") and (expected or case.words):
+            for word in case.words:
+                assert word in stderr or code == 0, (case.name, command, word, stderr)
+        if command == "build" and code == 0:
+            assert {"a.skellod.json", "a.lod0.glb"} <= {p.name for p in out.iterdir()}
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if c.valid], ids=lambda c: c.name)
+def test_valid_files_are_inspected_as_text_and_json(case: Case, tmp_path: Path, capsys):
+    code, stdout, stderr, _ = _run(case, "inspect", tmp_path, capsys)
+    assert code == 0, stderr
+    text = stdout
+    code, stdout, stderr = run_cli(capsys, "inspect", tmp_path / "asset" / f"a{case.suffix}",
+                                   "--json")
+    assert code == 0, stderr
+    report = json.loads(stdout)
+    assert report["file"] == f"a{case.suffix}"
+    assert ("no skins" in text) == (not report["skins"])
+
+
+def test_data_less_skin_is_reported_without_its_influences(tmp_path: Path, capsys):
+    """Joints and skins come from the JSON; what needs the missing bytes is left out, said so."""
+    case = next(c for c in CASES if c.name == "data-less-inverse-bind-matrices")
+    _run(case, "inspect", tmp_path, capsys)
+    code, stdout, stderr = run_cli(capsys, "inspect", tmp_path / "asset" / "a.gltf", "--json")
+    report = json.loads(stdout)
+    assert code == 0 and len(report["joints"]) == 1 and report["skins"][0]["joints"] == 1
+    assert report["mirror_pairs"] == []
+
+
+def test_the_corpus_covers_every_category():
+    names = {c.name.split("-")[0] for c in CASES}
+    assert {"skin", "node", "accessor", "animation", "mesh", "buffer", "asset", "scenes",
+            "glb", "data"} <= names
+    assert sum(c.valid for c in CASES) >= 24 and len(CASES) >= 55

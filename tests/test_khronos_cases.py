@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from glb import pack
 from hostile_harness import leftovers, run_cli, snapshot
 
 from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT

@@ -118,7 +118,7 @@ def _ext(obj: dict, name: str):
 
 
 def check_tree(gltf: dict, file: str) -> None:
-    """Nesting depth, and every `extensions` of a glTF object an object.
+    """Nesting depth, no null property, and every `extensions` of a glTF object an object.
 
     `extras` and the payload of each extension are free-form JSON, so only their depth is
     checked. Iterative, so a file nested a million levels deep fails here instead of in the
@@ -139,6 +139,10 @@ def check_tree(gltf: dict, file: str) -> None:
                                  if isinstance(payload, (dict, list)))
                 elif isinstance(item, (dict, list)):
                     stack.append((item, depth + 1, free or key == "extras"))
+                elif item is None and not free and key != "extras":
+                    # no glTF property may be null; code reading `key in obj` would see one
+                    raise InputError(f"'{_show(key)}' is null; glTF properties cannot be null",
+                                     file)
         else:
             for item in value:
                 if isinstance(item, (dict, list)):

@@ -16,10 +16,13 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import hostile_corpus as hc
+import numpy as np
 import pytest
 from hostile_harness import leftovers, run_cli, snapshot
 
 from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
+from skellod_cli.gltf_io import read
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC
 
 ASSET = {"version": "2.0"}
@@ -91,6 +94,34 @@ def _padded(text: bytes) -> bytes:
     return text + b" " * (-len(text) % 4)
 
 
+def _sparse_rig() -> bytes:
+    """The hostile corpus's rig, its POSITION a sparse accessor over a tightly packed view that
+    moves vertex 7 (the head's corner) to where it already is: the build must match the rig's."""
+    gltf, binary = hc.rig()
+    pos = gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+    corner = np.frombuffer(binary, "<f4", 3, gltf["bufferViews"][pos]["byteOffset"] + 7 * 12)
+    extra = np.array([7], "<u4").tobytes() + corner.tobytes()
+    gltf["bufferViews"].append({"buffer": 0, "byteOffset": len(binary), "byteLength": 16})
+    gltf["accessors"][pos]["sparse"] = {
+        "count": 1, "indices": {"bufferView": len(gltf["bufferViews"]) - 1, "componentType": 5125},
+        "values": {"bufferView": len(gltf["bufferViews"]) - 1, "byteOffset": 4}}
+    gltf["buffers"][0]["byteLength"] = len(binary) + 16
+    return hc.glb(gltf, binary + extra)
+
+
+def _matrices() -> bytes:
+    """MAT2 bytes and MAT3 unsigned bytes: columns padded to 4 bytes, the last one not."""
+    data = bytes([1, 2, 0, 0, 253, 252, 0, 0, 5, 6, 0, 0, 249, 248, 0, 0])
+    mat3 = bytes(range(1, 4)) + b"\0" + bytes(range(4, 7)) + b"\0" + bytes(range(7, 10)) + b"\0"
+    mat3 += bytes(range(10, 13)) + b"\0" + bytes(range(13, 16)) + b"\0" + bytes(range(16, 19))
+    views = [{"buffer": 0, "byteLength": 14}, {"buffer": 0, "byteOffset": 16, "byteLength": 23}]
+    uri = "data:application/octet-stream;base64," + base64.b64encode(data + mat3).decode()
+    return _doc(accessors=[{"type": "MAT2", "componentType": 5120, "count": 2, "bufferView": 0},
+                           {"type": "MAT3", "componentType": UNSIGNED_BYTE, "count": 2,
+                            "bufferView": 1}],
+                bufferViews=views, buffers=[{"uri": uri, "byteLength": 39}])
+
+
 def valid_cases() -> list[Case]:
     """Files the Khronos validator accepts (no error in its report)."""
     ibm_zeros = _doc(nodes=[{"children": [1]}, {"children": [2, 3]}, {}, {}],
@@ -159,6 +190,9 @@ def valid_cases() -> list[Case]:
         Case("skinned-mesh-without-skin", _skinned_without_data(nodes=[{"mesh": 0}], skins=[]),
              words=("no skins",), valid=False),
         Case("accessor-sparse-in-unused-buffer", sparse_unused, valid=True, words=("no skins",)),
+        Case("accessor-sparse-over-packed-view", _sparse_rig(), ".glb", build=0, valid=True),
+        Case("accessor-matrices-last-column-unpadded", _matrices(), valid=True,
+             words=("no skins",)),
         Case("animation-without-data", _doc(**_scale_clip()), valid=True, words=("no skins",)),
         Case("animation-custom-properties", _doc(**_scale_clip(matrix=[
             2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])), words=("no skins",)),
@@ -342,6 +376,36 @@ def test_data_less_skin_is_reported_without_its_influences(tmp_path: Path, capsy
     report = json.loads(stdout)
     assert code == 0 and len(report["joints"]) == 1 and report["skins"][0]["joints"] == 1
     assert report["mirror_pairs"] == []
+
+
+def test_matrix_columns_are_padded_except_after_the_last(tmp_path: Path):
+    path = tmp_path / "m.gltf"
+    path.write_bytes(_matrices())
+    doc = read(path)
+    assert doc.accessor(0).tolist() == [[1, 2, -3, -4], [5, 6, -7, -8]]
+    assert doc.accessor(1).tolist() == [list(range(1, 10)), list(range(10, 19))]
+
+
+def test_sparse_values_over_a_packed_view_replace_their_elements(tmp_path: Path):
+    path = tmp_path / "s.glb"
+    path.write_bytes(_sparse_rig())
+    plain = tmp_path / "p.glb"
+    plain.write_bytes(hc.glb(*hc.rig()))
+    assert np.array_equal(read(path).accessor(0), read(plain).accessor(0))
+    gltf = read(path).json
+    gltf["buffers"] = [{"byteLength": 4, "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(np.array([1.5], "<f4").tobytes()).decode()},
+                       {"byteLength": 4, "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(np.array([1], "<u4").tobytes()).decode()}]
+    gltf["bufferViews"] = [{"buffer": 0, "byteLength": 4}, {"buffer": 1, "byteLength": 4}]
+    gltf["accessors"] = [{"type": "SCALAR", "componentType": FLOAT, "count": 2, "sparse": {
+        "count": 1, "indices": {"bufferView": 1, "componentType": 5125},
+        "values": {"bufferView": 0}}}]
+    for key in ("meshes", "skins", "animations", "nodes", "scenes", "scene"):
+        gltf.pop(key, None)
+    path = tmp_path / "z.gltf"
+    path.write_text(json.dumps(gltf))
+    assert read(path).accessor(0).ravel().tolist() == [0.0, 1.5]
 
 
 def test_the_corpus_covers_every_category():

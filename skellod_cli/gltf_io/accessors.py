@@ -32,6 +32,15 @@ def element_size(ctype: int, type_: str) -> int:
     return cols * padded * DTYPES[ctype].itemsize
 
 
+def span(ctype: int, type_: str, count: int, stride: int | None = None) -> int:
+    """Bytes `count` elements reach from the first one's start: the last matrix needs no
+    padding after its last column (the glTF-Validator's rule too)."""
+    cols, rows, padded = layout(ctype, type_)
+    item = DTYPES[ctype].itemsize
+    last = ((cols - 1) * padded + rows) * item
+    return (stride or element_size(ctype, type_)) * (count - 1) + last if count else 0
+
+
 def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> np.ndarray:
     """Accessor values as a new (count, components) array of the accessor's dtype, sparse applied."""
     acc = gltf["accessors"][index]
@@ -59,6 +68,8 @@ def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> 
                              f"{count}", file)
         vals = _strided(buffers[vview["buffer"]], vview.get("byteOffset", 0) + val.get("byteOffset", 0),
                         None, n, ctype, type_)
+        if not values.flags.writeable:  # a view of the file's bytes
+            values = values.copy()
         values[idx] = vals
     return values
 
@@ -69,8 +80,11 @@ def _strided(data: bytes, offset: int, stride: int | None, count: int, ctype: in
     cols, rows, padded = layout(ctype, type_)
     size = cols * padded * dtype.itemsize
     stride = stride or size
-    base = np.frombuffer(data, np.uint8, count=(stride * (count - 1) + size) if count else 0,
-                         offset=offset)
+    need = stride * (count - 1) + size if count else 0
+    have = min(need, span(ctype, type_, count, stride))
+    base = np.frombuffer(data, np.uint8, count=have, offset=offset)
+    if have < need:  # the last matrix's column padding may lie past the data: never read
+        base = np.concatenate([base, np.zeros(need - have, np.uint8)])
     rows_bytes = np.lib.stride_tricks.as_strided(base, shape=(count, size), strides=(stride, 1))
     flat = np.ascontiguousarray(rows_bytes).view(dtype).reshape(count, cols, padded)
     return np.ascontiguousarray(flat[:, :, :rows].reshape(count, cols * rows))

@@ -16,7 +16,7 @@ from skellod_cli.components import UNSIGNED_BYTE as UBYTE
 from skellod_cli.components import UNSIGNED_INT as UINT
 from skellod_cli.components import UNSIGNED_SHORT as USHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENTS, element_size
+from skellod_cli.gltf_io.accessors import COMPONENTS, element_size, span
 
 ARRAYS = ("accessors", "animations", "bufferViews", "buffers", "cameras", "images", "materials",
           "meshes", "nodes", "samplers", "scenes", "skins", "textures")
@@ -362,7 +362,7 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
         if offset % DTYPES[ctype].itemsize:
             p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
             good = False
-        end = offset + stride * (n - 1) + size
+        end = offset + span(ctype, type_, n, stride)
         if end > view["byteLength"]:
             p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view {b}")
             good = False
@@ -410,7 +410,7 @@ def _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout)
             good = False
             continue
         view = views[b]
-        end = offset + n * element_size(ctype, type_)
+        end = offset + span(ctype, type_, n)
         if end > view["byteLength"]:
             p.add(f"{where} {part} read {end - view['byteLength']} bytes past the end of buffer "
                   f"view {b}")

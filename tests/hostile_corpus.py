@@ -354,7 +354,7 @@ def top_level() -> list[Case]:
         case("version-number", lambda g: g["asset"].update(version=2.0), ("asset.version",)),
         case("nodes-object", lambda g: g.update(nodes={"0": {}}), ("'nodes' must be an array",)),
         case("nodes-entries-numbers", lambda g: g.update(nodes=[1, 2]), ("must be an object",)),
-        case("meshes-null", lambda g: g.update(meshes=None), ("'meshes' must be an array",)),
+        case("meshes-null", lambda g: g.update(meshes=None), ("/meshes is null",)),
         case("extensions-used-number", lambda g: g.update(extensionsUsed=5), ("extensionsUsed",)),
         case("extensions-used-objects", lambda g: g.update(extensionsUsed=[{}]),
              ("extensionsUsed",)),

@@ -124,9 +124,11 @@ def check_tree(gltf: dict, file: str) -> None:
     checked. Iterative, so a file nested a million levels deep fails here instead of in the
     stack.
     """
-    stack = [(gltf, 1, False)]
+    # each entry keeps (parent's place, key), so a message can name the path without building
+    # a string for every value
+    stack = [(gltf, 1, False, None)]
     while stack:
-        value, depth, free = stack.pop()
+        value, depth, free, place = stack.pop()
         if depth > MAX_DEPTH:
             raise InputError(f"JSON is nested more than {MAX_DEPTH} levels deep", file)
         if isinstance(value, dict):
@@ -135,18 +137,27 @@ def check_tree(gltf: dict, file: str) -> None:
                     if not isinstance(item, dict):
                         raise InputError(f"'extensions' must be an object, not {_show(item)}",
                                          file)
-                    stack.extend((payload, depth + 2, True) for payload in item.values()
+                    stack.extend((payload, depth + 2, True, None) for payload in item.values()
                                  if isinstance(payload, (dict, list)))
                 elif isinstance(item, (dict, list)):
-                    stack.append((item, depth + 1, free or key == "extras"))
+                    stack.append((item, depth + 1, free or key == "extras", (place, key)))
                 elif item is None and not free and key != "extras":
                     # no glTF property may be null; code reading `key in obj` would see one
-                    raise InputError(f"'{_show(key)}' is null; glTF properties cannot be null",
-                                     file)
+                    raise InputError(f"{_pointer((place, key))} is null; glTF properties cannot "
+                                     "be null", file)
         else:
-            for item in value:
+            for i, item in enumerate(value):
                 if isinstance(item, (dict, list)):
-                    stack.append((item, depth + 1, free))
+                    stack.append((item, depth + 1, free, (place, i)))
+
+
+def _pointer(place) -> str:
+    """A JSON pointer ('/accessors/0/sparse') from nested (parent, key) pairs."""
+    keys = []
+    while place is not None:
+        place, key = place
+        keys.append(_show(key).strip("'") if isinstance(key, str) else str(key))
+    return "/" + "/".join(reversed(keys))
 
 
 def check_top(gltf: dict, file: str) -> None:

@@ -25,7 +25,7 @@ with atheris.instrument_imports():
     from skellod_cli.gltf_io import read
 
 ROOT = Path(__file__).resolve().parent.parent
-SAMPLES = ROOT.parent / "shared" / "sample_assets"
+SAMPLES = ROOT / "sample_assets"
 
 
 def _self_contained(path: Path) -> bool:

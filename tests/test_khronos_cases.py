@@ -122,6 +122,52 @@ def _matrices() -> bytes:
                 bufferViews=views, buffers=[{"uri": uri, "byteLength": 39}])
 
 
+def _rig_with(change) -> bytes:
+    """The hostile corpus's rig (a skinned, animated strip) after `change(gltf)`."""
+    gltf, binary = hc.rig()
+    change(gltf)
+    return hc.glb(gltf, binary)
+
+
+POINTER = {"KHR_animation_pointer": {"pointer": "/nodes/2/rotation"}}
+
+
+def skinned_cases() -> list[Case]:
+    """A real skinned character with the suite's unusual but valid details: each builds."""
+    def channel(target: dict):
+        def change(gltf):
+            gltf["extensionsUsed"] = ["KHR_animation_pointer"]
+            gltf["animations"][0]["channels"].append({"sampler": 0, "target": target})
+        return change
+
+    def scenes(gltf, count: int, default: int | None):
+        gltf["scenes"] = [{"nodes": [0]}] * count
+        gltf.pop("scene")
+        if not count:
+            del gltf["scenes"]
+        if default is not None:
+            gltf["scene"] = default
+
+    return [
+        Case("rig-pointer-channel-on-joint", _rig_with(channel(
+            {"node": 2, "path": "pointer", "extensions": POINTER})), ".glb", build=0),
+        Case("rig-pointer-channel", _rig_with(channel({"path": "pointer", "extensions": POINTER})),
+             ".glb", build=0, valid=True),
+        Case("rig-channel-without-node", _rig_with(channel({"path": "rotation"})), ".glb", build=0,
+             valid=True),
+        Case("rig-empty-animation", _rig_with(lambda g: g["animations"].append(
+            {"channels": [], "samplers": []})), ".glb", build=0),
+        Case("rig-no-scene", _rig_with(lambda g: scenes(g, 0, None)), ".glb", build=0, valid=True),
+        Case("rig-two-scenes", _rig_with(lambda g: scenes(g, 2, 1)), ".glb", build=0, valid=True),
+        Case("rig-scenes-without-default", _rig_with(lambda g: scenes(g, 2, None)), ".glb",
+             build=0, valid=True),
+        Case("rig-custom-properties", _rig_with(lambda g: [o.update(customProperty=[1, {"a": 2}])
+                                                          for o in (g, g["skins"][0], g["nodes"][1],
+                                                                    g["animations"][0])]),
+             ".glb", build=0, valid=True),
+    ]
+
+
 def valid_cases() -> list[Case]:
     """Files the Khronos validator accepts (no error in its report)."""
     ibm_zeros = _doc(nodes=[{"children": [1]}, {"children": [2, 3]}, {}, {}],
@@ -167,25 +213,25 @@ def valid_cases() -> list[Case]:
         skins=[{"joints": [1]}])
     external = _doc(buffers=[{"uri": "valid.bin", "byteLength": 16},
                              {"uri": "data:application/octet-stream;base64,AA==", "byteLength": 1}])
-    glb_placeholder = _padded(_doc(buffers=[{"byteLength": 4}]))
+    glb_placeholder = _padded(_doc(buffers=[{"byteLength": 4}, {"byteLength": 4}]))
     glb_data_uri = _padded(_doc(buffers=[{"byteLength": 4, "uri": "data:application/octet-stream;"
                                           "base64," + base64.b64encode(bytes(4)).decode()}]))
     minimal = _padded(_doc())
     return [
         Case("skin-ibm-without-data", ibm_zeros, build=0, valid=True),
         Case("skin-joints-without-common-root", _doc(nodes=[{}, {}], skins=[{"joints": [0, 1]}]),
-             build=0, valid=True),
+             build=0),
         Case("skin-custom-property", _doc(nodes=[{}], skins=[{"joints": [0], "customProperty": True}]),
              build=0, valid=True),
         Case("skin-joints-in-no-scene", _skinned_without_data(
             nodes=[{"children": [1]}, {}, {"skin": 0, "mesh": 0}], skins=[{"joints": [0, 1]}],
-            scenes=[{"nodes": [2]}]), build=0, valid=True),
+            scenes=[{"nodes": [2]}]), build=0),
         Case("skin-ignored-local-transform", _skinned_without_data(
             nodes=[{}, {"skin": 0, "mesh": 0, "translation": [1, 2, 3]}]), build=0, valid=True),
         Case("skin-without-skinned-mesh", _doc(
             nodes=[{"mesh": 0, "skin": 0}, {}], skins=[{"joints": [1]}],
             meshes=[{"primitives": [{"attributes": {"POSITION": 0}}]}],
-            accessors=[_positions()]), build=0, valid=True),
+            accessors=[_positions()]), build=0),
         Case("node-camera-mesh-skin", node_valid, build=0, valid=True),
         Case("skinned-mesh-without-skin", _skinned_without_data(nodes=[{"mesh": 0}], skins=[]),
              words=("no skins",), valid=False),
@@ -207,8 +253,10 @@ def valid_cases() -> list[Case]:
         Case("scenes-two-none-default", _doc(scenes=[{}, {"nodes": [0]}], nodes=[{}]),
              valid=True, words=("no skins",)),
         Case("glb-minimal", _glb(minimal), ".glb", valid=True, words=("no skins",)),
-        Case("glb-placeholder-buffer", _glb(glb_placeholder), ".glb", valid=True,
-             words=("no skins",)),
+        Case("glb-placeholder-buffer", _glb(glb_placeholder, [(CHUNK_BIN, bytes(4))]), ".glb",
+             valid=True, words=("no skins",)),
+        Case("glb-buffer-without-bin-chunk", _glb(_padded(_doc(buffers=[{"byteLength": 4}]))),
+             ".glb", words=("no skins",)),
         Case("glb-data-uri-buffer", _glb(glb_data_uri), ".glb", valid=True, words=("no skins",)),
         Case("glb-unknown-chunk", _glb(minimal, [(0x4E4B4E55, b"abcd")]), ".glb", valid=True,
              words=("no skins",)),
@@ -310,7 +358,7 @@ def invalid_cases() -> list[Case]:
     ]
 
 
-CASES = valid_cases() + data_less_cases() + invalid_cases()
+CASES = valid_cases() + skinned_cases() + data_less_cases() + invalid_cases()
 COMMANDS = tuple(SPEC_CODES)
 
 
@@ -411,5 +459,25 @@ def test_sparse_values_over_a_packed_view_replace_their_elements(tmp_path: Path)
 def test_the_corpus_covers_every_category():
     names = {c.name.split("-")[0] for c in CASES}
     assert {"skin", "node", "accessor", "animation", "mesh", "buffer", "asset", "scenes",
-            "glb", "data"} <= names
-    assert sum(c.valid for c in CASES) >= 24 and len(CASES) >= 55
+            "glb", "data", "rig"} <= names
+    assert sum(c.valid for c in CASES) >= 29 and len(CASES) >= 65
+
+
+def test_cases_marked_valid_are_valid_for_the_khronos_validator(tmp_path: Path):
+    """The corpus's own claim, checked: what it marks valid, the Khronos validator accepts."""
+    from conftest import validate_files
+
+    paths = []
+    for case in CASES:
+        if case.valid:
+            folder = tmp_path / case.name
+            folder.mkdir()
+            (folder / f"a{case.suffix}").write_bytes(case.data)
+            for name, data in case.extra.items():
+                (folder / name).write_bytes(data)
+            paths.append(folder / f"a{case.suffix}")
+    reports = validate_files(paths)
+    errors = {Path(r["file"]).parent.name: [m["code"] for m in r.get("messages", [])
+                                            if m["severity"] == 0] or r.get("fatal")
+              for r in reports if r.get("errors")}
+    assert len(reports) == len(paths) and not errors, errors

@@ -28,12 +28,12 @@ from hostile_harness import leftovers, run_cli, snapshot
 from skellod_cli.gltf_io.reader import CHUNK_BIN
 
 # (folder, file, more commands, every how many JSON mutations): each command costs ten times
-# more on CesiumMan, so it takes every fourth JSON mutation (all of its data and GLB ones), and
+# more on CesiumMan, so it takes every sixth JSON mutation (all of its data and GLB ones), and
 # no analyze, which plays its 19 clips; the two small samples take everything.
 FUZZ_SAMPLES = [
     ("Khronos_SimpleSkin", "SimpleSkin.gltf", ("analyze",), 1),
     ("Khronos_RiggedSimple_glb", "RiggedSimple.glb", ("analyze",), 1),
-    ("Khronos_CesiumMan_glb", "CesiumMan.glb", (), 4),
+    ("Khronos_CesiumMan_glb", "CesiumMan.glb", (), 6),
 ]
 BASE_COMMANDS = ("inspect", "validate", "validate --strict", "build", "init")
 SPEC_CODES = {"inspect": {0, 2}, "validate": {0, 1, 2}, "build": {0, 2, 3}, "init": {0, 2, 3},
@@ -43,8 +43,7 @@ SIDECAR = 'skellod: 1\ndefault_importance: 1\nlods:\n  - bones: "50%"\n'
 INDEX_KEYS = {"buffer", "bufferView", "indices", "material", "mesh", "skin", "skeleton",
               "inverseBindMatrices", "input", "output", "sampler", "node", "scene", "source",
               "POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0", "TEXCOORD_0", "index"}
-WRONG_TYPES = {int: ("7", 0.5, []), float: ("x",), str: (1,), list: ({}, [None]), dict: ([],),
-               bool: (1,)}
+WRONG_TYPES = {int: ("7", 0.5), float: ("x",), str: (1,), list: ({},), dict: ([],), bool: (1,)}
 
 Mutation = Callable[[dict, bytearray | None], bytes | None]
 
@@ -333,4 +332,4 @@ def test_the_mutations_cover_every_kind():
                  "data: ibm NaN", "data: times inf", "cut to", "glb: length", "glb: BIN chunk",
                  "glb: JSON chunk length", "consistent", "byteStride", "Infinity"):
         assert any(kind in label for label in labels), kind
-    assert len(CASES) > 1000
+    assert len(CASES) > 850

@@ -32,7 +32,7 @@ from skellod_cli.ops import mirror, removal
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import weights as weights_mod
 from skellod_cli.progress import SILENT, Progress
-from skellod_cli.skeleton import Skeleton
+from skellod_cli.skeleton import NO_PARENT, Skeleton
 
 NAME = "analyze"
 UNITS = 10_000            # importance is written in units of 0.0001 % of the size
@@ -159,10 +159,12 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
     nodes = anim.skinned_nodes(doc)
     # (1) Vertices: each influence's point in the bind space of the first skin's matrices.
     rest = anim.sample_locals(doc, None)
-    joints, weights, points = [], [], []
+    joints, weights, points, groups = [], [], [], []
+    tables: dict[tuple[int, ...], int] = {}  # skins over the same joints fold alike
     for n in nodes:
         s = doc.json["nodes"][n]["skin"]
         skin_joints = sk.skins[s]
+        group = tables.setdefault(tuple(sorted(skin_joints.tolist())), len(tables))
         skin_ibm = anim.inverse_bind_matrices(doc, s)
         morph = anim.morph_weights(doc, n, rest)
         for p, prim in enumerate(doc.json["meshes"][doc.json["nodes"][n]["mesh"]]["primitives"]):
@@ -176,15 +178,18 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
             joints.append(u)
             weights.append(w)
             points.append(np.einsum("vkij,vj->vki", m[..., :3, :3], x) + m[..., :3, 3])
+            groups.append(np.full(len(u), group, np.int64))
     if joints:
         width = max(a.shape[1] for a in joints)
         joints = np.concatenate([np.pad(a, ((0, 0), (0, width - a.shape[1]))) for a in joints])
         weights = np.concatenate([np.pad(a, ((0, 0), (0, width - a.shape[1]))) for a in weights])
         points = np.concatenate([np.pad(a, ((0, 0), (0, width - a.shape[1]), (0, 0)))
                                  for a in points])
+        groups = np.concatenate(groups)
     else:
         joints, weights, points = (np.zeros((0, 4), np.int64), np.zeros((0, 4)),
                                    np.zeros((0, 4, 3)))
+        groups = np.zeros(0, np.int64)
     # (2) Skin matrices at every frame of every clip.
     times = [anim.clip_times(doc, c, fps) for c in clips]
     progress.task("playing clips", sum(len(t) for t in times))
@@ -197,8 +202,30 @@ def surface(doc: Document, sk: Skeleton, clips: list[int], fps: float,
             progress.advance(len(chunk), doc.json["animations"][c].get("name") or f"#{c}")
     progress.done()
     matrices = np.concatenate(skin) if skin else np.zeros((0, len(sk), 3, 4), np.float32)
-    return (removal.Surface(skin=matrices, joints=joints, weights=weights, points=points),
+    return (removal.Surface(skin=matrices, joints=joints, weights=weights, points=points,
+                            groups=groups, fold_parents=fold_parents(sk, list(tables))),
             verify.bind_diagonal(doc, nodes))
+
+
+def fold_parents(sk: Skeleton, skins: list[tuple[int, ...]]) -> np.ndarray:
+    """(G, J) int64 for each joint set (a skin's `joints`, as skeleton joints), where a removed
+    joint's vertices go, as that skin's LOD skins fold them: the nearest ancestor in the set; -1
+    for the set's roots, which stay animated, and for joints outside it. One table of the
+    skeleton's parents, roots kept, when there are no sets."""
+    if not skins:
+        return np.asarray(sk.parents, np.int64)[None].copy()
+    out = np.full((len(skins), len(sk)), NO_PARENT, np.int64)
+    for g, joints in enumerate(skins):
+        joints = np.asarray(joints, np.int64)
+        member = np.zeros(len(sk), bool)
+        member[joints] = True
+        nearest = np.full(len(sk), NO_PARENT, np.int64)  # nearest member ancestor of each joint
+        for j in range(len(sk)):  # parents-first
+            p = sk.parents[j]
+            if p != NO_PARENT:
+                nearest[j] = p if member[p] else nearest[p]
+        out[g, joints] = nearest[joints]
+    return out
 
 
 def skin_roots(sk: Skeleton) -> np.ndarray:

@@ -193,3 +193,91 @@ def test_a_mirrored_rig_gets_mirrored_importances(tmp_path):
     assert result.pairs == [("Arm_L", "Arm_R"), ("Hand_L", "Hand_R")]
     assert values["Arm_L"] == values["Arm_R"] and values["Hand_L"] == values["Hand_R"]
     assert values["Hand_L"] < values["Arm_L"] < values["Spine"] < values["Root"]
+
+
+# Hips ── Spine ──┬── Neck ── Head ── Jaw        body skin: every joint
+#                 └── Arm ── Hand                hat skin: Head, Jaw (Head is its root)
+TWO_SKINS = {"Hips": {"Spine": {"Neck": {"Head": {"Jaw": {}}}, "Arm": {"Hand": {}}}}}
+
+
+def two_skin_rig(seed):
+    """The tree above: a body mesh on every joint and a hat mesh on a skin rooted at Head, which
+    the hat's LOD skins keep animated while the body's fold Head away like any joint."""
+    rng = np.random.default_rng(seed)
+    b = Builder()
+    j = b.tree(TWO_SKINS)
+    joints = list(j.values())
+    world = b.world_matrices()
+    for names, n in ((list(j), 60), (["Head", "Jaw"], 30)):
+        skin = b.skin([j[name] for name in names])
+        home = rng.integers(0, len(names), n)
+        positions = world[[j[names[h]] for h in home], :3, 3] + rng.normal(scale=0.3, size=(n, 3))
+        influences = np.stack([home, rng.integers(0, len(names), n)], 1)
+        weights = np.stack([np.full(n, 0.7), np.full(n, 0.3)], 1)
+        b.skinned_mesh(skin, positions, influences, weights, name=f"Mesh{len(names)}")
+    times = np.array([0.0, 0.5, 1.0])
+    b.channels([(node, "rotation", times, _rotations(rng, 3), "LINEAR") for node in joints],
+               name="Wiggle")
+    return b.document()
+
+
+class LodReference(Reference):
+    """Deviation for a set of kept joints from the LOD skins build writes (`rebind.skin_lod`, one
+    per skin, each keeping its own roots), skinned with the input's joint matrices."""
+
+    def __init__(self, doc):
+        self.doc = doc
+        self.sk = skeleton_mod.from_gltf(doc.json, doc.name)
+        self.times = anim.clip_times(doc, 0, FPS)
+        self.world = anim.world_matrices(doc, anim.sample_locals(doc, 0, self.times))
+        self.prims = []
+        for node in anim.skinned_nodes(doc):
+            s = doc.json["nodes"][node]["skin"]
+            prim = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"][0]
+            joints, weights = anim.influences(doc, prim, len(self.sk.skins[s]))
+            self.prims.append((s, anim.primitive_points(doc, prim, None), joints, weights,
+                               anim.skin_matrices(doc, s, self.world)))
+        self.full = np.concatenate([anim.skin_points(x, jo, w, m) for _, x, jo, w, m in self.prims],
+                                   axis=1)
+        skeleton_joints = np.concatenate([self.sk.skins[s][jo] for s, _, jo, _, _ in self.prims])
+        weights = np.concatenate([w for _, _, _, w, _ in self.prims])
+        self.weighted = [set(np.flatnonzero(((skeleton_joints == i) & (weights > 0)).any(axis=1)))
+                         for i in range(len(self.sk))]
+        self.cache = {}
+
+    def per_vertex(self, kept: frozenset) -> np.ndarray:
+        from skellod_cli.ops import rebind
+
+        if kept not in self.cache:
+            mask = np.zeros(len(self.sk), bool)
+            mask[list(kept)] = True
+            order = sort(np.where(mask, 2.0, 1.0), self.sk.parents)
+            got = []
+            for s, x, jo, w, m in self.prims:
+                lod = rebind.skin_lod(self.sk, order, s, len(kept))
+                got.append(anim.skin_points(x, lod.entries[lod.remap[jo]], w, m))
+            got = np.concatenate(got, axis=1)
+            self.cache[kept] = np.linalg.norm(got - self.full, axis=-1).max(axis=0)
+        return self.cache[kept]
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_skin_rooted_inside_the_skeleton_pins_its_root_for_its_own_vertices_only(seed):
+    doc = two_skin_rig(seed)
+    ref = LodReference(doc)
+    sk = ref.sk
+    surface, _ = analyze.surface(doc, sk, [0], FPS)
+    result = removal.greedy(sk.parents, analyze.skin_roots(sk), np.zeros((0, 2), np.int64),
+                            surface, analyze.tie_rank(sk, np.zeros((0, 2))))
+    keys, sequence = ref.best_sequence()
+    assert [int(s[0]) for s in result.steps] == sequence
+    np.testing.assert_allclose(result.error, np.maximum.accumulate([k[0] for k in keys]),
+                               rtol=1e-4, atol=1e-5)
+    # what build's LOD skins give, for every prefix of the order analyze's sidecar makes
+    steps = [int(s[0]) for s in result.steps]
+    for i in range(len(steps)):
+        kept = set(range(len(sk))) - set(steps[:i + 1])
+        lod = removal.lod_deviation(surface, sk.parents, analyze.skin_roots(sk),
+                                    np.isin(np.arange(len(sk)), sorted(kept)), 4)
+        np.testing.assert_allclose(lod.max(), ref.per_vertex(frozenset(kept)).max(), rtol=1e-4,
+                                   atol=1e-5)

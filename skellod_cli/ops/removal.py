@@ -8,8 +8,10 @@ removed joints below it) then skins with that ancestor's matrix,
 
     skin(j) = world(p) @ rest_relative(j) @ IBM_j = world(p) @ IBM_p = skin(p).
 
-A pinned joint (the root of a skin, which every LOD skin keeps animated) moves with its own
-animation even once removed, so removing it costs nothing and its vertices stay with it.
+Each skin folds on its own: a removed joint's vertices go to its nearest kept ancestor among
+that skin's joints, and a skin's roots, which its LOD skins keep animated, move with their own
+animation even once removed, so their vertices in that skin stay with them. A joint that roots
+one skin (a hat's skin rooted at the head) still folds away in the others (the body's).
 
 Removing a joint changes only the vertices weighted to what it owns, so only their deviation
 is recomputed, batched over frames, and only candidates that share those vertices are
@@ -37,12 +39,18 @@ class Surface:
     points   (V, I, 3) float64     each influence's point in the bind space of `skin`: the
                                    vertex itself when its skin's inverse bind matrices are the
                                    ones in `skin`
+    groups   (V,) int64            fold table of each vertex (its skin), or None: one table
+    fold_parents (G, J) int64      per table, where a removed joint's vertices go: its nearest
+                                   ancestor in that skin, -1 where it stays animated (the skin's
+                                   roots); None: the skeleton's parents, -1 for `pinned` joints
     """
 
     skin: np.ndarray
     joints: np.ndarray
     weights: np.ndarray
     points: np.ndarray
+    groups: np.ndarray | None = None
+    fold_parents: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -97,31 +105,45 @@ def max_motion(skin: np.ndarray, rows: np.ndarray, joints: np.ndarray, weights: 
     return out
 
 
+def fold_tables(surface: Surface, parents: np.ndarray, pinned: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """((G, J) int64 fold parents, (V,) int64 table of each vertex) of `surface`; without tables
+    of its own, one from the skeleton's `parents` (J,) with the `pinned` (J,) bool joints kept."""
+    if surface.fold_parents is not None:
+        return np.asarray(surface.fold_parents, np.int64), np.asarray(surface.groups, np.int64)
+    table = np.where(np.asarray(pinned, bool), NO_PARENT, np.asarray(parents, np.int64))
+    return table[None], np.zeros(len(surface.joints), np.int64)
+
+
 def lod_deviation(surface: Surface, parents: np.ndarray, pinned: np.ndarray, kept: np.ndarray,
                   max_influences: int, chunk: int = 8192) -> np.ndarray:
     """(V,) float64 largest distance over all frames of each vertex of a LOD skin from the full
-    pose: dropped joints folded onto their nearest kept ancestor (pinned ones keep moving), then
-    the strongest `max_influences` kept and renormalized as the LOD skins store them.
+    pose: dropped joints folded onto their nearest kept ancestor in the vertex's skin (its roots
+    keep moving), then the strongest `max_influences` kept and renormalized as the LOD skins
+    store them.
 
-    kept (J,) bool, closed over ancestors. Assumes one set of inverse bind matrices (each
-    vertex's points are the same for every influence), as the LOD skins do.
+    kept (J,) bool, closed over ancestors; `pinned` counts only for a surface without fold
+    tables (see `fold_tables`). Assumes one set of inverse bind matrices (each vertex's points
+    are the same for every influence), as the LOD skins do.
     """
     from skellod_cli.ops import reduce
 
-    parents = np.asarray(parents, np.int64)
-    owner = np.arange(len(parents), dtype=np.int64)
-    for j in range(len(parents)):  # parents-first: a parent's owner is known
-        if not (kept[j] or pinned[j]):
-            owner[j] = owner[parents[j]]
+    table, groups = fold_tables(surface, parents, pinned)
+    owner = np.tile(np.arange(table.shape[1], dtype=np.int64), (len(table), 1))
+    for j in np.flatnonzero(~np.asarray(kept, bool)):  # parents-first: a parent's owner is known
+        up = table[:, j]
+        folds = up >= 0
+        owner[folds, j] = owner[folds, up[folds]]
     s = surface
     out = np.zeros(len(s.joints))
     # only vertices with a folded or a trimmed influence move (weight rounding aside)
     live = s.weights > 0
-    moves = np.flatnonzero(((owner[s.joints] != s.joints) & live).any(axis=1)
+    target = owner[groups[:, None], s.joints]
+    moves = np.flatnonzero(((target != s.joints) & live).any(axis=1)
                            | (live.sum(axis=1) > max_influences))
     for start in range(0, len(moves), chunk):
         v = moves[start:start + chunk]
-        lod = reduce.clean(owner[s.joints[v]], s.weights[v], max_influences, reduce.FLOAT_UNITS)
+        lod = reduce.clean(target[v], s.weights[v], max_influences, reduce.FLOAT_UNITS)
         new_w = lod.weights / reduce.FLOAT_UNITS
         n = len(lod.joints)
         r_new, c_new = np.nonzero(new_w > 0)
@@ -139,10 +161,10 @@ class _Folding:
 
     def __init__(self, parents: np.ndarray, pinned: np.ndarray, surface: Surface):
         self.parents = np.asarray(parents, np.int64)
-        self.pinned = np.asarray(pinned, bool)
+        self.table, self.groups = fold_tables(surface, parents, pinned)
         self.surface = surface
         n = len(self.parents)
-        self.owner = np.arange(n, dtype=np.int64)
+        self.owner = np.tile(np.arange(n, dtype=np.int64), (len(self.table), 1))  # (G, J)
         self.kept = np.ones(n, bool)
         self.kept_children = np.bincount(self.parents[self.parents >= 0], minlength=n)
         self.error = np.zeros(len(surface.joints))  # (V,) current deviation of each vertex
@@ -158,16 +180,18 @@ class _Folding:
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
 
     def fold(self, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(owner after removing `unit`, joints whose owner changes)."""
+        """(owner (G, J) after removing `unit`, joints whose owner changes in some skin)."""
         owner = self.owner.copy()
         moved = []
         for j in unit:
-            if self.pinned[j]:
-                continue  # still animated: what it owns stays with it
-            owned = np.flatnonzero(self.owner == j)
-            owner[owned] = self.owner[self.parents[j]]
-            moved.append(owned)
-        return owner, (np.concatenate(moved) if moved else np.zeros(0, np.int64))
+            up = self.table[:, j]
+            folds = np.flatnonzero(up >= 0)  # where it is a root it stays animated, with its own
+            if not len(folds):
+                continue
+            owned = owner[folds] == j
+            owner[folds] = np.where(owned, owner[folds, up[folds]][:, None], owner[folds])
+            moved.append(np.flatnonzero(owned.any(axis=0)))
+        return owner, (np.unique(np.concatenate(moved)) if moved else np.zeros(0, np.int64))
 
     def deviation(self, vertices: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """(n,) float64 largest distance over all frames between each vertex as skinned with
@@ -176,7 +200,7 @@ class _Folding:
         if not len(vertices):
             return np.zeros(0)
         j = s.joints[vertices]
-        a = owner[j]
+        a = owner[self.groups[vertices][:, None], j]
         rows, slots = np.nonzero((a != j) & (s.weights[vertices] > 0))
         w = s.weights[vertices][rows, slots]
         q = s.points[vertices][rows, slots]
@@ -200,8 +224,8 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
            tie_rank: np.ndarray, quantum: float = 0.0, progress=None) -> Removal:
     """The greedy removal order.
 
-    parents (J,) int64 parents-first; pinned (J,) bool joints that stay animated once removed;
-    pairs (P, 2) int64 mirror pairs, removed together once both are leaves; tie_rank (J,) int64:
+    parents (J,) int64 parents-first; pinned (J,) bool joints that stay animated once removed
+    (only for a surface without fold tables: see `fold_tables`); pairs (P, 2) int64 mirror pairs, removed together once both are leaves; tie_rank (J,) int64:
     among removals whose deviations round to the same multiple of `quantum` (in the units of
     the points), the one with the highest rank goes first. A removal is measured by the
     deviation of the whole surface after it, then by that of the vertices it moves (which tells

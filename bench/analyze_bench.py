@@ -1,17 +1,21 @@
-"""Speed of `skellod analyze`: the greedy removal order on the sample characters, and on the
-sample humanoid scaled to about 30,000 vertices and 1,500 frames.
+"""`skellod analyze`: the speed of the greedy removal order on the sample characters and on
+the sample humanoid scaled to about 30,000 vertices and 1,500 frames, and its quality: the
+deviation `verify` measures of LODs at 50 % and 25 % of the bones built from analyze's sidecar,
+against those built from init's.
 
-    python bench/analyze_bench.py         # a table
+    python bench/analyze_bench.py         # the tables
 """
 
 from __future__ import annotations
 
+import re
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from skellod_cli import analyze, character
+from skellod_cli import analyze, character, init, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.gltf_io import read
 from skellod_cli.ops import removal
@@ -26,6 +30,10 @@ CHARACTERS = [
 ]
 SCALED_VERTICES = 30_000
 SCALED_FRAMES = 1_500
+# Quality: the animated characters, and the cuts compared (bones, max_influences).
+QUALITY_CHARACTERS = CHARACTERS[:4] + ["Kenney_MiniCharacter_FemaleA/character-female-a.glb"]
+CUTS = (("50%", 4), ("25%", 4))
+GOAL_RATIO = 0.7  # analyze's deviation at most this times init's, at every cut
 
 
 def run(path: Path, fps: float, copies: int = 1, frames: int | None = None) -> dict:
@@ -65,6 +73,54 @@ def bench_analyze() -> list[dict]:
     return rows
 
 
+def with_lods(text: str, cuts=CUTS) -> str:
+    """A sidecar's text with its `lods:` replaced by one LOD per cut."""
+    head = re.split(r"^lods:", text, flags=re.M)[0].rstrip("\n")
+    return head + "\nlods:\n" + "".join(f"  - bones: \"{b}\"\n    max_influences: {m}\n"
+                                         for b, m in cuts)
+
+
+def lod_errors(path: Path, sidecar: Path, out: Path) -> list[tuple[int, float]]:
+    """(bones, error_rel) of each LOD but LOD0 built from `sidecar`, as verify measures it."""
+    pipeline.build(path, pipeline.BuildOptions(out_dir=out, importance=sidecar))
+    report = verify.run(path, out / f"{path.stem}.skellod.json")
+    return [(lod["bones"], lod["error_rel"]) for lod in report["lods"][1:]]
+
+
+def quality(path: Path) -> dict:
+    """analyze's and init's LOD deviations at each cut, and their ratio."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        row = {"character": path.name}
+        for kind in ("init", "analyze"):
+            sidecar = tmp / f"{kind}.yaml"
+            start = time.perf_counter()
+            if kind == "init":
+                init.init(path, init.InitOptions(out=sidecar))
+            else:
+                analyze.analyze(path, analyze.AnalyzeOptions(out=sidecar))
+            row[f"{kind}_s"] = round(time.perf_counter() - start, 3)
+            sidecar.write_text(with_lods(sidecar.read_text()))
+            row[kind] = lod_errors(path, sidecar, tmp / kind)
+        row["ratio"] = [a / i if i > 0 else 1.0 for (_, a), (_, i) in zip(row["analyze"], row["init"])]
+        return row
+
+
+def bench_quality() -> list[dict]:
+    return [quality(SAMPLES / rel) for rel in QUALITY_CHARACTERS if (SAMPLES / rel).exists()]
+
+
+def print_quality(rows: list[dict]) -> None:
+    cuts = "  ".join(f"{b + ' bones':>28}" for b, _ in CUTS)
+    print(f"  {'character':<26} {cuts}")
+    print(f"  {'':<26} " + "  ".join(f"{'kept':>4} {'init':>7} {'analyze':>7} {'ratio':>6}"
+                                     for _ in CUTS) + f"   (goal: ratio <= {GOAL_RATIO})")
+    for r in rows:
+        cells = [f"{bones:>4} {100 * i:>6.2f}% {100 * a:>6.2f}% {ratio:>6.2f}"
+                 for (bones, i), (_, a), ratio in zip(r["init"], r["analyze"], r["ratio"])]
+        print(f"  {r['character']:<26} " + "  ".join(cells))
+
+
 def print_rows(rows: list[dict]) -> None:
     print(f"  {'character':<34} {'joints':>6} {'vertices':>8} {'frames':>6} {'steps':>5} "
           f"{'sample s':>8} {'remove s':>8}")
@@ -75,3 +131,4 @@ def print_rows(rows: list[dict]) -> None:
 
 if __name__ == "__main__":
     print_rows(bench_analyze())
+    print_quality(bench_quality())

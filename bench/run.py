@@ -9,7 +9,8 @@ Sections: 1 reading (skellod against pygltflib), 2 build time and memory, 3 anim
 simplified character from the original, both posed by skellod's player at several times,
 5 bytes per LOD file against the input, 6 how build's memory and time grow with the size of a
 synthetic character, verify: verify speed (vertex-frames per second of skinning and the error
-model) and memory, analyze: sampling the clips and the greedy removal order, batch: `skellod
+model) and memory, analyze: sampling the clips, the greedy removal order and the deviation of LODs from analyze's
+sidecar against init's at 50 % and 25 % of the bones, batch: `skellod
 batch` over every sample character with one and two workers, and reruns.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
@@ -799,6 +800,9 @@ def run_analyze(settings: Settings, tmp: Path, results: dict) -> None:
     heading("analyze: sampling the clips and the greedy removal order")
     results["analyze"] = analyze_bench.bench_analyze()
     analyze_bench.print_rows(results["analyze"])
+    print("  LODs from analyze's sidecar against init's: error_rel under verify")
+    results["analyze_quality"] = analyze_bench.bench_quality()
+    analyze_bench.print_quality(results["analyze_quality"])
 
 
 def run_batch(settings: Settings, tmp: Path, results: dict) -> None:

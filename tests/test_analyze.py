@@ -197,3 +197,79 @@ def test_quiet_prints_nothing_and_json_prints_the_result(tmp_path, capsys):
 
     report = json.loads(run.out)
     assert report["file"] == str(tmp_path / "b.yaml") and len(report["mirror_pairs"]) == 7
+
+
+# --- the sample humanoid as Mixamo, VRM and Blender name it, eyes on a skin of their own ---------
+
+@pytest.fixture(scope="module")
+def named_rigs(tmp_path_factory):
+    import humanoids
+
+    folder = tmp_path_factory.mktemp("named")
+    out = {}
+    for convention in humanoids.CONVENTIONS:
+        path = humanoids.write(convention, folder)
+        out[convention] = (path, analyze.analyze(path, analyze.AnalyzeOptions(
+            out=folder / f"{convention}.skellod.yaml", fps=15)))
+    return out
+
+
+@pytest.mark.parametrize("convention", ["mixamo", "vrm", "blender"])
+def test_named_rigs_pair_every_side_and_give_both_the_same_importance(named_rigs, convention):
+    _, result = named_rigs[convention]
+    assert len(result.pairs) == 24  # the humanoid's 23 and the eyes
+    for left, right in result.pairs:
+        assert result.importance[left] == result.importance[right]
+
+
+@pytest.mark.parametrize("convention", ["mixamo", "vrm", "blender"])
+def test_named_rigs_rank_fingers_toes_and_eyes_below_the_trunk_and_upper_limbs(named_rigs,
+                                                                               convention):
+    import humanoids
+
+    _, result = named_rigs[convention]
+    by_role: dict[str, list[float]] = {}
+    for name, value in result.importance.items():
+        by_role.setdefault(humanoids.role(name), []).append(value)
+    small = by_role["finger"] + by_role["toe"] + by_role["eye"]
+    assert len(small) == 30 + 2 + 2
+    assert max(small) < min(by_role["trunk"] + by_role["upper limb"])
+
+
+@pytest.mark.parametrize("convention", ["mixamo", "vrm", "blender"])
+def test_named_rigs_tied_at_half_keep_both_arms_and_both_legs(named_rigs, convention, tmp_path):
+    import humanoids
+
+    from skellod_cli import sidecar
+
+    path, _ = named_rigs[convention]
+    tied = tmp_path / "tied.yaml"
+    tied.write_text('skellod: 1\ndefault_importance: 1\nlods:\n  - bones: "50%"\n')
+    ch = pipeline.load_character(path, tied)
+    k = sidecar.bone_count(ch.config.lods[0], ch.order, None)
+    kept = [ch.skeleton.names[j] for j in ch.order.new_to_old[:k]]
+    limbs = [n for n in kept if humanoids.role(n) in ("upper limb", "lower limb")]
+    assert len(limbs) == 8  # upper and lower, arm and leg, both sides
+
+
+def test_lods_from_analyze_deviate_less_than_those_from_init(named_rigs, tmp_path):
+    import re
+
+    from skellod_cli import init, verify
+
+    path, result = named_rigs["vrm"]
+    errors = {}
+    for kind in ("init", "analyze"):
+        side = tmp_path / f"{kind}.yaml"
+        if kind == "init":
+            init.init(path, init.InitOptions(out=side))
+        else:
+            side.write_text(result.text)
+        head = re.split(r"^lods:", side.read_text(), flags=re.M)[0]
+        side.write_text(head + 'lods:\n  - bones: "50%"\n  - bones: "25%"\n')
+        pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / kind, importance=side))
+        report = verify.run(path, tmp_path / kind / "vrm.skellod.json")
+        errors[kind] = [lod["error_rel"] for lod in report["lods"][1:]]
+    assert len(errors["init"]) == 2
+    for from_init, from_analyze in zip(errors["init"], errors["analyze"]):
+        assert from_analyze < from_init

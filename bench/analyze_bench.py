@@ -52,7 +52,8 @@ def run(path: Path, fps: float, copies: int = 1, frames: int | None = None) -> d
         jitter = rng.normal(scale=1e-3 * size, size=(copies,) + surf.points.shape[:1] + (1, 3))
         surf = removal.Surface(skin=surf.skin[pick], joints=np.tile(surf.joints, (copies, 1)),
                                weights=np.tile(surf.weights, (copies, 1)),
-                               points=(surf.points[None] + jitter).reshape(-1, *surf.points.shape[1:]))
+                               points=(surf.points[None] + jitter).reshape(-1, *surf.points.shape[1:]),
+                               groups=np.tile(surf.groups, copies), fold_parents=surf.fold_parents)
     start = time.perf_counter()
     result = removal.greedy(sk.parents, analyze.skin_roots(sk), pairs, surf,
                             analyze.tie_rank(sk, pairs), quantum=size * 1e-6)

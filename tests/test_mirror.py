@@ -27,14 +27,15 @@ HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
     ("L_Arm", "R_Arm"), ("arm_l", "arm_r"), ("Arm.L", "Arm.R"), ("l_arm", "r_arm"),
     ("J_Bip_L_UpperArm", "J_Bip_R_UpperArm"), ("Bip01 L Thigh", "Bip01 R Thigh"),
     ("leg-left", "leg-right"), ("upperArmLeft", "upperArmRight"), ("LEFTEYE", "RIGHTEYE"),
-    ("b_LeftLeg01_015", "b_RightLeg01_019"),
+    ("b_LeftLeg01_015", "b_RightLeg01_019"), ("lShldrBend", "rShldrBend"), ("HandL", "HandR"),
+    ("Finger1L", "Finger1R"),
 ])
 def test_side_markers_in_names(left, right):
     assert mirror.name_candidates([right, "Spine", left]) == [(2, 0)]
 
 
 @pytest.mark.parametrize("names", [["Lid", "Rid"], ["Bright", "Bleft"], ["Upright", "Upleft"],
-                                   ["Lower", "Rower"]])
+                                   ["Lower", "Rower"], ["lower", "rower"], ["ARML", "ARMR"]])
 def test_words_that_only_look_like_sides_are_not_candidates(names):
     assert mirror.name_candidates(names) == []
 

@@ -2,7 +2,8 @@
 
 A name marks a side with a word (`LeftArm`, `mixamorig:RightHand`, `leg-left`, `Arm_Right`) or
 a lone letter between separators (`L_Arm`, `arm_l`, `Arm.L`, `l_arm`, `J_Bip_L_Hand`,
-`Bip01 L Thigh`), in any case. Two joints pair when their names are equal once the side marker
+`Bip01 L Thigh`), in any case, or with a letter that only its case sets apart (`lShldrBend`,
+`HandL`). Two joints pair when their names are equal once the side marker
 is blanked out (a trailing number is ignored when that alone keeps them apart, as in Fox's
 `b_LeftLeg01_015` and `b_RightLeg01_019`), their parents are the same joint or a pair
 themselves, and their bind positions mirror each other across the character's symmetry plane.
@@ -23,6 +24,9 @@ _SEP = r"[_.\-: |]"
 _WORD = re.compile(rf"(?:^|(?<={_SEP})|(?-i:(?<=[a-z0-9])(?=[LR])))(left|right)", re.IGNORECASE)
 # A lone side letter between separators (or the ends of the name).
 _LETTER = re.compile(rf"(?:^|(?<={_SEP}))([lr])(?=$|{_SEP})", re.IGNORECASE)
+# A lowercase side letter before a capitalized word (DAZ `lShldrBend`), or a capital one ending
+# a name after a lowercase letter or a digit (`HandL`): case matters, so `Lower` is no side.
+_CASED = re.compile(r"^([lr])(?=[A-Z])|(?<=[a-z0-9])([LR])$")
 _TRAILING_NUMBER = re.compile(rf"{_SEP}?\d+$")
 
 
@@ -38,10 +42,11 @@ def side_keys(name: str) -> list[tuple[str, int]]:
     """(key, side) for each side marker in `name`: the lowercased name with the marker blanked,
     side 0 for left and 1 for right. Empty when the name has no side marker."""
     out = []
-    for pattern in (_WORD, _LETTER):
+    for pattern in (_WORD, _LETTER, _CASED):
         for m in pattern.finditer(name):
-            side = 0 if m.group(1)[0] in "lL" else 1
-            key = (name[:m.start(1)] + "\0" + name[m.end(1):]).lower()
+            g = m.lastindex
+            side = 0 if m.group(g)[0] in "lL" else 1
+            key = (name[:m.start(g)] + "\0" + name[m.end(g):]).lower()
             out.append((key, side))
     return out
 

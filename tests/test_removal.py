@@ -281,3 +281,57 @@ def test_a_skin_rooted_inside_the_skeleton_pins_its_root_for_its_own_vertices_on
                                     np.isin(np.arange(len(sk)), sorted(kept)), 4)
         np.testing.assert_allclose(lod.max(), ref.per_vertex(frozenset(kept)).max(), rtol=1e-4,
                                    atol=1e-5)
+
+
+def _swaps(sk, partner, kept):
+    """Every kept set of at most as many joints that trades one removable unit of `kept` (a leaf,
+    or a pair of leaves) for one unit that could come back (a joint, or pair, whose parents are
+    kept): (J,) bool masks."""
+    n = len(sk)
+    kept_children = np.bincount(sk.parents[(sk.parents >= 0) & kept], minlength=n)
+
+    def units(candidates):
+        out = []
+        for j in np.flatnonzero(candidates):
+            p = partner[j]
+            if p < 0:
+                out.append([j])
+            elif j < p and candidates[p]:
+                out.append([j, p])
+        return out
+
+    leaves = kept & (sk.parents >= 0) & (kept_children == 0)
+    addable = ~kept & np.isin(sk.parents, np.flatnonzero(kept))
+    for out in units(leaves):
+        for back in units(addable):
+            if len(back) <= len(out) and not np.isin(sk.parents[back], out).any():
+                mask = kept.copy()
+                mask[out], mask[back] = False, True
+                yield mask
+
+
+def test_no_single_swap_improves_the_humanoid_at_half_and_a_quarter_of_the_bones():
+    from conftest import SAMPLES
+
+    from skellod_cli import character
+    from skellod_cli.gltf_io import read
+    from skellod_cli.ops import mirror
+
+    doc = read(SAMPLES / "humanoid" / "humanoid.glb")
+    sk = skeleton_mod.from_gltf(doc.json, doc.name)
+    pairs = character.mirror_pairs(doc, sk)
+    surface, _ = analyze.surface(doc, sk, [0, 1], 10.0)
+    pinned = analyze.skin_roots(sk)
+    result = removal.greedy(sk.parents, pinned, pairs, surface, analyze.tie_rank(sk, pairs))
+    partner = mirror.partners(pairs, len(sk))
+    removed = np.concatenate([[0], np.cumsum([len(s) for s in result.steps])])
+    for share in (0.5, 0.25):
+        steps = int(np.flatnonzero(len(sk) - removed <= round(share * len(sk)))[0])
+        kept = np.ones(len(sk), bool)
+        kept[np.concatenate(result.steps[:steps])] = False
+        assert kept.sum() <= round(share * len(sk))
+        error = removal.lod_deviation(surface, sk.parents, pinned, kept, 4).max()
+        others = [removal.lod_deviation(surface, sk.parents, pinned, m, 4).max()
+                  for m in _swaps(sk, partner, kept)]
+        assert len(others) >= 5
+        assert error <= min(others) + 1e-9

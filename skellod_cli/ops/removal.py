@@ -179,37 +179,38 @@ class _Folding:
         parts = [self._rows[self._starts[j]:self._starts[j + 1]] for j in joints]
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
 
-    def fold(self, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(owner (G, J) after removing `unit`, joints whose owner changes in some skin)."""
-        owner = self.owner.copy()
-        moved = []
-        for j in unit:
-            up = self.table[:, j]
-            folds = np.flatnonzero(up >= 0)  # where it is a root it stays animated, with its own
-            if not len(folds):
-                continue
-            owned = owner[folds] == j
-            owner[folds] = np.where(owned, owner[folds, up[folds]][:, None], owner[folds])
-            moved.append(np.flatnonzero(owned.any(axis=0)))
-        return owner, (np.unique(np.concatenate(moved)) if moved else np.zeros(0, np.int64))
+    def moved_by(self, unit: np.ndarray) -> np.ndarray:
+        """(n,) joints whose skin matrix changes, in some skin, once `unit` is removed."""
+        moved = [np.flatnonzero((self.owner[self.table[:, j] >= 0] == j).any(axis=0))
+                 for j in unit]  # where it roots a skin it stays animated: nothing moves there
+        return np.unique(np.concatenate(moved)) if moved else np.zeros(0, np.int64)
 
-    def deviation(self, vertices: np.ndarray, owner: np.ndarray) -> np.ndarray:
-        """(n,) float64 largest distance over all frames between each vertex as skinned with
-        `owner` and as skinned with every joint animated."""
+    def deviation(self, vertices: np.ndarray, unit: np.ndarray) -> np.ndarray:
+        """(n,) float64 largest distance over all frames between each vertex as skinned once
+        `unit` is removed and as skinned with every joint animated."""
         s = self.surface
         if not len(vertices):
             return np.zeros(0)
         j = s.joints[vertices]
-        a = owner[self.groups[vertices][:, None], j]
+        g = np.broadcast_to(self.groups[vertices][:, None], j.shape)
+        a = self.owner[g, j]
+        for u in unit:  # what u owns goes to its skin parent's owner, where u folds
+            up = self.table[g, u]
+            hit = (a == u) & (up >= 0)
+            a[hit] = self.owner[g[hit], up[hit]]
         rows, slots = np.nonzero((a != j) & (s.weights[vertices] > 0))
         w = s.weights[vertices][rows, slots]
         q = s.points[vertices][rows, slots]
         return max_motion(s.skin, np.r_[rows, rows], np.r_[a[rows, slots], j[rows, slots]],
                           np.r_[w, -w], np.r_[q, q], len(vertices))
 
-    def apply(self, unit: np.ndarray, owner: np.ndarray, vertices: np.ndarray,
-              error: np.ndarray) -> None:
-        self.owner = owner
+    def apply(self, unit: np.ndarray, vertices: np.ndarray, error: np.ndarray) -> None:
+        """Remove `unit`, whose removal gives `vertices` the deviations `error`."""
+        for j in unit:
+            folds = np.flatnonzero(self.table[:, j] >= 0)
+            rows = self.owner[folds]
+            self.owner[folds] = np.where(rows == j, self.owner[folds, self.table[folds, j]][:, None],
+                                         rows)
         self.error[vertices] = error
         self.kept[unit] = False
         for j in unit:
@@ -225,7 +226,8 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
     """The greedy removal order.
 
     parents (J,) int64 parents-first; pinned (J,) bool joints that stay animated once removed
-    (only for a surface without fold tables: see `fold_tables`); pairs (P, 2) int64 mirror pairs, removed together once both are leaves; tie_rank (J,) int64:
+    (only for a surface without fold tables: see `fold_tables`); pairs (P, 2) int64 mirror
+    pairs, removed together once both are leaves; tie_rank (J,) int64:
     among removals whose deviations round to the same multiple of `quantum` (in the units of
     the points), the one with the highest rank goes first. A removal is measured by the
     deviation of the whole surface after it, then by that of the vertices it moves (which tells
@@ -238,7 +240,7 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
     partner = np.full(n, -1, np.int64)
     pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
     partner[pairs[:, 0]], partner[pairs[:, 1]] = pairs[:, 1], pairs[:, 0]
-    cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}  # unit -> vertices, error
     steps: list[np.ndarray] = []
     errors: list[float] = []
     removable_count = int(np.count_nonzero(parents != NO_PARENT))
@@ -248,10 +250,9 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
         best = None
         for unit in units:
             if unit not in cache:
-                owner, moved = state.fold(np.array(unit))
-                vertices = state.vertices_of(moved)
-                cache[unit] = (owner, vertices, state.deviation(vertices, owner))
-            _, vertices, error = cache[unit]
+                vertices = state.vertices_of(state.moved_by(np.array(unit)))
+                cache[unit] = (vertices, state.deviation(vertices, np.array(unit)))
+            vertices, error = cache[unit]
             moved = float(error.max(initial=0.0))
             rest = state.error.copy()
             rest[vertices] = 0.0
@@ -260,8 +261,8 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
             if best is None or key < best[0]:
                 best = (key, unit)
         unit = best[1]
-        owner, vertices, error = cache.pop(unit)
-        state.apply(np.array(unit), owner, vertices, error)
+        vertices, error = cache.pop(unit)
+        state.apply(np.array(unit), vertices, error)
         steps.append(np.array(unit, np.int64))
         errors.append(float(state.error.max(initial=0.0)))
         done += len(unit)
@@ -274,17 +275,12 @@ def greedy(parents: np.ndarray, pinned: np.ndarray, pairs: np.ndarray, surface: 
             if any(not state.kept[j] for j in other):
                 del cache[other]
                 continue
-            o_owner, o_vertices, o_error = cache[other]
+            o_vertices, o_error = cache[other]
             stale = changed[o_vertices]
             if stale.any():
-                o_owner, _ = state.fold(np.array(other))
                 o_error = o_error.copy()
-                o_error[stale] = state.deviation(o_vertices[stale], o_owner)
-                cache[other] = (o_owner, o_vertices, o_error)
-            else:
-                # the owners it would change are untouched; the rest of `owner` moved on
-                o_owner, _ = state.fold(np.array(other))
-                cache[other] = (o_owner, o_vertices, o_error)
+                o_error[stale] = state.deviation(o_vertices[stale], np.array(other))
+                cache[other] = (o_vertices, o_error)
     return Removal(steps=steps, error=np.maximum.accumulate(np.array(errors, np.float64)))
 
 
@@ -319,8 +315,7 @@ def sequence_errors(parents: np.ndarray, pinned: np.ndarray, surface: Surface,
     out = np.zeros(len(sequence))
     for i, j in enumerate(np.asarray(sequence, np.int64)):
         unit = np.array([j])
-        owner, moved = state.fold(unit)
-        vertices = state.vertices_of(moved)
-        state.apply(unit, owner, vertices, state.deviation(vertices, owner))
+        vertices = state.vertices_of(state.moved_by(unit))
+        state.apply(unit, vertices, state.deviation(vertices, unit))
         out[i] = state.error.max(initial=0.0)
     return np.maximum.accumulate(out)

@@ -112,13 +112,14 @@ def bench_quality() -> list[dict]:
 
 
 def print_quality(rows: list[dict]) -> None:
-    cuts = "  ".join(f"{b + ' bones':>28}" for b, _ in CUTS)
+    cuts = "  ".join(f"{b + ' bones':>32}" for b, _ in CUTS)
     print(f"  {'character':<26} {cuts}")
-    print(f"  {'':<26} " + "  ".join(f"{'kept':>4} {'init':>7} {'analyze':>7} {'ratio':>6}"
+    print(f"  {'':<26} " + "  ".join(f"{'kept':>8} {'init':>7} {'analyze':>7} {'ratio':>6}"
                                      for _ in CUTS) + f"   (goal: ratio <= {GOAL_RATIO})")
     for r in rows:
-        cells = [f"{bones:>4} {100 * i:>6.2f}% {100 * a:>6.2f}% {ratio:>6.2f}"
-                 for (bones, i), (_, a), ratio in zip(r["init"], r["analyze"], r["ratio"])]
+        # bones kept by init's and analyze's cut: a cut rounds down to a mirror-pair boundary
+        cells = [f"{f'{bi}/{ba}':>8} {100 * i:>6.2f}% {100 * a:>6.2f}% {ratio:>6.2f}"
+                 for (bi, i), (ba, a), ratio in zip(r["init"], r["analyze"], r["ratio"])]
         print(f"  {r['character']:<26} " + "  ".join(cells))
 
 

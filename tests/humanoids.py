@@ -3,7 +3,7 @@ Blender (Rigify) names, plus two eye joints under the head whose eye meshes have
 own rooted at the head (as VRM and many other exports give face parts their own skin).
 
     path = humanoids.write("vrm", tmp_path)    # tmp_path/vrm.glb
-    humanoids.role(name)                       # "finger", "toe", "eye", "trunk", "upper limb"...
+    humanoids.role(name)                       # its joints' roles: "finger", "toe", "trunk"...
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ _ROLE_OF: dict[str, str] = {}
 
 
 def role(name: str) -> str:
-    """What joint `name` (of any convention here) is: trunk, upper limb, finger, toe, eye..."""
+    """What joint `name` of a rig `write` made is: trunk, upper limb, finger, toe, eye..."""
     return _ROLE_OF[name]
 
 

@@ -1,7 +1,8 @@
 """`skellod analyze`: the speed of the greedy removal order on the sample characters and on
 the sample humanoid scaled to about 30,000 vertices and 1,500 frames, and its quality: the
 deviation `verify` measures of LODs at 50 % and 25 % of the bones built from analyze's sidecar,
-against those built from init's.
+against those built from init's and against the best sub-skeletons of those sizes a beam
+search finds.
 
     python bench/analyze_bench.py         # the tables
 """
@@ -18,7 +19,7 @@ import numpy as np
 from skellod_cli import analyze, character, init, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.gltf_io import read
-from skellod_cli.ops import removal
+from skellod_cli.ops import mirror, removal
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_assets"
 CHARACTERS = [
@@ -34,6 +35,9 @@ SCALED_FRAMES = 1_500
 QUALITY_CHARACTERS = CHARACTERS[:4] + ["Kenney_MiniCharacter_FemaleA/character-female-a.glb"]
 CUTS = (("50%", 4), ("25%", 4))
 GOAL_RATIO = 0.7  # analyze's deviation at most this times init's, at every cut
+# The characters whose cuts are also searched for the best sub-skeleton (a minute or so each).
+BOUND_CHARACTERS = CHARACTERS[:1] + CHARACTERS[2:4]
+BEAM_WIDTH = 6
 
 
 def run(path: Path, fps: float, copies: int = 1, frames: int | None = None) -> dict:
@@ -107,20 +111,72 @@ def quality(path: Path) -> dict:
         return row
 
 
-def bench_quality() -> list[dict]:
-    return [quality(SAMPLES / rel) for rel in QUALITY_CHARACTERS if (SAMPLES / rel).exists()]
+def search_bound(path: Path, sizes: list[int], width: int = BEAM_WIDTH) -> dict[int, float]:
+    """The smallest LOD deviation (fraction of the size, max_influences 4) a beam search finds
+    among sub-skeletons of each of `sizes` joints, any order aside: from the roots, the best
+    `width` kept sets of each size are extended by one joint, or both sides of a pair, at a time.
+    """
+    doc = read(path)
+    sk = skeleton_mod.from_gltf(doc.json, doc.name)
+    pairs = character.mirror_pairs(doc, sk)
+    partner = mirror.partners(pairs, len(sk))
+    clips = list(range(len(doc.json.get("animations", []))))
+    surf, size = analyze.surface(doc, sk, clips, 30.0)
+    pinned = analyze.skin_roots(sk)
+
+    def error(kept: np.ndarray) -> float:
+        return float(removal.lod_deviation(surf, sk.parents, pinned, kept, 4).max(initial=0.0))
+
+    def grown(kept: np.ndarray):
+        for j in np.flatnonzero(~kept & (sk.parents >= 0)):
+            if not kept[sk.parents[j]]:
+                continue
+            side = partner[j]
+            if side < 0 or (j < side and kept[sk.parents[side]]):
+                more = kept.copy()
+                more[[j] if side < 0 else [j, side]] = True
+                yield more
+
+    best: dict[int, float] = {}
+    frontier = [sk.parents < 0]
+    while frontier:
+        found = {m.tobytes(): m for kept in frontier for m in grown(kept)
+                 if m.sum() <= max(sizes)}
+        scored = sorted((error(m), key) for key, m in found.items())
+        frontier, per_size = [], {}
+        for e, key in scored:
+            m = found[key]
+            k = int(m.sum())
+            best[k] = min(best.get(k, np.inf), e)
+            per_size[k] = per_size.get(k, 0) + 1
+            if per_size[k] <= width:
+                frontier.append(m)
+    return {k: best.get(k, np.inf) / (size or 1.0) for k in sizes}
+
+
+def bench_quality(bound: bool = True) -> list[dict]:
+    rows = [quality(SAMPLES / rel) for rel in QUALITY_CHARACTERS if (SAMPLES / rel).exists()]
+    for row, rel in zip(rows, QUALITY_CHARACTERS):
+        if bound and rel in BOUND_CHARACTERS:
+            kept = [bones for bones, _ in row["analyze"]]
+            found = search_bound(SAMPLES / rel, kept)
+            row["search"] = [found[k] for k in kept]
+    return rows
 
 
 def print_quality(rows: list[dict]) -> None:
     cuts = "  ".join(f"{b + ' bones':>32}" for b, _ in CUTS)
     print(f"  {'character':<26} {cuts}")
     print(f"  {'':<26} " + "  ".join(f"{'kept':>8} {'init':>7} {'analyze':>7} {'ratio':>6}"
-                                     for _ in CUTS) + f"   (goal: ratio <= {GOAL_RATIO})")
+                                     for _ in CUTS) + f"   (goal: ratio <= {GOAL_RATIO}; search:"
+          " the best sub-skeleton of analyze's sizes a beam search finds)")
     for r in rows:
         # bones kept by init's and analyze's cut: a cut rounds down to a mirror-pair boundary
         cells = [f"{f'{bi}/{ba}':>8} {100 * i:>6.2f}% {100 * a:>6.2f}% {ratio:>6.2f}"
                  for (bi, i), (ba, a), ratio in zip(r["init"], r["analyze"], r["ratio"])]
-        print(f"  {r['character']:<26} " + "  ".join(cells))
+        bound = ("   search: " + ", ".join(f"{100 * b:.2f}%" for b in r["search"])
+                 if "search" in r else "")
+        print(f"  {r['character']:<26} " + "  ".join(cells) + bound)
 
 
 def print_rows(rows: list[dict]) -> None:

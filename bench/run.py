@@ -801,7 +801,7 @@ def run_analyze(settings: Settings, tmp: Path, results: dict) -> None:
     results["analyze"] = analyze_bench.bench_analyze()
     analyze_bench.print_rows(results["analyze"])
     print("  LODs from analyze's sidecar against init's: error_rel under verify")
-    results["analyze_quality"] = analyze_bench.bench_quality()
+    results["analyze_quality"] = analyze_bench.bench_quality(bound=settings is not QUICK)
     analyze_bench.print_quality(results["analyze_quality"])
 
 

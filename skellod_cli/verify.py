@@ -45,6 +45,9 @@ CHUNK_FRAMES = 64          # frames skinned at once by the error curve; bounds m
 CHUNK_VALUES = 400_000     # verify poses this many coordinates (vertices x 3 x frames) at once:
                            # few enough to stay in the processor's cache while they are measured
 REST_POSE = "(rest pose)"
+LINEAR = True              # measure fixed rows over joint matrices (False: pose every vertex and
+                           # gather, as morphing meshes always are)
+LINEAR_FRAMES = 256        # frames played at once when no vertex is gathered
 
 
 @dataclass(frozen=True)
@@ -474,8 +477,35 @@ class NodePoser:
                 given = anim.influences(doc, prim, skin_size, f"node {node} primitive {p}")
             else:
                 given = None
-            prepared = skinning.prepare(base, *given) if given is not None else None
-            self.parts.append((prim, base, given, prepared))
+            self.parts.append((prim, base, given))
+        self.prepared: list | None = None  # laid out on the first `pose`, which the rows skip
+
+    def side(self, columns: _Columns, motion: int) -> skinning.Side:
+        """Every vertex of the node with its influences as columns of `columns`, moved by the
+        world matrices of `motion` (see `_Columns`); a primitive without a skin follows the
+        node."""
+        skin = self.skin_doc.json["nodes"][self.node]["skin"]
+        joints = columns.add(motion, self.skin_doc.json["skins"][skin]["joints"],
+                             anim.inverse_bind_matrices(self.skin_doc, skin))
+        rigid = columns.add(motion, [self.node], np.eye(4)[None])
+        width = max([1] + [part[2][0].shape[1] for part in self.parts
+                           if part is not None and part[2] is not None])
+        count = int(self.offsets[-1])
+        points = np.zeros((count, 3))
+        cols = np.full((count, width), -1, np.int64)
+        weights = np.zeros((count, width))
+        for p, part in enumerate(self.parts):
+            if part is None:
+                continue
+            rows = slice(self.offsets[p], self.offsets[p + 1])
+            points[rows] = part[1]
+            if part[2] is None:
+                cols[rows, 0], weights[rows, 0] = rigid[0], 1.0
+            else:
+                j, w = part[2]
+                cols[rows, :j.shape[1]] = np.where(w > 0, joints[j], -1)
+                weights[rows, :j.shape[1]] = w
+        return skinning.Side(points=points, columns=cols, weights=weights)
 
     @property
     def mesh_primitives(self) -> list[dict]:
@@ -491,10 +521,14 @@ class NodePoser:
         matrices = anim.skin_matrices(self.skin_doc, self.skin_doc.json["nodes"][self.node]["skin"],
                                       skin_world)
         morph = anim.morph_weights(self.doc, self.node, pose)
+        if self.prepared is None:
+            self.prepared = [None if part is None or part[2] is None
+                             else skinning.prepare(part[1], *part[2]) for part in self.parts]
         for p, part in enumerate(self.parts):
             if part is None:
                 continue
-            prim, base, given, prepared = part
+            prim, base, given = part
+            prepared = self.prepared[p]
             rows = slice(self.offsets[p], self.offsets[p + 1])
             morphed = morph is not None and prim.get("targets") and np.any(morph)
             if prepared is not None and not morphed:
@@ -573,10 +607,9 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     worst = [[_Worst() for _ in clips] for _ in lods]
     posers = {n: NodePoser(doc, n) for n in nodes}
     progress.task("verifying", sum(len(t) for t in times) * len(lods))
-    size = _chunk_frames(sum(int(posers[n].offsets[-1]) for n in nodes))
     with _one_blas_thread():
-        _play(doc, lods, manifest, clips, times, size, nodes, posers, pairs, same_motion,
-              worst, progress)
+        _play(doc, lods, manifest, clips, times, nodes, posers, pairs, same_motion, worst,
+              progress)
     progress.done()
     # (4) Report against each LOD's bound.
     entries = []
@@ -606,13 +639,18 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
 
 
 def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, times: list,
-          size: int, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool],
+          nodes: list[int], posers: dict, pairs: list, same_motion: list[bool],
           worst: list, progress: Progress) -> None:
-    """Play each clip once per document, `size` frames at a time, and measure every LOD."""
+    """Play each clip once per document, a chunk of frames at a time, and measure every LOD."""
     if not nodes:  # skins that deform no mesh: no vertex moves, nothing to measure
         return
     joints = np.unique(np.concatenate([[]] + [doc.json["skins"][doc.json["nodes"][n]["skin"]]
                                               ["joints"] for n in nodes])).astype(np.int64)
+    # morphing vertices are posed one by one and gathered; the others are fixed rows
+    gathered = [n for n in nodes if not LINEAR or _morphing([doc] + lods, n)]
+    linear = _Linear(doc, [n for n in nodes if n not in gathered], posers, pairs, same_motion)
+    size = (_chunk_frames(sum(int(posers[n].offsets[-1]) for n in gathered)) if gathered
+            else LINEAR_FRAMES)
     for c, clip in enumerate(clips):
         for chunk in _chunks(len(times[c]), size):
             t = times[c][chunk]
@@ -621,17 +659,37 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
             # every posed point is relative to the joints' centre, where float32 is precise
             origin = (world[:, joints][:, :, :3, 3].mean(axis=1) if len(joints)
                       else np.zeros((len(t), 3)))
-            full = {n: posers[n].pose(pose, world, origin) for n in nodes}
+            full = {n: posers[n].pose(pose, world, origin) for n in gathered}
+            motions = [(pose, world) if same else None for same in same_motion]
             for i, lod in enumerate(lods):
-                if same_motion[i]:
-                    lod_pose, lod_world = pose, world
-                else:
+                if motions[i] is None:
                     lod_pose = anim.sample_locals(lod, clip, t)
-                    lod_world = anim.world_matrices(lod, lod_pose)
-                _measure(pairs[i], pose, world, lod_pose, lod_world, origin, full, t,
-                         worst[i][c])
+                    motions[i] = (lod_pose, anim.world_matrices(lod, lod_pose))
+            measured = linear.measure(world, [w for _, w in motions], origin)
+            for i, lod in enumerate(lods):
+                lod_pose, lod_world = motions[i]
+                part = [p for p in pairs[i] if p.node in gathered]
+                _fold(worst[i][c], t, origin, measured[i],
+                      _measure(part, pose, world, lod_pose, lod_world, origin, full, t)
+                      if part else None, nodes[0])
                 progress.advance(len(t), f"{clip_label(doc, clip)}: "
                                          f"LOD{manifest['lods'][i]['level']}")
+
+
+def _morphing(docs: list[Document], node: int) -> bool:
+    """Whether node `node`'s mesh can morph in any of `docs`: it has targets, and weights that
+    are not all zero or that an animation moves."""
+    for doc in docs:
+        entry = doc.json["nodes"][node]
+        mesh = doc.json["meshes"][entry["mesh"]]
+        if not any(p.get("targets") for p in mesh["primitives"]):
+            continue
+        if any(entry.get("weights", [])) or any(mesh.get("weights", [])):
+            return True
+        if any(ch.get("target", {}).get("node") == node and ch["target"].get("path") == "weights"
+               for a in doc.json.get("animations", []) for ch in a.get("channels", [])):
+            return True
+    return False
 
 
 def same_motion_as(doc: Document, lod: Document) -> bool:
@@ -660,6 +718,152 @@ def _chunk_frames(vertices: int) -> int:
     return int(np.clip(CHUNK_VALUES // max(1, 3 * vertices), 8, 256))
 
 
+TOTAL, BONES, MESH = 1, 2, 4  # the measures a group of rows counts in (`_Linear`)
+
+
+class _Columns:
+    """The table of matrices that rows are written over: one column per (motion, node, inverse
+    bind matrix), so the same joint of two skins is one column when its matrices are the same.
+    Motion 0 is the input's world matrices, motion i + 1 those of LOD i when it moves apart."""
+
+    def __init__(self):
+        self.index: dict[tuple, int] = {}
+        self.motion: list[int] = []
+        self.node: list[int] = []
+        self.ibm: list[np.ndarray] = []
+
+    def add(self, motion: int, nodes, ibms: np.ndarray) -> np.ndarray:
+        """(n,) int64 columns of nodes (n,) with inverse bind matrices (n, 4, 4)."""
+        out = np.empty(len(nodes), np.int64)
+        for k, (node, ibm) in enumerate(zip(nodes, np.asarray(ibms, np.float64))):
+            key = (motion, int(node), ibm.tobytes())
+            if key not in self.index:
+                self.index[key] = len(self.node)
+                self.motion.append(motion)
+                self.node.append(int(node))
+                self.ibm.append(ibm)
+            out[k] = self.index[key]
+        return out
+
+    def matrices(self, worlds: list[np.ndarray]) -> np.ndarray:
+        """(T, C, 3, 4) float64 top rows of world @ inverse bind per column; worlds[k]
+        (T, N, 4, 4) are motion k's world matrices."""
+        motion, node = np.array(self.motion, np.int64), np.array(self.node, np.int64)
+        ibm = np.array(self.ibm).reshape(-1, 4, 4)
+        out = np.zeros((len(worlds[0]), len(node), 3, 4))
+        for k in np.unique(motion):
+            cols = np.flatnonzero(motion == k)
+            out[:, cols] = worlds[k][:, node[cols], :3, :] @ ibm[cols]
+        return out
+
+
+class _Linear:
+    """Every LOD's point pairs on the given nodes as fixed rows over joint matrices.
+
+    Skinning is linear in the joint matrices, so each pair (an input point against its LOD
+    point, both fixed blends of skinned vertices) is one row over the columns of both skins;
+    its distance at every frame is the norm of one row of a product (`deviation.maxima`). The
+    rows of a LOD fall into groups by the measures they count in (TOTAL, BONES, MESH), as
+    `_measure` counts them.
+    """
+
+    def __init__(self, doc: Document, nodes: list[int], posers: dict, pairs: list,
+                 same_motion: list[bool]):
+        self.columns = _Columns()
+        self.lods = len(pairs)
+        self.groups: list[tuple[int, int]] = []  # (LOD, measures) of each group
+        if not nodes:
+            self.layout = None
+            return
+        points = np.concatenate([posers[n].parts[p][1] for n in nodes
+                                 for p in range(len(posers[n].parts)) if posers[n].parts[p]])
+        center = (points.min(axis=0) + points.max(axis=0)) / 2 if len(points) else np.zeros(3)
+        self.center = center
+        self.sides = {n: posers[n].side(self.columns, 0) for n in nodes}
+        parts = []  # (group, node, PairRows)
+        for i, (lod_pairs, same) in enumerate(zip(pairs, same_motion)):
+            for pair in lod_pairs:
+                if pair.node not in self.sides:
+                    continue
+                mine = self.sides[pair.node]
+                corr, alone = pair.correspondence, pair.mesh_alone
+
+                def add(measures, rows, node=pair.node, lod=i):
+                    if (lod, measures) not in self.groups:
+                        self.groups.append((lod, measures))
+                    parts.append((self.groups.index((lod, measures)), node, rows))
+
+                own = None if pair.lod is None else pair.lod.side(self.columns,
+                                                                  0 if same else i + 1)
+                if pair.bones is None:
+                    if own is None:
+                        add(TOTAL | MESH, deviation.pair_rows(alone, mine, mine, center))
+                        continue
+                    add(TOTAL, deviation.pair_rows(corr, mine, own, center))
+                else:
+                    moved = pair.bones.side(self.columns, 0)
+                    if own is None:
+                        add(TOTAL | BONES, deviation.displacement_rows(corr.kept, mine, moved,
+                                                                       center))
+                        add(BONES, deviation.displacement_rows(corr.dropped, mine, moved,
+                                                               center))
+                        add(TOTAL, deviation.pair_rows(alone, mine, moved, center))
+                    else:
+                        add(BONES, deviation.displacement_rows(
+                            np.concatenate([corr.kept, corr.dropped]), mine, moved, center))
+                        add(TOTAL, deviation.pair_rows(corr, mine, own, center))
+                add(MESH, deviation.pair_rows(alone, mine, mine, center))
+        counts = np.array([rows.rows.count for _, _, rows in parts], np.int64)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        rows = skinning.Rows(
+            row=np.concatenate([r.rows.row + first[k] for k, (_, _, r) in enumerate(parts)]),
+            col=np.concatenate([r.rows.col for _, _, r in parts]),
+            value=np.concatenate([r.rows.value for _, _, r in parts]).reshape(-1, 4),
+            count=int(first[-1]))
+        self.node = np.repeat([n for _, n, _ in parts], counts).astype(np.int64)
+        self.vertex = np.concatenate([r.vertex for _, _, r in parts]).astype(np.int64)
+        self.corners = np.concatenate([r.corners for _, _, r in parts]).reshape(-1, 3)
+        self.weights = np.concatenate([r.weights for _, _, r in parts]).reshape(-1, 3)
+        group = np.repeat([g for g, _, _ in parts], counts).astype(np.int64)
+        self.layout, self.block_group = skinning.prepare_rows(rows, group, center=center)
+
+    def measure(self, world: np.ndarray, lod_worlds: list[np.ndarray], origin: np.ndarray
+                ) -> list[tuple]:
+        """Per LOD, as `_measure` gives: per frame the total, the bones alone and the mesh
+        alone (T,) float64, and where(f) -> (node, vertex, point) of the worst total at frame f.
+        world (T, N, 4, 4) the input's world matrices, lod_worlds those of each LOD, origin
+        (T, 3) what positions are relative to."""
+        frames = len(world)
+        zero = np.zeros(frames)
+        if self.layout is None or not self.layout.blocks:
+            return [(zero, zero, zero, None) for _ in range(self.lods)]
+        worlds = [world] + list(lod_worlds)
+        m = skinning.stack(self.columns.matrices(worlds), self.center, origin)
+        dist, block = deviation.maxima(self.layout, self.block_group, len(self.groups), m)
+        out = []
+        for i in range(self.lods):
+            parts = {k: [g for g, (lod, measures) in enumerate(self.groups)
+                         if lod == i and measures & k] for k in (TOTAL, BONES, MESH)}
+            total, bones, mesh = (dist[parts[k]].max(axis=0) if parts[k] else zero
+                                  for k in (TOTAL, BONES, MESH))
+            out.append((total, bones, mesh, self._where(parts[TOTAL], dist, block, m, origin)))
+        return out
+
+    def _where(self, groups: list[int], dist: np.ndarray, block: np.ndarray, m: np.ndarray,
+               origin: np.ndarray):
+        def at(f: int) -> tuple:
+            g = groups[int(np.argmax(dist[groups, f]))]
+            row, _ = deviation.worst_row(self.layout, int(block[g, f]), m, f)
+            node = int(self.node[row])
+            blend = skinning.point_rows(self.sides[node], self.corners[row:row + 1],
+                                        self.weights[row:row + 1], self.center)
+            frames = m.shape[1] // 3
+            here = m.reshape(-1, 4, 3, frames)[blend.col, :, :, f].astype(np.float64)
+            point = np.einsum("ec,ecr->r", blend.value, here) + origin[f]
+            return node, int(self.vertex[row]), point
+        return at
+
+
 class _one_blas_thread:
     """Limits BLAS to one thread: many small products gain nothing from threads, which only
     contend with each other (and with `batch`'s workers) for the cores."""
@@ -681,10 +885,11 @@ class _one_blas_thread:
 
 def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose: anim.Pose,
              lod_world: np.ndarray, origin: np.ndarray, full: dict[int, np.ndarray],
-             times: np.ndarray, worst: _Worst) -> None:
-    """Fold one chunk of frames of one LOD into `worst`: the total error (the LOD's skin on its
-    mesh), the bones alone (its skin on the input's mesh), the mesh alone (the input's skin on
-    its mesh), each against the input's skin on the input's mesh. `full` (V, 3, T) per node,
+             times: np.ndarray) -> tuple:
+    """One chunk of frames of one LOD, measured on posed vertices: per frame the total error
+    (the LOD's skin on its mesh), the bones alone (its skin on the input's mesh), the mesh alone
+    (the input's skin on its mesh), each against the input's skin on the input's mesh, and
+    where the total is worst ((node, vertex, point) per frame). `full` (V, 3, T) per node,
     relative to origin (T, 3)."""
     frames = len(times)
     total, bones, mesh = np.zeros(frames), np.zeros(frames), np.zeros(frames)
@@ -722,12 +927,28 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
             unset[:] = False
             total = np.maximum(total, dev.error)
         mesh = np.maximum(mesh, alone.error)
+    return total, bones, mesh, where
+
+
+def _fold(worst: _Worst, times: np.ndarray, origin: np.ndarray, linear: tuple,
+          gathered: tuple | None, first_node: int) -> None:
+    """Fold one chunk of one LOD into `worst`: `linear` from `_Linear.measure` and `gathered`
+    from `_measure` (or None), per frame (total, bones, mesh, where)."""
+    total, bones, mesh, where = linear
+    if gathered is not None:
+        total, bones, mesh = (np.maximum(a, b) for a, b in zip(linear[:3], gathered[:3]))
+    frames = len(times)
     f = int(np.argmax(total)) if frames else 0
     if frames and (total[f] > worst.error or worst.time is None):
         worst.error = float(total[f])
         worst.time = float(times[f])
-        if where[f] is not None:
-            worst.node, worst.vertex, worst.point = where[f]
+        if gathered is not None and gathered[0][f] > linear[0][f]:
+            at = gathered[3][f]
+        else:
+            at = where(f) if linear[0][f] > 0 else None
+        # nothing moved: the first node's first vertex, as the gathered measure names it
+        worst.node, worst.vertex, worst.point = (
+            at if at is not None else (first_node, 0, origin[f]))
     worst.bones = max(worst.bones, float(bones.max(initial=0.0)))
     worst.mesh = max(worst.mesh, float(mesh.max(initial=0.0)))
 

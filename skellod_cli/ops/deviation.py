@@ -11,7 +11,10 @@ every pose:
   point than the kept corners around them, which the vertices already measure.
 
 Each point is stored as a triangle's corners and barycentric weights, so a posed point is the
-same blend of the posed corners. The deviation at one time is the largest distance between
+same blend of the posed corners. Skinning is linear in the joint matrices, so a pair of
+corresponding points is also one fixed row over the matrices of both skins (`pair_rows`): its
+distance at every frame of a chunk is the norm of one row of a matrix product (`maxima`),
+with no posed vertex stored, and a pair that both skins move alike has no row at all. The deviation at one time is the largest distance between
 corresponding points. Because kept vertices correspond to themselves, a LOD that only changes
 the skin measures exactly its vertex displacement. Following a bind-pose correspondence can
 over-estimate where a pose folds the surface (the closest point changes, the correspondence
@@ -24,10 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skellod_cli.ops import surface
+from skellod_cli.ops import skinning, surface
 
 NAME = "deviation"
 CHUNK_VALUES = 1_000_000  # posed coordinates gathered at once (points x 3 x frames): cache-sized
+FRAMES = 64               # frames per product of `maxima`: a block's result stays in cache
 KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Deviation.kind`
 
 
@@ -363,3 +367,113 @@ def _blend(posed: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.nd
             chosen *= w[live, k]
             out[live] += chosen
     return out
+
+
+# --- pairs as fixed rows over the joint matrices ----------------------------------------------
+
+
+@dataclass(frozen=True)
+class PairRows:
+    """Point pairs as difference rows (original side minus LOD side, see `skinning.Rows`).
+
+    rows: the (R) differences; kind (R,) int8, vertex (R,) int64 as in `Deviation`; corners
+    (R, 3) int64 and weights (R, 3) float64: the original-side point of each pair, a blend of
+    original vertices.
+    """
+
+    rows: skinning.Rows
+    kind: np.ndarray
+    vertex: np.ndarray
+    corners: np.ndarray
+    weights: np.ndarray
+
+
+def pair_rows(corr: Correspondence, original: skinning.Side, lod: skinning.Side,
+              center: np.ndarray) -> PairRows:
+    """Every pair of `corr` (kept, dropped, sample) as a row: the original point posed by
+    `original` minus its LOD point posed by `lod` (a Side over the LOD's vertices, or over the
+    original's for a correspondence of `on_source`); positions relative to center (3,)."""
+    sample_vertex = (corr.sample_src[np.arange(len(corr.sample_src)),
+                                     np.argmax(corr.sample_src_weights, axis=1)]
+                     if len(corr.sample_src) else np.zeros(0, np.int64))
+    one = np.zeros((0, 3))
+    kept = _pad(corr.kept[:, None], np.ones((len(corr.kept), 1)))
+    dropped = _pad(corr.dropped[:, None], np.ones((len(corr.dropped), 1)))
+    src_corners = np.concatenate([kept[0], dropped[0], corr.sample_src.reshape(-1, 3)])
+    src_weights = np.concatenate([kept[1], dropped[1], corr.sample_src_weights.reshape(-1, 3)
+                                  if len(corr.sample_src) else one])
+    lod_kept = _pad(corr.kept_lod[:, None], np.ones((len(corr.kept), 1)))
+    lod_corners = np.concatenate([lod_kept[0], corr.dropped_corners.reshape(-1, 3),
+                                  corr.sample_lod.reshape(-1, 3)])
+    lod_weights = np.concatenate([lod_kept[1], corr.dropped_weights.reshape(-1, 3),
+                                  corr.sample_lod_weights.reshape(-1, 3)])
+    rows = skinning.difference(skinning.point_rows(original, src_corners, src_weights, center),
+                               skinning.point_rows(lod, lod_corners, lod_weights, center))
+    kind = np.repeat(np.array([KEPT, DROPPED, SAMPLE], np.int8),
+                     [len(corr.kept), len(corr.dropped), len(corr.sample_lod)])
+    return PairRows(rows=rows, kind=kind,
+                    vertex=np.concatenate([corr.kept, corr.dropped, sample_vertex]),
+                    corners=src_corners, weights=src_weights)
+
+
+def displacement_rows(vertices: np.ndarray, original: skinning.Side, moved: skinning.Side,
+                      center: np.ndarray) -> PairRows:
+    """Each of `vertices` (K,) int64 posed by `original` minus the same vertex posed by
+    `moved` (the same vertices, another skin), as rows; positions relative to center (3,)."""
+    corners, weights = _pad(np.asarray(vertices, np.int64)[:, None], np.ones((len(vertices), 1)))
+    rows = skinning.difference(skinning.point_rows(original, corners, weights, center),
+                               skinning.point_rows(moved, corners, weights, center))
+    return PairRows(rows=rows, kind=np.full(len(vertices), KEPT, np.int8),
+                    vertex=np.asarray(vertices, np.int64), corners=corners, weights=weights)
+
+
+def _pad(corners: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m, 1) corners and weights widened to (m, 3) with corners of weight 0."""
+    m = len(corners)
+    return (np.concatenate([corners, np.repeat(corners, 2, axis=1)], axis=1).reshape(m, 3),
+            np.concatenate([weights, np.zeros((m, 2))], axis=1))
+
+
+def maxima(layout: skinning.Prepared, block_group: np.ndarray, groups: int, m: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Per group and frame, the largest norm of a laid-out row times M, and the block holding it.
+
+    layout and block_group (B,) from `skinning.prepare_rows`; m (4C, 3T) from `skinning.stack`.
+    Returns distances (groups, T) float64 (NaN counts as infinite) and blocks (groups, T) int64
+    (-1 where no row is larger than 0). Frames are measured FRAMES at a time so that each
+    block's product stays in cache; nothing of the size of rows x frames is kept.
+    """
+    frames = m.shape[1] // 3
+    best = np.zeros((groups, frames), np.float32)
+    block = np.full((groups, frames), -1, np.int64)
+    planes = m.reshape(len(m), 3, frames)
+    for start in range(0, frames, FRAMES):
+        t = slice(start, min(frames, start + FRAMES))
+        n = t.stop - t.start
+        sub = np.ascontiguousarray(planes[:, :, t]).reshape(len(m), 3 * n)
+        for b, ((_, _, rows, x), g) in enumerate(zip(layout.blocks, block_group)):
+            p = x @ sub[rows]
+            np.square(p, out=p)
+            d2 = p[:, :n]
+            d2 += p[:, n:2 * n]
+            d2 += p[:, 2 * n:]
+            top = d2.max(axis=0)
+            if np.isnan(top).any():
+                top = np.where(np.isnan(top), np.inf, top)
+            better = top > best[g, t]
+            if better.any():
+                best[g, t] = np.where(better, top, best[g, t])
+                block[g, t] = np.where(better, b, block[g, t])
+    return np.sqrt(best.astype(np.float64)), block
+
+
+def worst_row(layout: skinning.Prepared, block: int, m: np.ndarray, frame: int
+              ) -> tuple[int, np.ndarray]:
+    """The row of `block` farthest at `frame` (its index in the rows laid out) and its
+    difference (3,) float64 there; m (4C, 3T) from `skinning.stack`."""
+    start, stop, rows, x = layout.blocks[block]
+    frames = m.shape[1] // 3
+    diff = (x.astype(np.float64) @ m[rows][:, frame::frames].astype(np.float64))
+    d2 = np.einsum("ij,ij->i", diff, diff)
+    w = int(np.argmax(np.where(np.isnan(d2), np.inf, d2)))
+    return int(layout.order[start + w]), diff[w]

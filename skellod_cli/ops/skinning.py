@@ -6,6 +6,10 @@ T frames: one BLAS product, no per-vertex work in Python. A vertex has only a fe
 vertices are sorted by their joints and cut into blocks, and each block multiplies only the
 columns of the joints it uses; the cost then follows the influences per vertex, not the size of
 the skeleton.
+
+The same layout holds any fixed blend of skinned vertices (a point on a triangle, or the
+difference of two such points posed by two skins): `point_rows` writes such points as sparse
+rows over a table of matrix columns, and `prepare_rows` cuts them into the same blocks.
 """
 
 from __future__ import annotations
@@ -74,14 +78,131 @@ def skin(prepared: Prepared, matrices: np.ndarray, origin: np.ndarray | None = N
     (T, J, 3, 4) float (jointWorld @ inverseBind, top rows); the dtype is the blocks'."""
     frames = matrices.shape[0]
     dtype = prepared.blocks[0][3].dtype if prepared.blocks else np.float32
-    shifted = np.array(matrices, np.float64)
-    # the points are relative to the centre: move it into each joint's translation
-    shifted[..., 3] += shifted[..., :3] @ prepared.center
-    if origin is not None:
-        shifted[..., 3] -= np.asarray(origin, np.float64)[:, None]
-    # M[4j + c, T r + t] = shifted[t, j, r, c]
-    m = np.ascontiguousarray(np.transpose(shifted, (1, 3, 2, 0)), dtype).reshape(-1, 3 * frames)
+    m = stack(matrices, prepared.center, origin, dtype)
     out = np.empty((prepared.count, 3 * frames), dtype)
     for start, stop, rows, x in prepared.blocks:
         out[prepared.order[start:stop]] = x @ m[rows]
     return out.reshape(prepared.count, 3, frames)
+
+
+def stack(matrices: np.ndarray, center: np.ndarray, origin: np.ndarray | None = None,
+          dtype=np.float32) -> np.ndarray:
+    """M (4J, 3T) of `dtype` for matrices (T, J, 3, 4): M[4j + c, T r + t] = matrices[t, j, r, c],
+    with the translations moved for points stored relative to center (3,) and posed relative
+    to origin (T, 3)."""
+    frames = matrices.shape[0]
+    shifted = np.array(matrices, np.float64)
+    # the points are relative to the centre: move it into each joint's translation
+    shifted[..., 3] += shifted[..., :3] @ center
+    if origin is not None:
+        shifted[..., 3] -= np.asarray(origin, np.float64)[:, None]
+    return np.ascontiguousarray(np.transpose(shifted, (1, 3, 2, 0)), dtype).reshape(-1, 3 * frames)
+
+
+@dataclass(frozen=True)
+class Side:
+    """Vertices posed by one skin, their influences written as matrix columns.
+
+    points  (V, 3) float64 bind-pose positions
+    columns (V, I) int64   the matrix column (of a table shared by several sides) of each
+                           influence; a vertex that is not skinned has one column, its node's
+    weights (V, I) float64 (zero: unused)
+    """
+
+    points: np.ndarray
+    columns: np.ndarray
+    weights: np.ndarray
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Points as sparse rows over matrix columns: point row[e] is the sum, over its entries e,
+    of matrix col[e] (3, 4) applied to value[e] (4,).
+
+    row (E,) int64, col (E,) int64, value (E, 4) float64; count: the number of points
+    """
+
+    row: np.ndarray
+    col: np.ndarray
+    value: np.ndarray
+    count: int
+
+
+def point_rows(side: Side, corners: np.ndarray, weights: np.ndarray, center: np.ndarray) -> Rows:
+    """Rows of the points sum_k weights[:, k] * vertex corners[:, k] of `side`, each posed by
+    its own influences; corners (m, k) int64, weights (m, k) float64, positions stored relative
+    to center (3,)."""
+    corners = np.asarray(corners, np.int64)
+    m, k = corners.shape
+    cols = side.columns[corners]                                   # (m, k, I)
+    w = np.asarray(weights, np.float64).reshape(m, k)[:, :, None] * side.weights[corners]
+    homogeneous = np.concatenate([side.points[corners] - center, np.ones((m, k, 1))], axis=2)
+    live = (w != 0) & (cols >= 0)
+    point, corner, _ = np.nonzero(live)
+    return Rows(row=point.astype(np.int64), col=cols[live],
+                value=w[live][:, None] * homogeneous[point, corner], count=m)
+
+
+def difference(a: Rows, b: Rows) -> Rows:
+    """a - b, point by point (the same count): entries of one column merged, and entries that
+    cancel exactly left out, so a point posed alike on both sides has no entry at all."""
+    if a.count != b.count:
+        raise ValueError(f"{a.count} points against {b.count}")
+    row = np.concatenate([a.row, b.row])
+    col = np.concatenate([a.col, b.col])
+    width = int(col.max(initial=-1)) + 1
+    keys, inverse = np.unique(row * width + col, return_inverse=True)
+    value = np.concatenate([a.value, -b.value])
+    merged = np.stack([np.bincount(inverse.reshape(-1), value[:, c], minlength=len(keys))
+                       for c in range(4)], axis=1)
+    live = np.any(merged != 0, axis=1)
+    keys = keys[live]
+    return Rows(row=keys // max(width, 1), col=keys % max(width, 1), value=merged[live],
+                count=a.count)
+
+
+def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None
+                 ) -> tuple[Prepared, np.ndarray]:
+    """Lay out rows for products with `stack`'s M, as `prepare` does vertices; rows without an
+    entry are left out. group (count,) int64: a block holds rows of one group only.
+
+    Returns the layout (its `order` names the rows kept) and the group of each block (B,).
+    """
+    center = np.zeros(3) if center is None else center
+    group = np.asarray(group, np.int64)
+    counts = np.bincount(rows.row, minlength=rows.count)
+    live = np.flatnonzero(counts)
+    if not len(live):
+        return Prepared(order=np.zeros(0, np.int64), blocks=(), center=center, count=rows.count
+                        ), np.zeros(0, np.int64)
+    # (1) Sort rows by group, then by their columns, so neighbours in a block share columns.
+    by_row = np.lexsort((rows.col, rows.row))
+    row, col, value = rows.row[by_row], rows.col[by_row], rows.value[by_row]
+    first = np.concatenate([[0], np.cumsum(counts)])[:-1]
+    width = int(counts.max())
+    table = np.full((rows.count, width), -1, np.int64)
+    table[row, np.arange(len(row)) - first[row]] = col
+    table = table[live]
+    order = live[np.lexsort(tuple(table.T[::-1]) + (group[live],))]
+    # (2) Cut blocks of at most BLOCK rows, never across groups.
+    g = group[order]
+    starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
+    stops = np.concatenate([starts[1:], [len(order)]])
+    cuts = np.unique(np.concatenate([np.arange(a, b, BLOCK) for a, b in zip(starts, stops)]
+                                    + [[len(order)]]))
+    rank = np.empty(rows.count, np.int64)
+    rank[order] = np.arange(len(order))
+    by_rank = np.argsort(rank[row], kind="stable")
+    row, col, value = rank[row][by_rank], col[by_rank], value[by_rank]
+    bounds = np.searchsorted(row, cuts)
+    blocks = []
+    for b in range(len(cuts) - 1):
+        start, stop = int(cuts[b]), int(cuts[b + 1])
+        e = slice(int(bounds[b]), int(bounds[b + 1]))
+        used, local = np.unique(col[e], return_inverse=True)
+        x = np.zeros((stop - start, len(used), 4))
+        x[row[e] - start, local.reshape(-1)] = value[e]
+        m_rows = (4 * used[:, None] + np.arange(4)).ravel()
+        blocks.append((start, stop, m_rows, x.reshape(stop - start, -1).astype(dtype)))
+    return (Prepared(order=order, blocks=tuple(blocks), center=center, count=rows.count),
+            g[cuts[:-1]])

@@ -39,9 +39,32 @@ def timed_matching() -> list[float]:
     return spent
 
 
+def timed_measuring() -> list[float]:
+    """Wrap verify's skinning and measuring of each chunk (rows and gathered vertices alike)."""
+    spent, depth = [0.0], [0]
+
+    def timed(function):
+        def run(*args, **kwargs):
+            start = time.process_time()
+            depth[0] += 1
+            try:
+                return function(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+                if not depth[0]:  # posing inside a measure counts once
+                    spent[0] += time.process_time() - start
+        return run
+
+    verify._Linear.measure = timed(verify._Linear.measure)
+    verify._measure = timed(verify._measure)
+    verify.NodePoser.pose = timed(verify.NodePoser.pose)
+    return spent
+
+
 def main(argv: list[str]) -> None:
     source, manifest = Path(argv[0]), Path(argv[1])
     matching = timed_matching()
+    measuring = timed_measuring()
     doc = read(source)
     nodes = anim.skinned_nodes(doc)
     vertices = sum(int(verify.node_mesh_offsets(doc, n)[-1]) for n in nodes)
@@ -61,6 +84,8 @@ def main(argv: list[str]) -> None:
         "seconds": seconds, "cpu_seconds": cpu,
         "matching_cpu_seconds": matching[0], "vertex_frames_per_s": work / seconds,
         "vertex_frames_per_cpu_s": work / cpu, "play_vertex_frames_per_cpu_s": work / play_cpu,
+        "measure_cpu_seconds": measuring[0],
+        "measure_vertex_frames_per_cpu_s": work / max(measuring[0], 1e-9),
         "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss",
         "errors_rel": [lod["error_rel"] for lod in report["lods"]],
     }))

@@ -566,6 +566,7 @@ class _Worst:
     node: int | None = None
     vertex: int | None = None
     point: np.ndarray | None = None
+    nodes: np.ndarray | None = None  # (N, 3) every node's world position at `time`
 
 
 def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_DEFAULTS,
@@ -669,7 +670,7 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
             for i, lod in enumerate(lods):
                 lod_pose, lod_world = motions[i]
                 part = [p for p in pairs[i] if p.node in gathered]
-                _fold(worst[i][c], t, origin, measured[i],
+                _fold(worst[i][c], t, world, origin, measured[i],
                       _measure(part, pose, world, lod_pose, lod_world, origin, full, t)
                       if part else None, nodes[0])
                 progress.advance(len(t), f"{clip_label(doc, clip)}: "
@@ -930,10 +931,11 @@ def _measure(pairs: list[NodePair], pose: anim.Pose, world: np.ndarray, lod_pose
     return total, bones, mesh, where
 
 
-def _fold(worst: _Worst, times: np.ndarray, origin: np.ndarray, linear: tuple,
-          gathered: tuple | None, first_node: int) -> None:
+def _fold(worst: _Worst, times: np.ndarray, world: np.ndarray, origin: np.ndarray,
+          linear: tuple, gathered: tuple | None, first_node: int) -> None:
     """Fold one chunk of one LOD into `worst`: `linear` from `_Linear.measure` and `gathered`
-    from `_measure` (or None), per frame (total, bones, mesh, where)."""
+    from `_measure` (or None), per frame (total, bones, mesh, where); world (T, N, 4, 4) the
+    input's world matrices."""
     total, bones, mesh, where = linear
     if gathered is not None:
         total, bones, mesh = (np.maximum(a, b) for a, b in zip(linear[:3], gathered[:3]))
@@ -949,6 +951,7 @@ def _fold(worst: _Worst, times: np.ndarray, origin: np.ndarray, linear: tuple,
         # nothing moved: the first node's first vertex, as the gathered measure names it
         worst.node, worst.vertex, worst.point = (
             at if at is not None else (first_node, 0, origin[f]))
+        worst.nodes = world[f, :, :3, 3].copy()
     worst.bones = max(worst.bones, float(bones.max(initial=0.0)))
     worst.mesh = max(worst.mesh, float(mesh.max(initial=0.0)))
 
@@ -969,9 +972,12 @@ def _where(doc: Document, clip: int | None, worst: _Worst) -> dict | None:
     node = worst.node
     offsets = node_mesh_offsets(doc, node)
     prim = int(np.searchsorted(offsets, worst.vertex, "right") - 1)
-    world = anim.world_matrices(doc, anim.sample_locals(doc, clip, np.array([worst.time])))[0]
+    at = worst.nodes
+    if at is None:
+        at = anim.world_matrices(doc, anim.sample_locals(doc, clip, np.array([worst.time])))[0,
+                                                                                          :, :3, 3]
     joints = np.asarray(doc.json["skins"][doc.json["nodes"][node]["skin"]]["joints"], np.int64)
-    nearest = int(joints[np.argmin(np.linalg.norm(world[joints, :3, 3] - worst.point, axis=1))])
+    nearest = int(joints[np.argmin(np.linalg.norm(at[joints] - worst.point, axis=1))])
     return {"clip": clip_label(doc, clip), "time": round(worst.time, 6),
             "node": skeleton_mod.joint_name(doc.json["nodes"][node], node),
             "primitive": prim, "vertex": int(worst.vertex - offsets[prim]),

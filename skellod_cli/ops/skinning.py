@@ -139,26 +139,30 @@ def point_rows(side: Side, corners: np.ndarray, weights: np.ndarray, center: np.
     homogeneous = np.concatenate([side.points[corners] - center, np.ones((m, k, 1))], axis=2)
     live = (w != 0) & (cols >= 0)
     point, corner, _ = np.nonzero(live)
-    return Rows(row=point.astype(np.int64), col=cols[live],
-                value=w[live][:, None] * homogeneous[point, corner], count=m)
+    return _merged(point.astype(np.int64), cols[live],
+                   w[live][:, None] * homogeneous[point, corner], m)
 
 
 def difference(a: Rows, b: Rows) -> Rows:
-    """a - b, point by point (the same count): entries of one column merged, and entries that
-    cancel exactly left out, so a point posed alike on both sides has no entry at all."""
+    """a - b, point by point (the same count): entries that cancel exactly are left out, so a
+    point posed alike on both sides has no entry at all."""
     if a.count != b.count:
         raise ValueError(f"{a.count} points against {b.count}")
-    row = np.concatenate([a.row, b.row])
-    col = np.concatenate([a.col, b.col])
-    width = int(col.max(initial=-1)) + 1
+    # each side has one entry per point and column, so equal sides cancel to exactly 0
+    return _merged(np.concatenate([a.row, b.row]), np.concatenate([a.col, b.col]),
+                   np.concatenate([a.value, -b.value]), a.count)
+
+
+def _merged(row: np.ndarray, col: np.ndarray, value: np.ndarray, count: int) -> Rows:
+    """Rows with the entries of one point and column summed (in a fixed order) and zero
+    entries left out."""
+    width = max(int(col.max(initial=-1)) + 1, 1)
     keys, inverse = np.unique(row * width + col, return_inverse=True)
-    value = np.concatenate([a.value, -b.value])
     merged = np.stack([np.bincount(inverse.reshape(-1), value[:, c], minlength=len(keys))
-                       for c in range(4)], axis=1)
+                       for c in range(4)], axis=1).reshape(-1, 4)
     live = np.any(merged != 0, axis=1)
     keys = keys[live]
-    return Rows(row=keys // max(width, 1), col=keys % max(width, 1), value=merged[live],
-                count=a.count)
+    return Rows(row=keys // width, col=keys % width, value=merged[live], count=count)
 
 
 def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None

@@ -1,0 +1,221 @@
+"""`verify`'s fixed rows over joint matrices measure what posing every vertex measures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SAMPLE_FILES, SAMPLES
+from gltf_builder import Builder
+
+from skellod_cli import pipeline, verify
+from skellod_cli.gltf_io import read
+from skellod_cli.ops import deviation, skinning
+
+CHARACTERS = SAMPLE_FILES + [SAMPLES / "humanoid" / "humanoid.glb"]
+LODS = (("50%", 1.0, 4), ("100%", 0.5, 4), ("50%", 0.25, 2))
+TOLERANCE = 2e-6  # of the diagonal: both paths pose in float32 relative to the joints' centre
+
+
+def _build(asset, folder):
+    """LODs of fewer bones, fewer triangles and both, with importances that differ per joint."""
+    from skellod_cli import skeleton
+
+    doc = read(asset)
+    sk = skeleton.from_gltf(doc.json, doc.name)
+    values = np.random.default_rng(3).permutation(len(sk)) + 1
+    lines = ["skellod: 1", "importance:"]
+    lines += [f'  "#{int(n)}": {int(v)}' for n, v in zip(sk.nodes, values)]
+    lines.append("lods:")
+    for bones, triangles, influences in LODS:
+        lines += [f'  - bones: "{bones}"', f"    triangles: {triangles}",
+                  f"    max_influences: {influences}"]
+    side = folder / f"{asset.stem}.skellod.yaml"
+    side.write_text("\n".join(lines) + "\n")
+    result = pipeline.build(asset, pipeline.BuildOptions(out_dir=folder / "out", importance=side))
+    return result.files[-1]
+
+
+def _gathered(monkeypatch, asset, manifest, options):
+    with monkeypatch.context() as m:
+        m.setattr(verify, "LINEAR", False)
+        return verify.run(asset, manifest, options)
+
+
+def _assert_same(monkeypatch, asset, manifest, options, fast, slow):
+    tol = TOLERANCE * slow["diagonal"]
+    assert fast["diagonal"] == slow["diagonal"]
+    for a, b in zip(fast["lods"], slow["lods"]):
+        assert a["passed"] == b["passed"]
+        assert abs(a["error"] - b["error"]) <= tol, (a["level"], a["error"], b["error"])
+        for part in ("error_bones_rel", "error_mesh_rel"):
+            assert abs(a[part] - b[part]) <= TOLERANCE, (a["level"], part, a[part], b[part])
+        for ca, cb in zip(a["clips"], b["clips"]):
+            assert abs(ca["error"] - cb["error"]) <= tol, (a["level"], ca["clip"])
+        if a["level"] == 0:
+            assert a["error"] == b["error"] == 0.0
+        wa, wb = a["worst"], b["worst"]
+        if wa == wb:
+            continue
+        # a tie (a rigid part deviates alike at every time; seam vertices are duplicates;
+        # repeated segments move alike): the time the rows name is a worst time too
+        assert wa["clip"] == wb["clip"], (wa, wb)
+        index = a["clips"][[c["clip"] for c in a["clips"]].index(wa["clip"])]["index"]
+        again = _gathered(monkeypatch, asset, manifest, verify.VerifyOptions(
+            clips=() if index is None else (str(index),), times=(wa["time"],)))
+        assert abs(again["lods"][a["level"]]["error"] - b["error"]) <= tol, (wa, wb)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    cache = {}
+
+    def get(asset):
+        if asset not in cache:
+            cache[asset] = _build(asset, tmp_path_factory.mktemp(asset.stem))
+        return cache[asset]
+
+    return get
+
+
+@pytest.mark.parametrize("asset", CHARACTERS, ids=lambda p: p.name)
+def test_rows_measure_what_posed_vertices_measure_on_every_sample(built, monkeypatch, asset):
+    manifest = built(asset)
+    options = verify.VerifyOptions(fps=10)
+    fast = verify.run(asset, manifest, options)
+    slow = _gathered(monkeypatch, asset, manifest, options)
+    _assert_same(monkeypatch, asset, manifest, options, fast, slow)
+    assert fast["lods"][-1]["error"] > 0
+
+
+def test_many_frames_are_measured_in_chunks_alike(built, monkeypatch):
+    asset = SAMPLES / "Khronos_CesiumMan_glb" / "CesiumMan.glb"
+    manifest = built(asset)
+    # more frames than one product and one chunk hold
+    options = verify.VerifyOptions(clips=("0",), fps=200)
+    fast = verify.run(asset, manifest, options)
+    assert fast["lods"][0]["clips"][0]["frames"] > verify.LINEAR_FRAMES > deviation.FRAMES
+    _assert_same(monkeypatch, asset, manifest, options, fast,
+                 _gathered(monkeypatch, asset, manifest, options))
+
+
+def test_a_morphing_mesh_is_posed_and_gathered_beside_rows(tmp_path, monkeypatch):
+    #   Shoulder ── Elbow      two meshes on one skin: a strip that morphs, a strip that does not
+    b = Builder()
+    j = b.tree({"Shoulder": {"Elbow": {}}}, offset=(1.0, 0.0, 0.0))
+    skin = b.skin([j["Shoulder"], j["Elbow"]])
+    x = np.linspace(0, 2, 12)
+    strip = np.concatenate([np.stack([x, np.zeros(12), np.zeros(12)], 1),
+                            np.stack([x, 0.2 * np.ones(12), np.zeros(12)], 1)])
+    indices = np.concatenate([[i, i + 1, i + 12, i + 1, i + 13, i + 12] for i in range(11)])
+    joints = np.zeros((24, 4), np.int64)
+    joints[:, 1] = 1
+    share = np.clip(strip[:, 0] - 0.5, 0, 1)
+    weights = np.zeros((24, 4))
+    weights[:, 0], weights[:, 1] = 1 - share, share
+    kw = dict(indices=indices.tolist(), joints=joints.tolist(), weights=weights)
+    morph = b.mesh([b.morph_primitive(strip, [np.tile([0, 0, 0.1], (24, 1))], **kw)])
+    b.gltf["meshes"][morph]["weights"] = [1.0]
+    plain = b.mesh([b.primitive(strip + [0, 0, 1], **kw)])
+    b.node("Morphing", mesh=morph, skin=skin)
+    b.node("Plain", mesh=plain, skin=skin)
+    angles = np.radians([0.0, 45.0, 90.0])
+    b.channels([(j["Elbow"], "rotation", [0, 1, 2], np.stack(
+        [np.zeros(3), np.zeros(3), np.sin(angles / 2), np.cos(angles / 2)], 1), "LINEAR")],
+        name="Bend")
+    asset = b.write(tmp_path / "arms.glb")
+    doc = read(asset)
+    morphing = [n for n in verify.anim.skinned_nodes(doc) if verify._morphing([doc], n)]
+    assert [doc.json["nodes"][n]["name"] for n in morphing] == ["Morphing"]
+    side = tmp_path / "arms.skellod.yaml"
+    side.write_text("skellod: 1\ndefault_importance: 1\nlods:\n  - bones: 1\n"
+                    "  - bones: 2\n    triangles: 0.5\n")
+    manifest = pipeline.build(asset, pipeline.BuildOptions(out_dir=tmp_path / "out",
+                                                           importance=side)).files[-1]
+    options = verify.VerifyOptions(fps=10)
+    fast = verify.run(asset, manifest, options)
+    _assert_same(monkeypatch, asset, manifest, options, fast,
+                 _gathered(monkeypatch, asset, manifest, options))
+    assert fast["lods"][1]["error"] > 0 and fast["lods"][2]["error"] > 0
+
+
+# -- the rows on a tiny rig -----------------------------------------------------------------------
+#
+#   joint 0 ── joint 1 ── joint 2      a strip of 8 vertices along x, weights blending
+#                                      neighbouring joints; a LOD drops vertices 2 and 5
+
+
+def _strip():
+    rng = np.random.default_rng(5)
+    x = np.linspace(0, 3, 8)
+    points = np.stack([x, np.zeros(8), rng.normal(0, 0.05, 8)], axis=1)
+    top = np.stack([x, np.ones(8), np.zeros(8)], axis=1)
+    points = np.concatenate([points, top])
+    tris = np.array([[i, i + 1, i + 8] for i in range(7)] + [[i + 1, i + 9, i + 8]
+                                                              for i in range(7)])
+    near = np.clip(np.round(points[:, 0]).astype(np.int64), 0, 2)
+    joints = np.stack([near, np.clip(near + 1, 0, 2)], axis=1)
+    w = rng.uniform(0.5, 1.0, len(points))
+    weights = np.stack([w, 1 - w], axis=1)
+    return points, tris, joints, weights
+
+
+def _matrices(frames, joints, seed):
+    rng = np.random.default_rng(seed)
+    out = np.zeros((frames, joints, 3, 4))
+    for j in range(joints):
+        angle = rng.uniform(-1, 1, frames)
+        c, s = np.cos(angle), np.sin(angle)
+        out[:, j, 0, 0], out[:, j, 0, 1], out[:, j, 1, 0], out[:, j, 1, 1] = c, -s, s, c
+        out[:, j, 2, 2] = 1
+        out[:, j, :, 3] = rng.normal(0, 0.3, (frames, 3))
+    return out
+
+
+def test_pair_rows_equal_the_gathered_deviation_and_kept_vertices_cancel():
+    points, tris, joints, weights = _strip()
+    keep = np.setdiff1d(np.arange(len(points)), [2, 5])
+    remap = np.full(len(points), -1)
+    remap[keep] = np.arange(len(keep))
+    lod_tris = np.array([[0, 1, 8], [1, 3, 9], [3, 4, 11], [4, 6, 12], [6, 7, 14], [1, 9, 8],
+                         [3, 11, 9], [4, 12, 11], [6, 14, 12], [7, 15, 14]])
+    lod_tris = remap[lod_tris]  # as LOD vertex indices
+    corr = deviation.correspond(points, tris, points[keep], lod_tris, keep)
+    assert len(corr.dropped) == 2
+    frames = 70  # more than one product's frames
+    mats = _matrices(frames, 3, 1)
+    lod_weights = weights.copy()
+    lod_weights[9:12] = [[1.0, 0.0]] * 3  # the LOD skin differs at a few kept vertices
+    columns = np.arange(3)
+    original = skinning.Side(points=points, columns=columns[joints], weights=weights)
+    lod = skinning.Side(points=points[keep], columns=columns[joints[keep]],
+                        weights=lod_weights[keep])
+    center = np.array([1.5, 0.5, 0.0])
+    pairs = deviation.pair_rows(corr, original, lod, center)
+    # kept vertices posed alike by both skins have no row at all
+    rows_of_kept = np.unique(pairs.rows.row[pairs.rows.row < len(corr.kept)])
+    assert set(corr.kept[rows_of_kept]) == {9, 10, 11}
+    layout, groups = skinning.prepare_rows(pairs.rows, np.zeros(pairs.rows.count, np.int64),
+                                           center=center)
+    m = skinning.stack(mats, center)
+    got, block = deviation.maxima(layout, groups, 1, m)
+
+    def posed(p, j, w):
+        return np.stack([verify.anim.skin_points(p[None], j, w, mats[t:t + 1])[0]
+                         for t in range(frames)])
+
+    want = deviation.deviation(corr, posed(points, joints, weights),
+                               posed(points[keep], joints[keep], lod_weights[keep]))
+    np.testing.assert_allclose(got[0], want.error, rtol=1e-5, atol=1e-6)
+    f = int(np.argmax(want.error))
+    row, diff = deviation.worst_row(layout, int(block[0, f]), m, f)
+    assert pairs.kind[row] == want.kind[f] and pairs.vertex[row] == want.vertex[f]
+    assert np.isclose(np.linalg.norm(diff), want.error[f], rtol=1e-5)
+
+
+def test_identical_skins_give_no_rows():
+    points, tris, joints, weights = _strip()
+    side = skinning.Side(points=points, columns=joints, weights=weights)
+    pairs = deviation.displacement_rows(np.arange(len(points)), side, side, np.zeros(3))
+    assert pairs.rows.count == len(points) and len(pairs.rows.row) == 0
+    layout, groups = skinning.prepare_rows(pairs.rows, np.zeros(len(points), np.int64))
+    assert not layout.blocks and not len(groups)

@@ -70,11 +70,15 @@ def print_verify(rows: list[dict]) -> None:
         Column("matching cpu s", lambda r: num(r.get("matching_cpu_seconds"), ".2f")),
         Column("playing: per cpu s", lambda r: num(_m(r.get("play_vertex_frames_per_cpu_s")),
                                                    ".1f")),
+        Column("measuring: per cpu s",
+               lambda r: num(_m(r.get("measure_vertex_frames_per_cpu_s")), ".1f")),
         Column("peak RSS +MB", lambda r: num(r.get("peak_rss_growth_mb"), ".1f")),
     ], rows))
     print(f"  vertex-frames: skinned input vertices x frames x LODs (goal {GOAL / 1e6:.0f} M/s "
-          "on one core), in millions; seconds include matching every LOD to the input\n"
-          "  (its bind-pose correspondences), which 'playing' leaves out.")
+          "on one core for skinning plus deviation), in millions; seconds include matching\n"
+          "  every LOD to the input (its bind-pose correspondences), which 'playing' leaves out;"
+          " 'measuring' is skinning plus\n  deviation alone (the products over joint matrices, "
+          "and posing morphing meshes), without reading files or sampling clips.")
     print_notes(rows)
 
 

@@ -6,7 +6,8 @@ Vertex-frames are the input's skinned vertices times the frames played times the
 each one is a vertex skinned for every LOD, its bones-alone and mesh-alone figures, and its
 share of the surface correspondences followed. Peak RSS growth is measured as in
 build_probe.py. The CPU time of matching each LOD to the input (the bind-pose correspondences)
-is reported apart from that of playing.
+is reported apart from that of playing, and so is that of skinning and measuring each chunk
+of frames (what the speed goal is about), without reading, matching and sampling clips.
 """
 
 from __future__ import annotations

@@ -826,7 +826,8 @@ class _Linear:
         self.corners = np.concatenate([r.corners for _, _, r in parts]).reshape(-1, 3)
         self.weights = np.concatenate([r.weights for _, _, r in parts]).reshape(-1, 3)
         group = np.repeat([g for g, _, _ in parts], counts).astype(np.int64)
-        self.layout, self.block_group = skinning.prepare_rows(rows, group, center=center)
+        self.layout, self.block_group = skinning.prepare_rows(rows, group, center=center,
+                                                              near=self.node)
 
     def measure(self, world: np.ndarray, lod_worlds: list[np.ndarray], origin: np.ndarray
                 ) -> list[tuple]:

@@ -20,6 +20,7 @@ import numpy as np
 
 NAME = "skinning"
 BLOCK = 512  # vertices per product: large enough for BLAS, small enough to share few joints
+BLOCK_COLUMNS = 32  # matrices one block of `prepare_rows` multiplies at most
 
 
 @dataclass(frozen=True)
@@ -165,10 +166,11 @@ def _merged(row: np.ndarray, col: np.ndarray, value: np.ndarray, count: int) -> 
     return Rows(row=keys // width, col=keys % width, value=merged[live], count=count)
 
 
-def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None
-                 ) -> tuple[Prepared, np.ndarray]:
+def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
+                 near: np.ndarray | None = None) -> tuple[Prepared, np.ndarray]:
     """Lay out rows for products with `stack`'s M, as `prepare` does vertices; rows without an
-    entry are left out. group (count,) int64: a block holds rows of one group only.
+    entry are left out. group (count,) int64: a block holds rows of one group only; near
+    (count,) int64: rows sorted together first (as rows of one mesh, whose skin is its own).
 
     Returns the layout (its `order` names the rows kept) and the group of each block (B,).
     """
@@ -187,17 +189,25 @@ def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None
     table = np.full((rows.count, width), -1, np.int64)
     table[row, np.arange(len(row)) - first[row]] = col
     table = table[live]
-    order = live[np.lexsort(tuple(table.T[::-1]) + (group[live],))]
-    # (2) Cut blocks of at most BLOCK rows, never across groups.
-    g = group[order]
-    starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
-    stops = np.concatenate([starts[1:], [len(order)]])
-    cuts = np.unique(np.concatenate([np.arange(a, b, BLOCK) for a, b in zip(starts, stops)]
-                                    + [[len(order)]]))
+    near = np.zeros(rows.count, np.int64) if near is None else np.asarray(near, np.int64)
+    order = live[np.lexsort(tuple(table.T[::-1]) + (near[live], group[live]))]
     rank = np.empty(rows.count, np.int64)
     rank[order] = np.arange(len(order))
     by_rank = np.argsort(rank[row], kind="stable")
     row, col, value = rank[row][by_rank], col[by_rank], value[by_rank]
+    # (2) Cut blocks of at most BLOCK rows and BLOCK_COLUMNS matrices, never across groups:
+    # rows of many small skins would otherwise multiply mostly zeros.
+    g = group[order]
+    ends = np.concatenate([np.flatnonzero(g[1:] != g[:-1]) + 1, [len(order)]])
+    cuts = [0]
+    while cuts[-1] < len(order):
+        start = cuts[-1]
+        stop = min(start + BLOCK, int(ends[np.searchsorted(ends, start, "right")]))
+        e = slice(*np.searchsorted(row, [start, stop]))
+        _, first = np.unique(col[e], return_index=True)
+        distinct = np.cumsum(np.bincount(row[e][first] - start, minlength=stop - start))
+        cuts.append(start + max(1, int(np.searchsorted(distinct, BLOCK_COLUMNS, "right"))))
+    cuts = np.asarray(cuts, np.int64)
     bounds = np.searchsorted(row, cuts)
     blocks = []
     for b in range(len(cuts) - 1):

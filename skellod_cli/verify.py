@@ -667,7 +667,7 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
                     lod_pose = anim.sample_locals(lod, clip, t)
                     motions[i] = (lod_pose, anim.world_matrices(lod, lod_pose))
             measured = linear.measure(world, [w for _, w in motions], origin)
-            for i, lod in enumerate(lods):
+            for i in range(len(lods)):
                 lod_pose, lod_world = motions[i]
                 part = [p for p in pairs[i] if p.node in gathered]
                 _fold(worst[i][c], t, world, origin, measured[i],

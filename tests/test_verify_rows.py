@@ -219,3 +219,27 @@ def test_identical_skins_give_no_rows():
     assert pairs.rows.count == len(points) and len(pairs.rows.row) == 0
     layout, groups = skinning.prepare_rows(pairs.rows, np.zeros(len(points), np.int64))
     assert not layout.blocks and not len(groups)
+
+
+def test_a_lod_that_moves_apart_is_measured_with_its_own_motion(tmp_path, monkeypatch):
+    from test_verify import ENDS, SHUFFLED, _bar, _manifest_for
+
+    source = Builder()
+    _bar(source)
+    input_path = source.write(tmp_path / "bar.glb")
+    lod0 = Builder()
+    _bar(lod0, keep=SHUFFLED)
+    lod0.write(tmp_path / "bar.lod0.glb")
+    coarse = Builder()
+    _bar(coarse, keep=ENDS, lod_rows=[0, 4, 8])
+    coarse.gltf["nodes"][0]["translation"] = [0.1, 0.0, 0.0]  # its skeleton moved aside
+    coarse.write(tmp_path / "bar.lod1.glb")
+    manifest = _manifest_for(tmp_path, input_path, ["bar.lod0.glb", "bar.lod1.glb"])
+    lod = read(tmp_path / "bar.lod1.glb")
+    assert not verify.same_motion_as(read(input_path), lod)
+    options = verify.VerifyOptions(times=(0.0, 0.5, 1.0))
+    fast = verify.run(input_path, manifest, options)
+    _assert_same(monkeypatch, input_path, manifest, options, fast,
+                 _gathered(monkeypatch, input_path, manifest, options))
+    assert fast["lods"][0]["error"] == 0.0
+    assert fast["lods"][1]["error"] >= 0.1 - 1e-6

@@ -649,7 +649,7 @@ def _play(doc: Document, lods: list[Document], manifest: dict, clips: list, time
                                               ["joints"] for n in nodes])).astype(np.int64)
     # morphing vertices are posed one by one and gathered; the others are fixed rows
     gathered = [n for n in nodes if not LINEAR or _morphing([doc] + lods, n)]
-    linear = _Linear(doc, [n for n in nodes if n not in gathered], posers, pairs, same_motion)
+    linear = _Linear([n for n in nodes if n not in gathered], posers, pairs, same_motion)
     size = (_chunk_frames(sum(int(posers[n].offsets[-1]) for n in gathered)) if gathered
             else LINEAR_FRAMES)
     for c, clip in enumerate(clips):
@@ -732,9 +732,11 @@ class _Columns:
         self.motion: list[int] = []
         self.node: list[int] = []
         self.ibm: list[np.ndarray] = []
+        self.by_motion: list | None = None  # the columns as arrays, per motion
 
     def add(self, motion: int, nodes, ibms: np.ndarray) -> np.ndarray:
         """(n,) int64 columns of nodes (n,) with inverse bind matrices (n, 4, 4)."""
+        self.by_motion = None
         out = np.empty(len(nodes), np.int64)
         for k, (node, ibm) in enumerate(zip(nodes, np.asarray(ibms, np.float64))):
             key = (motion, int(node), ibm.tobytes())
@@ -749,12 +751,18 @@ class _Columns:
     def matrices(self, worlds: list[np.ndarray]) -> np.ndarray:
         """(T, C, 3, 4) float64 top rows of world @ inverse bind per column; worlds[k]
         (T, N, 4, 4) are motion k's world matrices."""
-        motion, node = np.array(self.motion, np.int64), np.array(self.node, np.int64)
-        ibm = np.array(self.ibm).reshape(-1, 4, 4)
-        out = np.zeros((len(worlds[0]), len(node), 3, 4))
-        for k in np.unique(motion):
-            cols = np.flatnonzero(motion == k)
-            out[:, cols] = worlds[k][:, node[cols], :3, :] @ ibm[cols]
+        if self.by_motion is None:
+            motion, node = np.array(self.motion, np.int64), np.array(self.node, np.int64)
+            ibm = np.array(self.ibm).reshape(-1, 4, 4)
+            self.by_motion = [(int(k), cols, node[cols], ibm[cols]) for k, cols in
+                              ((k, np.flatnonzero(motion == k)) for k in np.unique(motion))]
+        # einsum, not a batched matmul: numpy multiplies many 3x4 @ 4x4 one by one
+        if len(self.by_motion) == 1:
+            k, _, node, ibm = self.by_motion[0]
+            return np.einsum("tcij,cjk->tcik", worlds[k][:, node, :3, :], ibm)
+        out = np.zeros((len(worlds[0]), len(self.node), 3, 4))
+        for k, cols, node, ibm in self.by_motion:
+            out[:, cols] = np.einsum("tcij,cjk->tcik", worlds[k][:, node, :3, :], ibm)
         return out
 
 
@@ -768,8 +776,7 @@ class _Linear:
     `_measure` counts them.
     """
 
-    def __init__(self, doc: Document, nodes: list[int], posers: dict, pairs: list,
-                 same_motion: list[bool]):
+    def __init__(self, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool]):
         self.columns = _Columns()
         self.lods = len(pairs)
         self.groups: list[tuple[int, int]] = []  # (LOD, measures) of each group

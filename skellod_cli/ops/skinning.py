@@ -20,7 +20,7 @@ import numpy as np
 
 NAME = "skinning"
 BLOCK = 512  # vertices per product: large enough for BLAS, small enough to share few joints
-BLOCK_COLUMNS = 32  # matrices one block of `prepare_rows` multiplies at most
+BLOCK_COLUMNS = 16  # matrices one block of `prepare_rows` multiplies at most
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ two causes measured apart: the bones alone (the LOD's skin on the input's mesh) 
 alone (the input's skin on the LOD's mesh). Distances are in the asset's units; the relative
 figures divide by the diagonal of the input's skinned bind-pose bounding box. LOD0 must match
 within `LOD0_TOLERANCE` of it (float32 storage); other LODs within their `max_error` bound.
+Every pair of corresponding points is measured as one fixed row over the joint matrices
+(`_Linear`); meshes that morph are posed vertex by vertex and gathered (`_measure`).
 
 `error_curve` runs the design note's runtime loop for every bone count k on the input mesh, so
 an artist can see where removing bones starts to hurt.
@@ -42,8 +44,8 @@ LOD0_TOLERANCE = 1e-5      # LOD0 is the input reordered: float32 rounding only,
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex of each LOD vertex, in files of earlier versions
 TRIANGLES = 4
 CHUNK_FRAMES = 64          # frames skinned at once by the error curve; bounds memory
-CHUNK_VALUES = 400_000     # verify poses this many coordinates (vertices x 3 x frames) at once:
-                           # few enough to stay in the processor's cache while they are measured
+CHUNK_VALUES = 400_000     # verify poses this many coordinates (vertices x 3 x frames) of
+                           # morphing meshes at once: few enough to stay in the processor's cache
 REST_POSE = "(rest pose)"
 LINEAR = True              # measure fixed rows over joint matrices (False: pose every vertex and
                            # gather, as morphing meshes always are)

@@ -11,11 +11,11 @@ every pose:
   point than the kept corners around them, which the vertices already measure.
 
 Each point is stored as a triangle's corners and barycentric weights, so a posed point is the
-same blend of the posed corners. Skinning is linear in the joint matrices, so a pair of
-corresponding points is also one fixed row over the matrices of both skins (`pair_rows`): its
-distance at every frame of a chunk is the norm of one row of a matrix product (`maxima`),
-with no posed vertex stored, and a pair that both skins move alike has no row at all. The deviation at one time is the largest distance between
-corresponding points. Because kept vertices correspond to themselves, a LOD that only changes
+same blend of the posed corners. The deviation at one time is the largest distance between
+corresponding points. Skinning is linear in the joint matrices, so a pair of corresponding
+points is also one fixed row over the matrices of both skins (`pair_rows`): its distance at
+every frame of a chunk is the norm of one row of a matrix product (`maxima`), with no posed
+vertex stored, and a pair that both skins move alike has no row at all. Because kept vertices correspond to themselves, a LOD that only changes
 the skin measures exactly its vertex displacement. Following a bind-pose correspondence can
 over-estimate where a pose folds the surface (the closest point changes, the correspondence
 does not); it never under-estimates the distance of an original vertex from the LOD surface.

@@ -15,10 +15,11 @@ same blend of the posed corners. The deviation at one time is the largest distan
 corresponding points. Skinning is linear in the joint matrices, so a pair of corresponding
 points is also one fixed row over the matrices of both skins (`pair_rows`): its distance at
 every frame of a chunk is the norm of one row of a matrix product (`maxima`), with no posed
-vertex stored, and a pair that both skins move alike has no row at all. Because kept vertices correspond to themselves, a LOD that only changes
-the skin measures exactly its vertex displacement. Following a bind-pose correspondence can
-over-estimate where a pose folds the surface (the closest point changes, the correspondence
-does not); it never under-estimates the distance of an original vertex from the LOD surface.
+vertex stored, and a pair that both skins move alike has no row at all. Because kept
+vertices correspond to themselves, a LOD that only changes the skin measures exactly its vertex
+displacement. Following a bind-pose correspondence can over-estimate where a pose folds the
+surface (the closest point changes, the correspondence does not); it never under-estimates the
+distance of an original vertex from the LOD surface.
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from skellod_cli.components import FLOAT
 from skellod_cli.rules import QUATERNION_TOLERANCE, Problem, pointer
 from skellod_cli.rules.names import anim_text
 
@@ -69,6 +70,10 @@ def inputs_without_bounds(gltf: dict) -> list[tuple[int, int]]:
     return out
 
 
+def anim_input(gltf: dict, a: int, s: int) -> int:
+    return gltf["animations"][a]["samplers"][s]["input"]
+
+
 def _strided(gltf: dict, accessor) -> bool:
     accessors, views = gltf.get("accessors", []), gltf.get("bufferViews", [])
     if not _index(accessor, len(accessors)):
@@ -94,6 +99,13 @@ def layout_problems(gltf: dict) -> list[Problem]:
                            f"for animation data (first: sampler {first[0]} {first[1]})",
                            pointer("animations", a, "samplers", first[0], first[1]),
                            count=len(items)))
+    for a, s in times_not_float(gltf):
+        acc = gltf["accessors"][anim_input(gltf, a, s)]
+        out.append(Problem("anim-times-format", f"{anim_text(gltf, a)} sampler {s}: its key times "
+                           f"are {acc.get('type')} of component type {acc.get('componentType')}"
+                           f"{' (normalized)' if acc.get('normalized') else ''}, not float "
+                           "SCALAR as glTF requires", pointer("animations", a, "samplers", s,
+                                                              "input")))
     unbounded: dict[int, list[int]] = {}
     for a, s in inputs_without_bounds(gltf):
         unbounded.setdefault(a, []).append(s)
@@ -114,7 +126,7 @@ def channel_problems(gltf: dict) -> list[Problem]:
     for a, anim in enumerate(gltf.get("animations", [])):
         channels, samplers = anim.get("channels", []), anim.get("samplers", [])
         seen: dict[tuple[int, str], int] = {}
-        duplicates, matrix, counts = [], [], []
+        duplicates, matrix, counts, no_morphs, skinned = [], [], [], [], []
         for c, channel in enumerate(channels):
             target = channel["target"]
             if "node" not in target or not _index(target["node"], len(nodes)):
@@ -123,16 +135,19 @@ def channel_problems(gltf: dict) -> list[Problem]:
             if key in seen:
                 duplicates.append(c)
             seen.setdefault(key, c)
-            if target.get("path") in ("translation", "rotation", "scale") and \
-                    "matrix" in nodes[target["node"]]:
-                matrix.append(c)
+            node = nodes[target["node"]]
+            if target.get("path") in ("translation", "rotation", "scale"):
+                if "matrix" in node:
+                    matrix.append(c)
+                if "skin" in node and "mesh" in node:
+                    skinned.append(c)
+            elif target.get("path") == "weights" and not _morph_targets(gltf, node):
+                no_morphs.append(c)
             sampler = samplers[channel["sampler"]]
             expected = accessors[sampler["input"]]["count"]
             expected *= 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
             if target.get("path") == "weights":
-                mesh = nodes[target["node"]].get("mesh")
-                prims = gltf["meshes"][mesh]["primitives"] if mesh is not None else []
-                expected *= len(prims[0].get("targets", [])) if prims else 0
+                expected *= _morph_targets(gltf, node)
             if expected and accessors[sampler["output"]]["count"] != expected:
                 counts.append(c)
         name = anim_text(gltf, a)
@@ -158,12 +173,45 @@ def channel_problems(gltf: dict) -> list[Problem]:
                                f"have fewer than 2 keys (first: sampler {few[0]})",
                                pointer("animations", a, "samplers", few[0], "input"),
                                count=len(few)))
+        if no_morphs:
+            out.append(Problem("anim-weights-no-morphs", f"{name}: {len(no_morphs)} channel(s) "
+                               "animate the morph weights of a node whose mesh has no morph "
+                               f"targets (first: channel {no_morphs[0]})",
+                               pointer("animations", a, "channels", no_morphs[0], "target"),
+                               count=len(no_morphs)))
+        if skinned:
+            out.append(Problem("anim-target-skinned-node", f"{name}: {len(skinned)} channel(s) "
+                               "animate translation, rotation or scale of a skinned node, which "
+                               "glTF ignores for a skinned mesh (animate its joints instead; "
+                               f"first: channel {skinned[0]})",
+                               pointer("animations", a, "channels", skinned[0], "target"),
+                               count=len(skinned)))
         if counts:
             out.append(Problem("anim-output-count", f"{name}: {len(counts)} channel(s) use "
                                "samplers with more values than their key times call for (first: "
                                f"channel {counts[0]})",
                                pointer("animations", a, "channels", counts[0], "sampler"),
                                count=len(counts)))
+    return out
+
+
+def _morph_targets(gltf: dict, node: dict) -> int:
+    mesh = node.get("mesh")
+    prims = gltf["meshes"][mesh]["primitives"] if mesh is not None else []
+    return len(prims[0].get("targets", [])) if prims else 0
+
+
+def times_not_float(gltf: dict) -> list[tuple[int, int]]:
+    """(animation, sampler) whose key times accessor is not float SCALAR, as glTF requires."""
+    accessors = gltf.get("accessors", [])
+    out = []
+    for a, anim in enumerate(gltf.get("animations", [])):
+        for s, sampler in enumerate(anim.get("samplers", [])):
+            i = sampler.get("input")
+            if _index(i, len(accessors)) and (
+                    accessors[i].get("type") != "SCALAR" or accessors[i].get("componentType") != FLOAT
+                    or accessors[i].get("normalized", False)):
+                out.append((a, s))
     return out
 
 

@@ -28,6 +28,8 @@ class InfluenceCheck:
     duplicate_elements: int
     unnormalized: np.ndarray
     unnormalized_elements: int
+    zero_weight: np.ndarray            # a slot without weight names a joint other than 0
+    zero_weight_elements: int
     empty: np.ndarray                  # no weight at all
     sums: np.ndarray                   # (v,) float64 the validator's float32 sum
     largest: int                       # the largest JOINTS index
@@ -67,6 +69,7 @@ def check(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> Influenc
     threshold = WEIGHT_SUM_EPSILON * summed.sum(axis=1)
     unnormalized = np.abs(total.astype(np.float64) - 1.0) > threshold
     negative = used & (w < 0)
+    zero_weight = (w == 0) & (j != 0)
     bad_float = ~np.isfinite(w)
     return InfluenceCheck(
         out_of_range=oob.any(axis=1), out_of_range_elements=int(oob.sum()),
@@ -75,6 +78,7 @@ def check(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> Influenc
         negative_elements=int(negative.sum()),
         duplicate=dup.any(axis=1), duplicate_elements=int(dup.sum()),
         unnormalized=unnormalized, unnormalized_elements=int(unnormalized.sum()) * sets,
+        zero_weight=zero_weight.any(axis=1), zero_weight_elements=int(zero_weight.sum()),
         empty=~(np.where(np.isfinite(w), w, 0.0) > 0).any(axis=1),
         sums=total.astype(np.float64), influences=distinct.astype(np.int64),
         largest=int(j.max(initial=0)), lowest=float(np.min(w, where=~bad_float, initial=0.0)),
@@ -136,4 +140,9 @@ def problems(gltf: dict, m: int, p: int, s: int, found: InfluenceCheck) -> list[
         out.append(Problem("weights-duplicate-joint", f"{where}: {int(found.duplicate.sum())} of "
                            f"{v} vertices name the same joint in two slots with weight",
                            at + "/JOINTS_0", count=found.duplicate_elements))
+    if found.zero_weight.any():
+        out.append(Problem("joints-zero-weight", f"{where}: {int(found.zero_weight.sum())} of {v} "
+                           f"vertices have {found.zero_weight_elements} slot(s) with zero weight "
+                           "that name a joint other than 0 (unused slots should name joint 0)",
+                           at + "/JOINTS_0", count=found.zero_weight_elements))
     return out

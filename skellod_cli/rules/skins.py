@@ -4,23 +4,44 @@ from __future__ import annotations
 
 import numpy as np
 
+from skellod_cli.components import FLOAT
 from skellod_cli.rules import Problem, pointer, stored
 from skellod_cli.rules import matrices as matrices_rules
 from skellod_cli.rules.animation import strided_ibm
-from skellod_cli.rules.names import chain_of, list_nodes, node_text, skin_text
+from skellod_cli.rules.names import chain_of, is_index, list_nodes, node_text, skin_text
 
 
 def ibm_count(gltf: dict, s: int) -> Problem | None:
-    """A skin whose inverse bind matrices are not exactly one per joint."""
+    """A skin with fewer inverse bind matrices than joints (glTF allows more)."""
     skin = gltf["skins"][s]
     acc = skin.get("inverseBindMatrices")
     if acc is None:
         return None
     count, joints = gltf["accessors"][acc]["count"], len(skin["joints"])
-    if count == joints:
+    if count >= joints:
         return None
     return Problem("ibm-count", f"{skin_text(gltf, s)} has {count} inverse bind matrices "
-                   f"(accessor {acc}) for {joints} joints", pointer("skins", s, "inverseBindMatrices"))
+                   f"(accessor {acc}) for {joints} joints; the joints past them are checked with "
+                   "identity matrices", pointer("skins", s, "inverseBindMatrices"))
+
+
+def ibm_format_ok(acc: dict) -> bool:
+    """Whether an inverse bind matrix accessor is float MAT4, as glTF requires."""
+    return (acc.get("type"), acc.get("componentType"), bool(acc.get("normalized", False))) == \
+        ("MAT4", FLOAT, False)
+
+
+def ibm_format(gltf: dict, s: int) -> Problem | None:
+    """A skin whose inverse bind matrices are not float MAT4."""
+    i = gltf["skins"][s]["inverseBindMatrices"]
+    acc = gltf["accessors"][i]
+    if ibm_format_ok(acc):
+        return None
+    normalized = " (normalized)" if acc.get("normalized") else ""
+    return Problem("ibm-format", f"{skin_text(gltf, s)}: its inverse bind matrices (accessor {i}) "
+                   f"are {acc.get('type')} of component type {acc.get('componentType')}"
+                   f"{normalized}, not float MAT4; the other checks use identity matrices",
+                   pointer("skins", s, "inverseBindMatrices"))
 
 
 def ibm_strided(gltf: dict) -> list[Problem]:
@@ -79,14 +100,84 @@ def roots(gltf: dict, s: int, joints: list[int], parents: np.ndarray) -> list[Pr
     return out
 
 
+def has_joints(prim: dict) -> bool:
+    """Whether a primitive has influences: JOINTS_n and WEIGHTS_n sets, as many of each."""
+    names = [a.partition("_")[0] for a in prim.get("attributes", {})]
+    return 0 < names.count("JOINTS") == names.count("WEIGHTS")
+
+
 def meshes_without_joints(gltf: dict) -> list[Problem]:
-    """Nodes with a skin whose mesh has no JOINTS_n in any primitive: the skin moves nothing."""
-    nodes = [n for n, node in enumerate(gltf.get("nodes", [])) if "skin" in node and "mesh" in node
-             and not any(any(a.startswith("JOINTS_") for a in p.get("attributes", {}))
-                         for p in gltf["meshes"][node["mesh"]]["primitives"])]
-    if not nodes:
-        return []
-    return [Problem("skin-mesh-not-skinned", f"{len(nodes)} node(s) have a skin but a mesh "
-                    f"without JOINTS_n: {list_nodes(gltf, nodes)}", pointer("nodes", nodes[0],
-                                                                           "skin"),
-                    count=len(nodes))]
+    """Nodes with a skin whose mesh has no influences in any primitive: the skin moves nothing;
+    and nodes whose mesh has influences but that have no skin."""
+    def skinned(node: dict) -> bool:
+        return any(has_joints(p) for p in gltf["meshes"][node["mesh"]]["primitives"])
+
+    nodes = gltf.get("nodes", [])
+    unskinned = [n for n, node in enumerate(nodes) if "skin" in node and "mesh" in node
+                 and not skinned(node)]
+    no_skin = [n for n, node in enumerate(nodes) if "skin" not in node and "mesh" in node
+               and skinned(node)]
+    out = []
+    if unskinned:
+        out.append(Problem("skin-mesh-not-skinned", f"{len(unskinned)} node(s) have a skin but a "
+                           f"mesh without JOINTS_n: {list_nodes(gltf, unskinned)}",
+                           pointer("nodes", unskinned[0], "skin"), count=len(unskinned)))
+    if no_skin:
+        out.append(Problem("mesh-skinned-without-skin", f"{len(no_skin)} node(s) use a mesh with "
+                           f"JOINTS_n but have no skin, so it is drawn unskinned: "
+                           f"{list_nodes(gltf, no_skin)}", pointer("nodes", no_skin[0]),
+                           count=len(no_skin)))
+    return out
+
+
+def skinned_nodes(gltf: dict, parents: np.ndarray) -> list[Problem]:
+    """Skinned nodes with a parent or a transform of their own (glTF ignores both for a
+    skinned mesh), and skinned nodes in a scene that does not hold their skin's joints.
+
+    parents (N,) the parent of every node (acyclic)."""
+    nodes, skins = gltf.get("nodes", []), gltf.get("skins", [])
+    roots = [set(scene.get("nodes", [])) for scene in gltf.get("scenes", [])]
+
+    def scenes(n: int) -> set[int]:
+        top = chain_of(n, parents)[-1]
+        return {i for i, r in enumerate(roots) if top in r}
+
+    not_root, moved, elsewhere = [], [], []
+    for n, node in enumerate(nodes):
+        if "skin" not in node or "mesh" not in node or not is_index(node["skin"], len(skins)):
+            continue
+        if parents[n] != -1:
+            not_root.append(n)
+        if _has_transform(node):
+            moved.append(n)
+        joints = [j for j in skins[node["skin"]]["joints"] if is_index(j, len(nodes))]
+        tops = {chain_of(j, parents)[-1] for j in joints}
+        if len(tops) == 1 and not scenes(n) <= scenes(tops.pop()):
+            elsewhere.append(n)
+    out = []
+    if elsewhere:
+        out.append(Problem("skin-not-in-scene", f"{len(elsewhere)} skinned node(s) are in a "
+                           f"scene that does not hold their skin's joints: "
+                           f"{list_nodes(gltf, elsewhere)}", pointer("nodes", elsewhere[0]),
+                           count=len(elsewhere)))
+    if not_root:
+        out.append(Problem("skinned-node-not-root", f"{len(not_root)} skinned node(s) have a "
+                           f"parent, whose transform does not move a skinned mesh: "
+                           f"{list_nodes(gltf, not_root)}", pointer("nodes", not_root[0]),
+                           count=len(not_root)))
+    if moved:
+        out.append(Problem("skinned-node-transform", f"{len(moved)} skinned node(s) have a "
+                           f"transform of their own, which does not move a skinned mesh: "
+                           f"{list_nodes(gltf, moved)}", pointer("nodes", moved[0]),
+                           count=len(moved)))
+    return out
+
+
+def _has_transform(node: dict) -> bool:
+    return (node.get("matrix", IDENTITY) != IDENTITY
+            or any(x != 0 for x in node.get("translation", (0, 0, 0)))
+            or list(node.get("rotation", (0, 0, 0, 1))) != [0, 0, 0, 1]
+            or any(x != 1 for x in node.get("scale", (1, 1, 1))))
+
+
+IDENTITY = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]

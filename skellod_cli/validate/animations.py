@@ -13,6 +13,7 @@ def animations(fc) -> None:
     gltf = fc.gltf
     fc.report(animation_rules.layout_problems(gltf))
     fc.report(animation_rules.channel_problems(gltf))
+    bad_format = set(animation_rules.times_not_float(gltf))
     for a, anim in enumerate(gltf.get("animations", [])):
         drives: dict[int, list[str]] = {}
         rotations: dict[int, int] = {}  # sampler -> rotation channels it drives
@@ -27,8 +28,8 @@ def animations(fc) -> None:
         for s, sampler in enumerate(anim.get("samplers", [])):
             where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
             at = ptr("animations", a, "samplers", s, "input")
-            if not stored(gltf, sampler["input"]):
-                continue  # zeros by definition, as the validator reads them: nothing to check
+            if not stored(gltf, sampler["input"]) or (a, s) in bad_format:
+                continue  # zeros by definition, or not times at all: nothing to check
             times = fc.decoded(sampler["input"], "anim-times-not-increasing", where, at)
             if times is None:
                 continue

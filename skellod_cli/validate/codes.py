@@ -27,26 +27,39 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                             "its own child)"),
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
                                                              "nodes"),
+    "child-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a node lists the same child twice"),
     "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
                                                      "joints"),
-    "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin's inverse bind matrices are not "
-                                                       "one per joint"),
+    "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin has fewer inverse bind matrices "
+                                                       "than joints"),
+    "ibm-format": (ERROR, "SKIN_IBM_INVALID_FORMAT", "a skin's inverse bind matrices are not float "
+                                                     "MAT4"),
     "ibm-strided": (ERROR, "SKIN_IBM_ACCESSOR_WITH_BYTESTRIDE", "inverse bind matrices sit in a "
                                                                "buffer view with a byteStride"),
     "ibm-not-affine": (ERROR, "ACCESSOR_INVALID_IBM", "an inverse bind matrix's last row is not "
                                                       "exactly (0, 0, 0, 1)"),
-    "ibm-not-invertible": (ERROR, None, "an inverse bind matrix is singular or holds "
-                                        "NaN/infinity"),
+    "ibm-not-invertible": (WARNING, None, "an inverse bind matrix is singular or holds "
+                                          "NaN/infinity"),
     "no-common-root": (ERROR, "SKIN_NO_COMMON_ROOT", "a skin's joints do not share a common root "
                                                      "node"),
     "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
                                      "ancestor (or self) of every joint of the skin"),
     "skin-mesh-not-skinned": (ERROR, "NODE_SKIN_WITH_NON_SKINNED_MESH", "a node has a skin but "
                               "its mesh has no JOINTS_n"),
+    "skin-not-in-scene": (ERROR, "NODE_SKIN_NO_SCENE", "a skinned node is in a scene that does not "
+                                                       "hold its skin's joints"),
+    "mesh-skinned-without-skin": (WARNING, "NODE_SKINNED_MESH_WITHOUT_SKIN", "a node uses a mesh "
+                                  "with JOINTS_n but has no skin"),
+    "skinned-node-not-root": (INFO, "NODE_SKINNED_MESH_NON_ROOT", "a skinned node has a parent, "
+                              "whose transform does not move the mesh"),
+    "skinned-node-transform": (INFO, "NODE_SKINNED_MESH_LOCAL_TRANSFORMS", "a skinned node has a "
+                               "transform of its own, which does not move the mesh"),
     "joint-name-duplicate": (ERROR, None, "two joints have the same name, which breaks "
                                           "retargeting and sidecar rules by name"),
     "joint-unnamed": (WARNING, None, "joints without a name (sidecars must use `#<node>`; "
                                      "retargeting by name cannot find them)"),
+    "skin-attributes-unpaired": (ERROR, "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", "a primitive "
+                                 "has a different number of JOINTS_n and WEIGHTS_n sets"),
     "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n are not VEC4, use a component "
                                              "type glTF does not allow, or differ in count from "
                                              "POSITION"),
@@ -58,6 +71,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                "not sum to 1 (build renormalizes)"),
     "weights-duplicate-joint": (ERROR, "ACCESSOR_JOINTS_INDEX_DUPLICATE", "a vertex has the same "
                                 "joint in two slots with weight (build merges them)"),
+    "joints-zero-weight": (WARNING, "ACCESSOR_JOINTS_USED_ZERO_WEIGHT", "a JOINTS_n slot with zero "
+                           "weight names a joint other than 0"),
     "joint-unweighted": (WARNING, None, "a joint with no weight, no weighted descendant joint and "
                                         "no rigid mesh under it"),
     "data-not-finite": (ERROR, "ACCESSOR_INVALID_FLOAT", "mesh data holds NaN or infinite "
@@ -89,6 +104,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                           "data sits in a buffer view with a byteStride"),
     "anim-times-no-bounds": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS", "an "
                              "animation sampler's key times accessor has no min and max"),
+    "anim-times-format": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_INVALID_FORMAT", "an animation "
+                          "sampler's key times are not float SCALAR"),
     "anim-times-negative": (ERROR, "ACCESSOR_ANIMATION_INPUT_NEGATIVE", "an animation key time "
                                                                         "is negative"),
     "anim-times-not-increasing": (ERROR, "ACCESSOR_ANIMATION_INPUT_NON_INCREASING", "an animation "
@@ -100,6 +117,12 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                               "target the same node and path"),
     "anim-target-matrix": (ERROR, "ANIMATION_CHANNEL_TARGET_NODE_MATRIX", "a channel animates "
                            "translation, rotation or scale of a node defined by a matrix"),
+    "anim-weights-no-morphs": (ERROR, "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS", "a "
+                               "channel animates the morph weights of a node whose mesh has no "
+                               "morph targets"),
+    "anim-target-skinned-node": (WARNING, "ANIMATION_CHANNEL_TARGET_NODE_SKIN", "a channel "
+                                 "animates translation, rotation or scale of a skinned node, "
+                                 "which does not move the mesh"),
     "anim-output-count": (ERROR, "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT", "a sampler "
                           "has more values than its key times call for"),
     "anim-cubic-one-key": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS", "a "
@@ -108,16 +131,19 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                            "that does not exist"),
 }
 
-HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents")
-SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-strided", "ibm-not-affine",
+HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
+SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
                   "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
-                  "skin-mesh-not-skinned", "joint-name-duplicate", "joint-unnamed", "skin-attributes-invalid",
+                  "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
+                  "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
+                  "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",
                   "joints-out-of-range", "weights-negative", "weights-not-normalized",
-                  "weights-duplicate-joint", "joint-unweighted")
+                  "weights-duplicate-joint", "joints-zero-weight", "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range")
-ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-negative",
-                   "anim-times-not-increasing", "anim-rotation-not-unit", "anim-duplicate-target",
-                   "anim-target-matrix", "anim-output-count", "anim-cubic-one-key",
+ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
+                   "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
+                   "anim-duplicate-target", "anim-target-matrix", "anim-weights-no-morphs",
+                   "anim-target-skinned-node", "anim-output-count", "anim-cubic-one-key",
                    "anim-target-missing")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.

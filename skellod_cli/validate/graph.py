@@ -14,18 +14,30 @@ def hierarchy(fc) -> dict:
     parent = [-1] * len(nodes)
     dropped: set[tuple[int, int]] = set()  # (node, slot in its children) left out of the copy
     kept: dict[int, tuple[int, int]] = {}  # child -> the (node, slot) that is its parent
+    own_child: set[int] = set()  # nodes that list themselves: a parent, as the validator counts
     for i, node in enumerate(nodes):
         for k, c in enumerate(node.get("children", [])):
-            if c == i:
-                fc.add("hierarchy-cycle", f"{node_text(fc.gltf, i)} lists itself as a child",
-                       ptr("nodes", i, "children", k))
+            if c == i or parent[c] == i:
+                what = "itself" if c == i else f"{node_text(fc.gltf, c)} twice"
+                if parent[c] != -1 or (c != i and c in own_child):
+                    fc.add("hierarchy-two-parents", f"{node_text(fc.gltf, c)} has two parents: "
+                           f"{node_text(fc.gltf, i)} lists {what} as a child",
+                           ptr("nodes", i, "children", k))
+                if c == i:
+                    fc.add("hierarchy-cycle", f"{node_text(fc.gltf, i)} lists itself as a child",
+                           ptr("nodes", i, "children", k))
+                    own_child.add(c)
+                else:
+                    fc.add("child-duplicate", f"{node_text(fc.gltf, i)} lists "
+                           f"{node_text(fc.gltf, c)} twice as a child",
+                           ptr("nodes", i, "children", k))
                 dropped.add((i, k))
-            elif parent[c] == i:
-                fc.add("hierarchy-two-parents", f"{node_text(fc.gltf, i)} lists "
-                       f"{node_text(fc.gltf, c)} twice as a child",
-                       ptr("nodes", i, "children", k))
-                dropped.add((i, k))
-            elif parent[c] != -1:
+            elif parent[c] != -1 or c in own_child:
+                if parent[c] == -1:  # its own child before: one parent more
+                    fc.add("hierarchy-two-parents", f"{node_text(fc.gltf, c)} is a child of both "
+                           f"itself and {node_text(fc.gltf, i)}", ptr("nodes", i, "children", k))
+                    parent[c], kept[c] = i, (i, k)
+                    continue
                 fc.add("hierarchy-two-parents", f"{node_text(fc.gltf, c)} is a child of both "
                        f"{node_text(fc.gltf, parent[c])} and {node_text(fc.gltf, i)}",
                        ptr("nodes", i, "children", k))
@@ -39,7 +51,7 @@ def hierarchy(fc) -> dict:
         k = next(k for k, c in enumerate(nodes[n]["children"])
                  if c == loop[-1] and (n, k) not in dropped)
         fc.add("hierarchy-cycle", f"nodes form a cycle: {shown}",
-               ptr("nodes", n, "children", k))
+               ptr("nodes", n, "children", k), count=len(loop))  # one issue per node in it
         dropped.add((n, k))
     if not dropped:
         return fc.gltf
@@ -67,12 +79,14 @@ def skins(fc, fixed: dict) -> dict:
                 first[j] = k
         deduped.append(dict(skin, joints=list(first)))
         if skin.get("inverseBindMatrices") is not None:  # null counts as absent, as in the reader
-            count = skin_rules.ibm_count(gltf, s)
-            fc.report([count] if count else [])
-            inverse_bind_matrices(fc, s, skin)
+            problems = [skin_rules.ibm_count(gltf, s), skin_rules.ibm_format(gltf, s)]
+            fc.report([p for p in problems if p])
+            if problems[1] is None:
+                inverse_bind_matrices(fc, s, skin)
         fc.report(skin_rules.roots(gltf, s, list(first), parents))
     fc.report(skin_rules.ibm_strided(gltf))
     fc.report(skin_rules.meshes_without_joints(gltf))
+    fc.report(skin_rules.skinned_nodes(gltf, parents))
     return dict(fixed, skins=deduped)
 
 

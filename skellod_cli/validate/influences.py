@@ -80,6 +80,13 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
                                 f"{' (normalized)' if acc.get('normalized') else ''}, which "
                                 f"glTF does not allow for {kind}")
     # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
+    names = [a.partition("_")[0] for a in attrs]
+    if names.count("JOINTS") != names.count("WEIGHTS") and not reported:
+        fc.add("skin-attributes-unpaired", f"{prim_text(fc.gltf, m, p)} has "
+               f"{names.count('JOINTS')} JOINTS_n and {names.count('WEIGHTS')} WEIGHTS_n "
+               "attributes; glTF pairs them set by set", ptr("meshes", m, "primitives", p,
+                                                               "attributes"))
+        reported = True
     for name in attrs:
         kind, _, n = name.partition("_")
         if kind in ("JOINTS", "WEIGHTS") and n.isdigit() and int(n) >= sets:

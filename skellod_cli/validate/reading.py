@@ -11,14 +11,16 @@ from skellod_cli.errors import InputError, SkellodError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
-from skellod_cli.rules.names import anim_text, is_index, ptr, skin_text
+from skellod_cli.rules.names import anim_text, is_index, ptr
+from skellod_cli.rules.skins import ibm_format_ok
 
 
 def read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[Problem]]:
     """The document, the glTF JSON the rules check, and the problem of each dangling reference
     patched out of it.
 
-    The reader rejects some problems that are rules here: too few inverse bind matrices, a
+    The reader rejects some problems that are rules here: too few inverse bind matrices or
+    ones that are not float MAT4, a
     channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
     On failure the file is read once more with those patched; any other problem keeps the
     reader's own error.
@@ -71,14 +73,22 @@ def _read_patched(path: Path, resource_root: Path | None):
 
 
 def _patch_for_checks(gltf: dict) -> bool:
-    """Make duplicate joints and malformed influence sets pass the structure check; whether
-    anything changed. The rules report both from the unpatched JSON."""
+    """Make duplicate joints, short or malformed inverse bind matrices and malformed influence
+    sets pass the structure check; whether anything changed. The rules report them from the
+    unpatched JSON."""
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
     for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):
             continue
+        ibm = skin.get("inverseBindMatrices")
+        acc = accessors[ibm] if is_index(ibm, len(accessors)) else None
+        if isinstance(acc, dict) and (not isinstance(acc.get("count"), int) or acc["count"] < len(joints)
+                                      or not ibm_format_ok(acc)):
+            del skin["inverseBindMatrices"]  # the rules check the matrices from the accessor
+            changed = True
         seen = set()
         for k, j in enumerate(joints):
             if is_index(j, len(nodes)) and j in seen:
@@ -86,7 +96,6 @@ def _patch_for_checks(gltf: dict) -> bool:
                 joints[k] = len(nodes) - 1
                 changed = True
             seen.add(j)
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
 
     def usable(a, kind: str, count) -> bool:
         acc = accessors[a] if is_index(a, len(accessors)) else None
@@ -96,6 +105,18 @@ def _patch_for_checks(gltf: dict) -> bool:
             return False
         return (acc.get("componentType"), bool(acc.get("normalized", False))) in INFLUENCE_FORMATS[kind]
 
+    for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
+        samplers = anim.get("samplers") if isinstance(anim, dict) else None
+        for sampler in samplers if isinstance(samplers, list) else []:
+            i = sampler.get("input") if isinstance(sampler, dict) else None
+            acc = accessors[i] if is_index(i, len(accessors)) else None
+            if isinstance(acc, dict) and isinstance(acc.get("count"), int) and (
+                    acc.get("type"), acc.get("componentType")) != ("SCALAR", FLOAT):
+                # key times of a format glTF forbids: the reader gets zeros in their place
+                accessors.append({"componentType": FLOAT, "type": "SCALAR", "count": acc["count"],
+                                  "min": [0.0], "max": [0.0]})
+                sampler["input"] = len(accessors) - 1
+                changed = True
     for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for prim in prims if isinstance(prims, list) else []:
@@ -122,22 +143,10 @@ INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:
-    """Remove short inverse bind matrix references and channel targets past the node array."""
+    """Remove channel targets past the node array."""
     out = []
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
-    skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
-    for s, skin in enumerate(skins):
-        if not isinstance(skin, dict) or not isinstance(skin.get("joints"), list):
-            continue
-        ibm = skin.get("inverseBindMatrices")
-        if is_index(ibm, len(accessors)) and isinstance(accessors[ibm], dict):
-            count = accessors[ibm].get("count")
-            if isinstance(count, int) and count < len(skin["joints"]):
-                out.append(Problem("ibm-count", f"{skin_text(gltf, s)} has {count} inverse bind matrices "
-                            f"(accessor {ibm}) for {len(skin['joints'])} joints; the checks below "
-                            "use identity matrices", ptr("skins", s, "inverseBindMatrices")))
-                del skin["inverseBindMatrices"]
     animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
     for a, anim in enumerate(animations):
         channels = anim.get("channels") if isinstance(anim, dict) else None

@@ -23,7 +23,6 @@ from skellod_cli.validate.codes import BUILD_WARNS
 ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
 # Khronos codes whose counts validate reproduces.
 COUNTED = {kh for _, kh, _ in V.RULES.values() if kh} - {
-    "NODE_LOOP",  # the validator counts the nodes of a loop its own way
     # validate checks these on mesh data only; the validator on every accessor
     "ACCESSOR_INVALID_FLOAT", "ACCESSOR_INDEX_OOB"}
 
@@ -289,7 +288,9 @@ def test_strict_finds_every_skeleton_error_khronos_finds(tmp_path):
     for path in files:
         report = V.run([path], V.ValidateOptions(strict=True))
         assert report.summary["unreadable"] == 0, path.name
-        ours = _counts((f.khronos, f.count) for f in report.findings if f.severity == "error")
+        # the errors: what skellod reports as an error without --strict, as the validator does
+        ours = _counts((f.khronos, f.count) for f in report.findings
+                       if f.severity == "error" and V.RULES[f.code][0] == "error")
         theirs = _counts((m["code"], 1) for m in reports[path.name]["messages"]
                          if m["severity"] == 0)
         assert ours == theirs, path.name

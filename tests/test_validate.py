@@ -170,7 +170,9 @@ def test_hierarchy_self_child(tmp_path):
     found = only(report, "hierarchy-cycle")
     assert "'Tail' (node 4) lists itself" in found.message
     assert found.pointer == "/nodes/4/children/0"
-    assert codes(report) == {"hierarchy-cycle"}
+    # Tail already has Hips: listing itself is a second parent, as the glTF-Validator counts
+    assert codes(report) == {"hierarchy-cycle", "hierarchy-two-parents"}
+    assert only(report, "hierarchy-two-parents").pointer == "/nodes/4/children/0"
 
 
 def test_hierarchy_two_parents(tmp_path):
@@ -187,9 +189,11 @@ def test_child_listed_twice(tmp_path):
     rig, nodes = base()
     rig.gltf["nodes"][nodes["Hips"]]["children"].append(nodes["Tail"])
     report = check(tmp_path, rig)
-    found = only(report, "hierarchy-two-parents")
+    found = only(report, "child-duplicate")
     assert "'Hips' (node 1) lists 'Tail' (node 4) twice as a child" in found.message
-    assert codes(report) == {"hierarchy-two-parents"}  # Tail keeps its parent in the checks
+    assert found.khronos == "DUPLICATE_ELEMENTS" and found.pointer == "/nodes/1/children/2"
+    # the validator also counts the second entry as a second parent; Tail keeps its parent
+    assert codes(report) == {"child-duplicate", "hierarchy-two-parents"}
 
 
 def test_joint_listed_twice(tmp_path):
@@ -234,11 +238,17 @@ def test_ibm_not_invertible(tmp_path):
     assert "2 inverse bind matrices" in found.message
     assert "'Head' (node 3)" in found.message and "'Tail' (node 4)" in found.message
     assert codes(report) == {"ibm-not-invertible"}
-    # NaN: found here, or refused by the reader when it decodes; the rule reports it either way.
+    # glTF does not forbid singular matrices: a warning, which only --strict makes fail
+    assert found.severity == "warning" and report.exit_code == 0
+    assert check(tmp_path, base(skin_kw={"inverse_bind_matrices": ibm})[0],
+                 strict=True).exit_code == 1
+    # NaN: refused by the reader when it decodes, counted in the stored values all the same
     ibm[:] = np.eye(4)
-    ibm[1, 0, 0] = np.nan
+    ibm[1, 0, 0] = ibm[2, 1, 2] = np.nan
     report = check(tmp_path, base(skin_kw={"inverse_bind_matrices": ibm})[0])
-    assert codes(report) == {"ibm-not-invertible"} and report.exit_code == 1
+    found = only(report, "ibm-not-finite")
+    assert found.count == 2 and found.khronos == "ACCESSOR_INVALID_FLOAT"
+    assert codes(report) == {"ibm-not-finite"} and report.exit_code == 1
 
 
 def test_no_common_root(tmp_path):
@@ -385,7 +395,10 @@ def test_weights_duplicate_joint(tmp_path):
     assert "1 of 10 vertices name the same joint in two slots" in found.message
     assert found.khronos == "ACCESSOR_JOINTS_INDEX_DUPLICATE" and found.severity == "error"
     # the repeated joint's weight is not summed again, as in the glTF-Validator
-    assert codes(report) == {"weights-duplicate-joint", "weights-not-normalized"}
+    # ... but a zero-weight slot should name joint 0
+    assert codes(report) == {"weights-duplicate-joint", "weights-not-normalized",
+                             "joints-zero-weight"}
+    assert only(report, "joints-zero-weight").count == 1
     assert report.exit_code == 1
 
 
@@ -820,10 +833,14 @@ def test_real_assets_as_exported():
     for f in report.findings:
         counts = by_file.setdefault(Path(f.file).name, {})
         counts[f.code] = counts.get(f.code, 0) + 1
-    assert by_file["CesiumMan.glb"] == {"joint-unnamed": 1, "weights-not-normalized": 1}
+    assert by_file["CesiumMan.glb"] == {"joint-unnamed": 1, "weights-not-normalized": 1,
+                                        "skinned-node-not-root": 1}
     assert by_file["skin-multiple-sets.gltf"] == {"ibm-not-affine": 1, "no-common-root": 1}
-    assert by_file["RobotExpressive.glb"] == {"weights-not-normalized": 4, "joint-unweighted": 2}
-    assert by_file["greenman.glb"] == {"joint-unweighted": 3}
+    assert by_file["RobotExpressive.glb"] == {"weights-not-normalized": 4, "joint-unweighted": 2,
+                                              "skinned-node-not-root": 1,
+                                              "skinned-node-transform": 1}
+    assert by_file["greenman.glb"] == {"joint-unweighted": 3, "skinned-node-not-root": 1}
+    assert by_file["SimpleSkin.gltf"] == {"joint-unnamed": 1, "joints-zero-weight": 1}
     assert "Fox.glb" not in by_file  # its 2 weightless joints have weighted descendants
     assert report.exit_code == 1 and report.summary["files"] == 11
 

@@ -69,7 +69,7 @@ def check(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> Influenc
     threshold = WEIGHT_SUM_EPSILON * summed.sum(axis=1)
     unnormalized = np.abs(total.astype(np.float64) - 1.0) > threshold
     negative = used & (w < 0)
-    zero_weight = (w == 0) & (j != 0)
+    zero_weight = (w == 0) & (j != 0) & ~oob  # an index past the skin is reported as that
     bad_float = ~np.isfinite(w)
     return InfluenceCheck(
         out_of_range=oob.any(axis=1), out_of_range_elements=int(oob.sum()),

@@ -21,7 +21,8 @@ def not_affine(ibm: np.ndarray) -> np.ndarray:
 
 
 def singular(ibm: np.ndarray) -> np.ndarray:
-    """(n,) bool: matrices holding NaN or infinity, or whose 3x3 part is singular."""
+    """(n,) bool: matrices holding NaN or infinity, or whose 3x3 part is singular (a finite
+    matrix whose smallest / largest singular value is at most SINGULAR_RATIO)."""
     m = np.asarray(ibm, np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)
     finite = np.isfinite(m).all(axis=(1, 2))
     linear = np.where(finite[:, None, None], m[:, :3, :3], np.eye(3))

@@ -67,10 +67,16 @@ def ibm_values(gltf: dict, s: int, ibm: np.ndarray) -> list[Problem]:
         out.append(Problem("ibm-not-affine", f"{where}: {len(bad)} inverse bind matrices are not "
                            f"affine, for {list_nodes(gltf, [joints[i] for i in bad])}; the last "
                            f"row of the first is ({row}), not (0, 0, 0, 1)", at, count=int(off.sum())))
-    singular = np.flatnonzero(matrices_rules.singular(ibm))
+    finite = np.isfinite(ibm)
+    broken = np.flatnonzero(~finite.all(axis=1))
+    if len(broken):
+        out.append(Problem("ibm-not-finite", f"{where}: {len(broken)} inverse bind matrices hold "
+                           f"NaN or infinity, for {list_nodes(gltf, [joints[i] for i in broken])}",
+                           at, count=int((~finite).sum())))
+    singular = np.flatnonzero(matrices_rules.singular(ibm) & finite.all(axis=1))
     if len(singular):
         out.append(Problem("ibm-not-invertible", f"{where}: {len(singular)} inverse bind matrices "
-                           f"are singular or not finite, for "
+                           f"are singular, so their joints collapse the vertices they move, for "
                            f"{list_nodes(gltf, [joints[i] for i in singular])}", at))
     return out
 

@@ -38,8 +38,10 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                                "buffer view with a byteStride"),
     "ibm-not-affine": (ERROR, "ACCESSOR_INVALID_IBM", "an inverse bind matrix's last row is not "
                                                       "exactly (0, 0, 0, 1)"),
-    "ibm-not-invertible": (WARNING, None, "an inverse bind matrix is singular or holds "
-                                          "NaN/infinity"),
+    "ibm-not-finite": (ERROR, "ACCESSOR_INVALID_FLOAT", "an inverse bind matrix holds NaN or "
+                                                        "infinity"),
+    "ibm-not-invertible": (WARNING, None, "an inverse bind matrix is singular, so its "
+                                          "joint collapses the vertices"),
     "no-common-root": (ERROR, "SKIN_NO_COMMON_ROOT", "a skin's joints do not share a common root "
                                                      "node"),
     "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
@@ -133,7 +135,7 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
 SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
-                  "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
+                  "ibm-not-finite", "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
                   "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",

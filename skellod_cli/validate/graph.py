@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from skellod_cli.errors import InputError, Unsupported
 from skellod_cli.gltf_io import structure
+from skellod_cli.gltf_io.accessors import decode_accessor
 from skellod_cli.rules import skins as skin_rules
 from skellod_cli.rules.names import list_nodes, node_text, ptr, skin_text
 from skellod_cli.skeleton import node_parents
@@ -93,10 +95,19 @@ def skins(fc, fixed: dict) -> dict:
 def inverse_bind_matrices(fc, s: int, skin: dict) -> None:
     gltf = fc.gltf
     acc = skin["inverseBindMatrices"]
-    values = fc.decoded(acc, "ibm-not-invertible", f"{skin_text(gltf, s)} (accessor {acc})",
-                        ptr("skins", s, "inverseBindMatrices"))
-    if values is not None:
-        fc.report(skin_rules.ibm_values(gltf, s, values))
+    where, at = f"{skin_text(gltf, s)} (accessor {acc})", ptr("skins", s, "inverseBindMatrices")
+    try:
+        values = fc.doc.floats(acc)
+    except Unsupported:
+        fc.compressed.add(acc)
+        return
+    except InputError:  # the reader refuses NaN or infinity: count them in the stored values
+        try:
+            values = decode_accessor(fc.doc.json, fc.doc.buffers, acc, fc.doc.name)
+        except InputError as exc:
+            fc.add("ibm-not-finite", f"{where}: {exc.message}", at)
+            return
+    fc.report(skin_rules.ibm_values(gltf, s, values))
 
 
 def names(fc, sk) -> None:

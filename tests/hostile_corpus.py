@@ -1097,7 +1097,7 @@ def buffers_without_data() -> list[Case]:
              "accessors": [{"type": "MAT4", "componentType": FLOAT, "count": 3}],
              "skins": [{"inverseBindMatrices": 0, "joints": [1, 2, 3], "skeleton": 0}]}
     out.append(_json_case("valid-skin-ibm-without-data", "valid", json.dumps(zeros).encode(),
-                          {**SKINNED_OK, "validate": {1}, "verify": {0, 1}}, valid=True))
+                          {**SKINNED_OK, "verify": {0, 1}}, valid=True))
     # used, a buffer without data is an error: refused with its reason
     used = copy.deepcopy(g)
     del used["buffers"][0]

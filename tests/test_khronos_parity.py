@@ -607,3 +607,19 @@ def test_valid_inverse_bind_matrices_without_data_pass(corpus):
         if mutation == "ibm_without_data":
             codes = {f.code: f.severity for f in corpus["plain"].findings if Path(f.file) == path}
             assert codes.get("ibm-not-invertible") in (None, V.WARNING), path.name
+
+
+def test_build_copes_with_zero_inverse_bind_matrices(corpus, tmp_path):
+    # zero matrices collapse every vertex onto its joints' origin, but they are valid glTF:
+    # build writes them (with the last row glTF requires) and its outputs stay valid
+    from skellod_cli import pipeline
+
+    paths = [p for p, m in corpus["files"].items() if m in ("ibm_zero", "ibm_without_data")
+             and p.parent.name in ("Khronos_RiggedSimple_glb", "rig")]
+    assert len(paths) == 4
+    outputs = []
+    for path in paths:
+        result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / path.stem))
+        outputs += [f for f in result.files if f.suffix == ".glb"]
+    for report in validate_files(outputs):
+        assert report["errors"] == 0, report["file"]

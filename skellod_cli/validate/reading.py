@@ -146,7 +146,6 @@ def _patch_references(gltf: dict) -> list[Problem]:
     """Remove channel targets past the node array."""
     out = []
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
     animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
     for a, anim in enumerate(animations):
         channels = anim.get("channels") if isinstance(anim, dict) else None

@@ -345,6 +345,21 @@ def output_count(a):
     a.replace(sampler["output"], np.concatenate([v, v[-1:]]))
 
 
+def output_format(a):
+    _, channel, sampler = _sampler(a, "rotation")
+    if sampler is None:
+        return False
+    count = a.gltf["accessors"][sampler["input"]]["count"]
+    sampler["output"] = a.accessor(np.zeros((count, 3)), FLOAT, "VEC3")
+
+
+def output_too_few(a):
+    _, _, sampler = _sampler(a, keys=2)
+    if sampler is None:
+        return False
+    a.replace(sampler["output"], a.values(sampler["output"])[:-1])
+
+
 def cubic_one_key(a):
     anim, channel, sampler = _sampler(a, "translation")
     if sampler is None:
@@ -443,6 +458,8 @@ MUTATIONS = {
     times_without_bounds: "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS",
     times_wrong_format: "ANIMATION_SAMPLER_INPUT_ACCESSOR_INVALID_FORMAT",
     output_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
+    output_too_few: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
+    output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
     cubic_one_key: "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS",
     rotation_not_unit: "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
     duplicate_target: "ANIMATION_DUPLICATE_TARGETS",

@@ -4,9 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.components import FLOAT
+from skellod_cli.components import BYTE, FLOAT, SHORT, UNSIGNED_BYTE, UNSIGNED_SHORT
+from skellod_cli.gltf_io.structure import PATH_TYPES
 from skellod_cli.rules import QUATERNION_TOLERANCE, Problem, pointer
 from skellod_cli.rules.names import anim_text
+
+# the component types glTF allows for each channel path's values (normalized if integer)
+OUTPUT_COMPONENTS = {"translation": {FLOAT}, "scale": {FLOAT},
+                     "rotation": {FLOAT, BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT},
+                     "weights": {FLOAT, BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT}}
+
+
+def output_format_ok(acc: dict, path: str) -> bool:
+    """Whether a sampler output accessor has a format glTF allows for the channel's path."""
+    ctype = acc.get("componentType")
+    return (acc.get("type") == PATH_TYPES[path] and ctype in OUTPUT_COMPONENTS[path]
+            and (ctype == FLOAT) != bool(acc.get("normalized", False)))
 
 
 def bad_times(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +139,7 @@ def channel_problems(gltf: dict) -> list[Problem]:
     for a, anim in enumerate(gltf.get("animations", [])):
         channels, samplers = anim.get("channels", []), anim.get("samplers", [])
         seen: dict[tuple[int, str], int] = {}
-        duplicates, matrix, counts, no_morphs, skinned = [], [], [], [], []
+        duplicates, matrix, counts, no_morphs, skinned, formats = [], [], [], [], [], []
         for c, channel in enumerate(channels):
             target = channel["target"]
             if "node" not in target or not _index(target["node"], len(nodes)):
@@ -144,11 +157,15 @@ def channel_problems(gltf: dict) -> list[Problem]:
             elif target.get("path") == "weights" and not _morph_targets(gltf, node):
                 no_morphs.append(c)
             sampler = samplers[channel["sampler"]]
+            if target.get("path") in PATH_TYPES and not output_format_ok(
+                    accessors[sampler["output"]], target["path"]):
+                formats.append(c)
+                continue
             expected = accessors[sampler["input"]]["count"]
             expected *= 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
             if target.get("path") == "weights":
                 expected *= _morph_targets(gltf, node)
-            if expected and accessors[sampler["output"]]["count"] != expected:
+            if expected and accessors[sampler["output"]]["count"] != expected:  # more or fewer
                 counts.append(c)
         name = anim_text(gltf, a)
         # the validator reports each later channel once per earlier one with the same target
@@ -186,6 +203,14 @@ def channel_problems(gltf: dict) -> list[Problem]:
                                f"first: channel {skinned[0]})",
                                pointer("animations", a, "channels", skinned[0], "target"),
                                count=len(skinned)))
+        if formats:
+            out.append(Problem("anim-output-format", f"{name}: {len(formats)} channel(s) use "
+                               "samplers whose values have a format glTF does not allow for "
+                               "their path (translation and scale: float VEC3; rotation: float "
+                               "or normalized VEC4; weights: float or normalized SCALAR; first: "
+                               f"channel {formats[0]})",
+                               pointer("animations", a, "channels", formats[0], "sampler"),
+                               count=len(formats)))
         if counts:
             out.append(Problem("anim-output-count", f"{name}: {len(counts)} channel(s) use "
                                "samplers with more values than their key times call for (first: "

@@ -22,7 +22,9 @@ def animations(fc) -> None:
             what = f"{node_text(gltf, target['node'])} {target.get('path')}" if "node" in target \
                 else f"{target.get('path')}"
             drives.setdefault(channel["sampler"], []).append(what)
-            if target.get("path") == "rotation" and "node" in target:
+            if target.get("path") == "rotation" and "node" in target and \
+                    animation_rules.output_format_ok(gltf["accessors"][
+                        anim["samplers"][channel["sampler"]]["output"]], "rotation"):
                 rotations[channel["sampler"]] = rotations.get(channel["sampler"], 0) + 1
         name = anim_text(gltf, a)
         for s, sampler in enumerate(anim.get("samplers", [])):

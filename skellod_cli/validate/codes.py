@@ -125,6 +125,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "anim-target-skinned-node": (WARNING, "ANIMATION_CHANNEL_TARGET_NODE_SKIN", "a channel "
                                  "animates translation, rotation or scale of a skinned node, "
                                  "which does not move the mesh"),
+    "anim-output-format": (ERROR, "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT", "a "
+                           "channel's values have a format glTF does not allow for its path"),
     "anim-output-count": (ERROR, "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT", "a sampler "
                           "has more values than its key times call for"),
     "anim-cubic-one-key": (ERROR, "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS", "a "
@@ -145,7 +147,7 @@ DATA_RULES = ("data-not-finite", "indices-out-of-range")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
                    "anim-duplicate-target", "anim-target-matrix", "anim-weights-no-morphs",
-                   "anim-target-skinned-node", "anim-output-count", "anim-cubic-one-key",
+                   "anim-target-skinned-node", "anim-output-format", "anim-output-count", "anim-cubic-one-key",
                    "anim-target-missing")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.

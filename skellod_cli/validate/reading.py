@@ -11,6 +11,7 @@ from skellod_cli.errors import InputError, SkellodError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
+from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules.names import anim_text, is_index, ptr
 from skellod_cli.rules.skins import ibm_format_ok
 
@@ -117,6 +118,8 @@ def _patch_for_checks(gltf: dict) -> bool:
                                   "min": [0.0], "max": [0.0]})
                 sampler["input"] = len(accessors) - 1
                 changed = True
+        if isinstance(samplers, list):
+            changed |= _patch_outputs(anim, accessors)
     for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for prim in prims if isinstance(prims, list) else []:
@@ -134,6 +137,38 @@ def _patch_for_checks(gltf: dict) -> bool:
                         attrs.pop(k, None)
                     changed = True
                 i += 1
+    return changed
+
+
+def _patch_outputs(anim: dict, accessors: list) -> bool:
+    """Point each channel whose values have a format glTF forbids for its path, or too few
+    values for its key times, at a new sampler of zeros; whether it changed any."""
+    changed = False
+    samplers = anim["samplers"]
+    channels = anim.get("channels") if isinstance(anim.get("channels"), list) else []
+    for channel in channels:
+        s = channel.get("sampler") if isinstance(channel, dict) else None
+        target = channel.get("target") if isinstance(channel, dict) else None
+        if not is_index(s, len(samplers)) or not isinstance(target, dict) or \
+                target.get("path") not in animation_rules.PATH_TYPES or \
+                not isinstance(samplers[s], dict):
+            continue
+        sampler, path = samplers[s], target["path"]
+        i, o = sampler.get("input"), sampler.get("output")
+        if not (is_index(i, len(accessors)) and is_index(o, len(accessors))
+                and isinstance(accessors[i], dict) and isinstance(accessors[o], dict)
+                and isinstance(accessors[i].get("count"), int)
+                and isinstance(accessors[o].get("count"), int)):
+            continue
+        keys = accessors[i]["count"] * (3 if sampler.get("interpolation") == "CUBICSPLINE" else 1)
+        if animation_rules.output_format_ok(accessors[o], path) and (
+                path == "weights" or accessors[o]["count"] >= keys):
+            continue
+        accessors.append({"componentType": FLOAT, "type": animation_rules.PATH_TYPES[path],
+                          "count": max(keys, accessors[o]["count"])})
+        samplers.append(dict(sampler, output=len(accessors) - 1))
+        channel["sampler"] = len(samplers) - 1
+        changed = True
     return changed
 
 

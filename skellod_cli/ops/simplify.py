@@ -188,7 +188,7 @@ def vipm_lods(
     # -0.0 and 0.0 must weld: both our weld and meshoptimizer's compare position bits
     pos = pos + np.float32(0.0)
     wid, first = weld_positions(pos)
-    used = np.unique(idx)
+    used = _used_vertices(idx, n)
     scale = float((pos[used].max(axis=0) - pos[used].min(axis=0)).max()) if used.size else 0.0
     mesh = _Mesh(pos, wid, pos[first], attrs, weights, core, options.lock_border,
                  options.regularize, scale)
@@ -203,7 +203,7 @@ def vipm_lods(
             lods.append(cur)
             errors.append(errors[-1])
             continue
-        new, error = step(mesh, copy_of[cur], target)
+        new, error = step(mesh, copy_of[cur] if copy_of is not None else cur, target)
         if options.optimize_cache and cache_core is not None and new.size:
             new = cache_core.optimize_vertex_cache(new, n)
         lods.append(new)
@@ -292,14 +292,55 @@ def weld_vertices(columns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray
     if not n:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     rows = [np.ascontiguousarray(c).reshape(n, -1).view(np.uint8).reshape(n, -1) for c in columns]
-    key = np.ascontiguousarray(np.concatenate(rows, axis=1) if len(rows) > 1 else rows[0])
-    # one opaque scalar per row: a 1-D unique sorts far faster than unique(axis=0)
-    packed = key.view(np.dtype((np.void, key.shape[1]))).reshape(n)
-    _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
+    width = sum(r.shape[1] for r in rows)
+    # each row as whole 64-bit words (zero padded), so rows compare and hash word by word
+    key = np.zeros((n, -(-width // 8) * 8), np.uint8)
+    at = 0
+    for r in rows:
+        key[:, at:at + r.shape[1]] = r
+        at += r.shape[1]
+    words = key.view(np.uint64)
+    found = _equal_rows(words)
+    if found is None:  # two different rows share a hash: sort the rows themselves
+        packed = key.view(np.dtype((np.void, key.shape[1]))).reshape(n)
+        found = np.unique(packed, return_index=True, return_inverse=True)[1:]
+    first, inverse = found
     rank = np.argsort(first, kind="stable")
     renumber = np.zeros(len(first), np.int64)
     renumber[rank] = np.arange(len(first))
     return renumber[inverse.reshape(-1)], first[rank].astype(np.int64)
+
+
+def _equal_rows(words: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Groups of equal rows of (n, w) uint64 words, found by sorting one 64-bit hash per row
+    (a sort of n integers, where sorting whole rows costs seconds on a million vertices).
+
+    Returns (first (g,) int64, the lowest row of each group in hash order; group (n,) int64 of
+    each row), or None when two different rows share a hash (then nothing is decided here).
+    """
+    mix = np.uint64(0x9E3779B97F4A7C15)
+    h = np.zeros(len(words), np.uint64)
+    for c in range(words.shape[1]):  # a loop over words, not rows
+        h ^= words[:, c]
+        h *= mix
+        h ^= h >> np.uint64(29)
+    order = np.argsort(h, kind="stable")  # stable: each group starts with its lowest row
+    sorted_h = h[order]
+    starts = np.ones(len(order), bool)
+    starts[1:] = sorted_h[1:] != sorted_h[:-1]
+    # rows of one hash are all equal exactly when each equals the one before it
+    tied = np.flatnonzero(~starts)
+    if tied.size and (words[order[tied]] != words[order[tied - 1]]).any():
+        return None
+    group = np.empty(len(order), np.int64)
+    group[order] = np.cumsum(starts) - 1
+    return order[starts].astype(np.int64), group
+
+
+def _used_vertices(indices: np.ndarray, n: int) -> np.ndarray:
+    """(u,) int64 sorted distinct values of an index array whose values lie in [0, n): what
+    np.unique gives, counted instead of sorted or hashed (seconds on millions of indices)."""
+    return np.flatnonzero(np.bincount(np.asarray(indices).reshape(-1), minlength=n))
 
 
 def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -610,11 +651,13 @@ def _resolve_backend(name: str) -> tuple[str, MeshoptCore | None]:
     return "fast-simplification", None
 
 
-def _representatives(identical: np.ndarray | None, used: np.ndarray, n: int) -> np.ndarray:
-    """(n,) uint32: each vertex's stand-in, the lowest used vertex with its id in `identical`."""
-    copy_of = np.arange(n, dtype=np.uint32)
+def _representatives(identical: np.ndarray | None, used: np.ndarray, n: int
+                     ) -> np.ndarray | None:
+    """(n,) uint32: each vertex's stand-in, the lowest used vertex with its id in `identical`;
+    None when every vertex stands for itself (no copy of the index buffer is needed then)."""
     if identical is None or not used.size:
-        return copy_of
+        return None
+    copy_of = np.arange(n, dtype=np.uint32)
     ids = np.asarray(identical, np.int64).reshape(-1)
     if ids.shape != (n,):
         raise ValueError(f"identical must be ({n},), got shape {ids.shape}")
@@ -623,7 +666,7 @@ def _representatives(identical: np.ndarray | None, used: np.ndarray, n: int) -> 
     lowest = np.zeros(int(ids.max()) + 1, np.uint32)
     lowest[present] = used[first]
     copy_of[used] = lowest[ids[used]]
-    return copy_of
+    return None if len(present) == len(used) else copy_of
 
 
 def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -631,19 +674,23 @@ def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndar
     triangles that welding collapses to zero area."""
     tri = mesh.wid[cur].reshape(-1, 3)
     tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
-    wused, local = np.unique(tri, return_inverse=True)
-    return wused, local.reshape(-1, 3)
+    wused = _used_vertices(tri, len(mesh.wpositions))
+    local = np.zeros(len(mesh.wpositions), np.int64)
+    local[wused] = np.arange(len(wused))
+    return wused, local[tri]
 
 
 def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
                ) -> tuple[np.ndarray, float]:
     """Simplify the split vertices of `cur` towards `target` triangles (compacted: cheaper
     than Sparse); returns the result nearest the target over a few requests and its error."""
-    used = np.unique(cur)
+    used = _used_vertices(cur, len(mesh.positions))
     if len(used) == len(mesh.positions):  # every vertex is used: no compacted copies
         local, positions, attrs = cur, mesh.positions, mesh.attributes
     else:
-        local = np.searchsorted(used, cur).astype(np.uint32)
+        lookup = np.zeros(len(mesh.positions), np.uint32)
+        lookup[used] = np.arange(len(used), dtype=np.uint32)
+        local = lookup[cur]
         positions = mesh.positions[used]
         attrs = mesh.attributes[used] if mesh.attributes is not None else None
     best, ask = None, target
@@ -679,7 +726,7 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
     wattrs = None
     if mesh.attributes is not None:
         # one value per welded vertex: the mean over the split vertices that LOD still uses
-        split = np.unique(out)
+        split = _used_vertices(out, len(mesh.positions))
         slot = np.searchsorted(wused, mesh.wid[split])
         sums = np.zeros((len(wused), mesh.attributes.shape[1]))
         np.add.at(sums, slot, mesh.attributes[split])
@@ -800,7 +847,7 @@ def _unweld(mesh: _Mesh, cur: np.ndarray, wout: np.ndarray) -> np.ndarray:
     fan = np.stack([np.bincount(src.reshape(-1), weights=to_centroid[..., c].reshape(-1),
                                 minlength=len(mesh.positions)) for c in range(3)], axis=1)
     fan /= np.maximum(np.linalg.norm(fan, axis=1, keepdims=True), 1e-30)
-    used = np.unique(src)
+    used = _used_vertices(src, len(mesh.positions))
     candidates = used[np.lexsort((used, mesh.wid[used]))]  # grouped by welded vertex
     cand_w = mesh.wid[candidates]
     corners_w = out_w[miss].reshape(-1)

@@ -81,11 +81,12 @@ def drawn_counts(out: Output) -> tuple[int, int]:
     return sum(t for t, _ in drawn), sum(v for _, v in drawn)
 
 
-def provenance(input_path: Path, ch, options: dict, files: list[tuple[Path, bytes]]) -> dict:
+def provenance(input_path: Path, ch, options: dict, files: list[tuple[Path, str]]) -> dict:
     """What a build was made from and what it wrote, so a rerun can tell it is up to date.
 
     `sources` are the files read beside the input (buffers, images, sidecar, folder profile),
-    relative to the input's folder; `outputs` every file written except the manifest itself.
+    relative to the input's folder; `outputs` every file written except the manifest itself,
+    from `files`: (path, SHA-256 in hex) of each.
     """
     from skellod_cli import __version__
 
@@ -94,8 +95,7 @@ def provenance(input_path: Path, ch, options: dict, files: list[tuple[Path, byte
     # a missing image is left out of the outputs, not an error: record it as missing
     sources = [{"file": relative(p, folder), "sha256": sha256_file(p) if p.is_file() else None}
                for p in dict.fromkeys(Path(p) for p in read)]
-    outputs = [{"file": path.name, "sha256": hashlib.sha256(data).hexdigest()}
-               for path, data in files]
+    outputs = [{"file": path.name, "sha256": digest} for path, digest in files]
     return {"tool": f"skellod {__version__}", "options": options, "sources": sources,
             "outputs": outputs}
 

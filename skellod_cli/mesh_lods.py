@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from skellod_cli.components import UNSIGNED_INT, UNSIGNED_SHORT
+from skellod_cli.components import FLOAT, UNSIGNED_INT, UNSIGNED_SHORT
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import simplify, surface
@@ -45,7 +45,9 @@ PROBES = 2048        # dropped vertices measured per LOD when choosing between w
 MEAN_WEIGHT = 2.0    # the mean distance's share of that choice: the largest alone is one vertex
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
-BIG_POSES = 4        # and weighs at most this many of the sampled poses
+BIG_POSES = 4        # and weighs at most this many of the sampled poses,
+BIG_POSE_VALUES = 4_000_000  # and at most about this many pose coordinates (at least one pose):
+                             # each attribute column costs the core ~23 bytes per vertex
 
 
 @dataclass
@@ -98,10 +100,11 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
             if prim.get("mode", TRIANGLES) != TRIANGLES or "POSITION" not in attrs:
                 result.primitives[key] = PrimitiveLayout(m, p, "not-triangles")
                 continue
-            positions = doc.floats(attrs["POSITION"]).astype(np.float32)
+            positions = _float32(doc, attrs["POSITION"])
             n = len(positions)
-            indices = (doc.accessor(prim["indices"])[:, 0].astype(np.uint32) if "indices" in prim
-                       else np.arange(n - n % 3, dtype=np.uint32))
+            # views of the stored values where they already are float32 / uint32
+            indices = (doc.accessor(prim["indices"])[:, 0].astype(np.uint32, copy=False)
+                       if "indices" in prim else np.arange(n - n % 3, dtype=np.uint32))
             if indices.size // 3 < simplify.MIN_TRIANGLES or (indices.size and indices.max() >= n):
                 result.primitives[key] = PrimitiveLayout(m, p, "too-small")
                 continue
@@ -125,6 +128,14 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
     result.primitives = dict(sorted(result.primitives.items()))
     progress.done()
     return result
+
+
+def _float32(doc: Document, index: int) -> np.ndarray:
+    """Accessor `index` as float32 (n, k): the stored values themselves (read-only) when they
+    are floats, so no float64 copy of a big mesh is made or cached."""
+    if doc.json["accessors"][index]["componentType"] == FLOAT:
+        return doc.accessor(index)
+    return doc.floats(index).astype(np.float32)
 
 
 def mesh_scales(doc: Document) -> dict[int, float]:
@@ -234,18 +245,21 @@ def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshO
                 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Normals and posed positions, scaled so the simplifier weighs them against the extent.
 
-    A big primitive weighs at most BIG_POSES of the poses: meshoptimizer's memory grows by
-    about 16 bytes per vertex for each attribute column.
+    A big primitive weighs at most BIG_POSES of the poses, fewer where they would hold more
+    than BIG_POSE_VALUES coordinates: meshoptimizer's memory grows by about 23 bytes per vertex
+    for each attribute column (11 MB per column at 500,000 vertices, its peak with 15 columns
+    is seven times the file of such a character).
     """
     attrs = prim["attributes"]
-    normals = doc.floats(attrs["NORMAL"]) if "NORMAL" in attrs else None
+    normals = _float32(doc, attrs["NORMAL"]) if "NORMAL" in attrs else None
     if normals is not None and len(normals) != len(positions):
         normals = None
     poses = []
     if posed is not None and len(posed) == len(positions):
         poses = list(range(posed.shape[1] // 3))
-        if big and len(poses) > BIG_POSES:
-            poses = poses[::math.ceil(len(poses) / BIG_POSES)]
+        cap = max(1, min(BIG_POSES, BIG_POSE_VALUES // (3 * len(positions) or 1)))
+        if big and len(poses) > cap:
+            poses = poses[::math.ceil(len(poses) / cap)]
     width = (3 if normals is not None else 0) + 3 * len(poses)
     if not width:
         return None, None

@@ -25,8 +25,8 @@ from skellod_cli.character import (  # noqa: F401  (re-exported: the shared firs
 )
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
-from skellod_cli.gltf_io.atomic import write_files
-from skellod_cli.gltf_io.writer import Output, image_data, to_glb, to_gltf
+from skellod_cli.gltf_io.atomic import Staging, write_files
+from skellod_cli.gltf_io.writer import Output, glb_chunks, gltf_chunks, image_data
 from skellod_cli.ops import simplify
 from skellod_cli.progress import SILENT, Progress
 from skellod_cli.rules import Problem, repairs
@@ -126,64 +126,83 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
                                          lock_border=options.lock_borders)
     with _timed(timings, "simplify"), _backend_notice(warnings):
         deformation = poses(ch) if any(f < 1.0 for f in fractions) else None
+        ch.doc.forget_floats()  # the simplifier reads the stored float32 values
         try:
-            mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation, progress)
+            # the last reader of the poses: each primitive's are freed once it is simplified
+            mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options,
+                                       deformation.take if deformation else None, progress)
         except ImportError as exc:  # a simplifier asked for by name is not installed
             raise UsageError(f"--simplifier {options.simplifier}: {exc}",
                              hint="install it, or use --simplifier auto") from exc
+    del poses, deformation  # what was not taken (primitives not simplified) goes too
     if list(mesh_plan.fractions) != fractions:
         warnings.append("LOD triangle fractions must not grow with the level (each LOD is "
                         f"simplified from the one before); using {list(mesh_plan.fractions)}")
     stem, suffix = input_path.stem, output_suffix(input_path, options.format)
-    files: list[tuple[Path, bytes]] = []
-    images, image_uris = (_image_files(ch, options.out_dir, stem) if options.textures == "reference"
-                          else ([], None))
-    files += images
-    lods, outputs = [], []
-    progress.task("building LODs", len(plans))
-    for plan in plans:
-        out = Output(ch.doc)
-        with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
-            skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
-        meshed = mesh_lods.MeshResult()
-        if plan.level > 0:
-            with _timed(timings, "simplify"):
-                meshed = mesh_lods.apply(out, mesh_plan, plan.level, skinned.mesh_source,
-                                         mesh_options)
-        outputs.append((out, skinned))
-        if plan.level > 0 and not options.keep_animations:
-            prune_animations(out, ch)
-        name = f"{stem}.lod{plan.level}.{suffix}"
-        with _timed(timings, "write"):
-            encoded = _encode(out, options.out_dir, name, options.format, image_uris)
-        files += encoded
-        if plan.level == 0:
-            warnings.extend(out.warnings)
-        lods.append(manifest_mod.lod_entry(ch, plan, name, out, skinned, meshed))
-        lods[-1].update(manifest_mod.budget_entry(plan, choices))
-        lods[-1]["bytes"] = sum(len(data) for _, data in encoded)
-        progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
-    manifest = manifest_mod.manifest(ch, input_path, lods)
-    if images:
-        manifest["images"] = [{"file": path.name, "bytes": len(data)} for path, data in images]
-    if mesh_plan.primitives:
-        manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}
-    if options.chain:
-        progress.task("writing the LOD chain")
-        chain_name = f"{stem}.lods.{suffix}"
-        with _timed(timings, "write"):
-            chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
-            encoded = _encode(chain, options.out_dir, chain_name, options.format, image_uris)
-        files += encoded
-        manifest["chain_file"] = chain_name
-        manifest["chain_bytes"] = sum(len(data) for _, data in encoded)
-    manifest_path = options.out_dir / f"{stem}.skellod.json"
-    manifest["build"] = manifest_mod.provenance(input_path, ch, recorded_options(options), files)
-    files.append((manifest_path, (json.dumps(manifest, indent=2) + "\n").encode()))
     inputs = ch.doc.source_paths() + list(ch.config.sources)
-    progress.task("writing files")
-    with _timed(timings, "write"):
-        write_files(files, inputs=inputs)
+    # each file goes to its temporary file as soon as it is encoded, and all are renamed into
+    # place at the end: nothing is left behind if a later step fails
+    with Staging(inputs) as stage:
+        files: list[tuple[Path, str]] = []  # (path, sha256) of every file written, in order
+
+        def write(path: Path, chunks) -> int:
+            with _timed(timings, "write"):
+                size, digest = stage.write(path, chunks)
+            files.append((path, digest))
+            return size
+
+        images, image_uris = (_image_files(ch, options.out_dir, stem)
+                              if options.textures == "reference" else ([], None))
+        image_bytes = [(path, write(path, [data])) for path, data in images]
+        del images
+        lods, outputs = [], []
+        progress.task("building LODs", len(plans))
+        for plan in plans:
+            out = Output(ch.doc)
+            with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
+                skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
+            meshed = mesh_lods.MeshResult()
+            if plan.level > 0:
+                with _timed(timings, "simplify"):
+                    meshed = mesh_lods.apply(out, mesh_plan, plan.level, skinned.mesh_source,
+                                             mesh_options)
+            if options.chain:
+                outputs.append((out, skinned))
+            if plan.level > 0 and not options.keep_animations:
+                prune_animations(out, ch)
+            name = f"{stem}.lod{plan.level}.{suffix}"
+            with _timed(timings, "write"):
+                encoded = _encode(out, options.out_dir, name, options.format, image_uris)
+            size = sum(write(path, chunks) for path, chunks in encoded)
+            del encoded
+            if plan.level == 0:
+                warnings.extend(out.warnings)
+            lods.append(manifest_mod.lod_entry(ch, plan, name, out, skinned, meshed))
+            lods[-1].update(manifest_mod.budget_entry(plan, choices))
+            lods[-1]["bytes"] = size
+            progress.advance(1, f"LOD{plan.level}: {plan.bones} of {len(ch.skeleton)} joints")
+        manifest = manifest_mod.manifest(ch, input_path, lods)
+        if image_bytes:
+            manifest["images"] = [{"file": path.name, "bytes": size} for path, size in image_bytes]
+        if mesh_plan.primitives:
+            manifest["mesh_report"] = {"backend": _backend(mesh_plan), **mesh_plan.counts()}
+        if options.chain:
+            progress.task("writing the LOD chain")
+            chain_name = f"{stem}.lods.{suffix}"
+            with _timed(timings, "write"):
+                chain = chain_output(ch, plans, mesh_plan, outputs, mesh_options)
+                encoded = _encode(chain, options.out_dir, chain_name, options.format, image_uris)
+            del outputs, chain
+            manifest["chain_file"] = chain_name
+            manifest["chain_bytes"] = sum(write(path, chunks) for path, chunks in encoded)
+            del encoded
+        manifest_path = options.out_dir / f"{stem}.skellod.json"
+        manifest["build"] = manifest_mod.provenance(input_path, ch, recorded_options(options),
+                                                    files)
+        progress.task("writing files")
+        write(manifest_path, [(json.dumps(manifest, indent=2) + "\n").encode()])
+        with _timed(timings, "write"):
+            stage.commit()
     if options.verify or choices:  # a budget's LODs always record the error they measure
         progress.task("verifying")
         with _timed(timings, "verify"):
@@ -231,12 +250,13 @@ def _record_errors(input_path: Path, manifest_path: Path, manifest: dict, option
 
 
 def _encode(out: Output, folder: Path, name: str, fmt: str,
-            image_uris: dict[int, str] | None = None) -> list[tuple[Path, bytes]]:
+            image_uris: dict[int, str] | None = None) -> list[tuple[Path, list]]:
+    """The files of one output, each as the bytes-like pieces to write."""
     if fmt == "glb":
-        return [(folder / name, to_glb(out, image_uris))]
+        return [(folder / name, glb_chunks(out, image_uris))]
     bin_name = name.rsplit(".", 1)[0] + ".bin"
-    text, binary = to_gltf(out, bin_name, image_uris)
-    return [(folder / name, text), (folder / bin_name, binary)]
+    text, pieces = gltf_chunks(out, bin_name, image_uris)
+    return [(folder / name, [text]), (folder / bin_name, pieces)]
 
 
 TEXTURES = ("embed", "reference")
@@ -296,30 +316,53 @@ POSE_SAMPLES = 8  # poses of the animations the simplifier weighs: enough to see
 SKIN_BLOCK = 32768  # vertices skinned at once: the blend matrices of a block stay a few MB
 
 
-def _skinned_float32(doc, node: int, pose, world: np.ndarray) -> list[np.ndarray]:
-    """anim.skinned_positions as float32, skinned a block of vertices at a time, so a big mesh
-    never holds a (V, T * 12) float64 blend at once."""
+def _skin_into(doc, node: int, pose, world: np.ndarray, frames: list[np.ndarray]) -> None:
+    """anim.skinned_positions of each primitive p of `node`'s mesh, written as float32 into
+    frames[p] (V, 3 * T) (pose t in columns 3t..3t+2); a block of vertices at a time where the
+    primitive is skinned, so a big mesh never holds a (V, T * 12) float64 blend at once."""
     from skellod_cli import anim
     from skellod_cli.gltf_io.influences import influence_sets
 
     entry = doc.json["nodes"][node]
     prims = doc.json["meshes"][entry["mesh"]]["primitives"]
+    dests = [_as_poses(f) for f in frames]
     if not all("POSITION" in p["attributes"] and influence_sets(p["attributes"]) for p in prims):
-        return [p.astype(np.float32) for p in anim.skinned_positions(doc, node, pose, world)]
+        for dest, points in zip(dests, anim.skinned_positions(doc, node, pose, world)):
+            dest[:] = np.moveaxis(points, 0, 1)
+        return
     matrices = anim.skin_matrices(doc, entry["skin"], world)
     morph = anim.morph_weights(doc, node, pose)
-    out = []
-    for p, prim in enumerate(prims):
+    for p, (prim, dest) in enumerate(zip(prims, dests)):
         points = anim.primitive_points(doc, prim, morph)
         joints, weights = anim.influences(doc, prim, matrices.shape[1],
                                           f"mesh {entry['mesh']} primitive {p}")
-        frames = np.empty((len(world), points.shape[1], 3), np.float32)
         for start in range(0, points.shape[1], SKIN_BLOCK):
             block = slice(start, start + SKIN_BLOCK)
-            frames[:, block] = anim.skin_points(points[:, block], joints[block],
-                                                weights[block], matrices)
-        out.append(frames)
-    return out
+            dest[block] = np.moveaxis(anim.skin_points(points[:, block], joints[block],
+                                                       weights[block], matrices), 0, 1)
+
+
+def _as_poses(columns: np.ndarray) -> np.ndarray:
+    """(V, 3 * T) columns viewed as (V, T, 3); never a copy, so writes land in `columns`."""
+    view = columns.view()
+    view.shape = (len(columns), columns.shape[1] // 3, 3)
+    return view
+
+
+class Poses:
+    """Positions of each skinned primitive's vertices in the sampled poses: (mesh, primitive)
+    -> (V, 3 * poses) float32, read-only and stored once (callers share it, never copy it)."""
+
+    def __init__(self, arrays: dict[tuple[int, int], np.ndarray]):
+        self.arrays = arrays
+
+    def __call__(self, mesh: int, prim: int) -> np.ndarray | None:
+        return self.arrays.get((mesh, prim))
+
+    def take(self, mesh: int, prim: int) -> np.ndarray | None:
+        """The poses of (mesh, prim), forgotten here: for the last reader, so a big mesh's
+        poses are freed as soon as it is simplified."""
+        return self.arrays.pop((mesh, prim), None)
 
 
 def _sampled_once(sample: Callable[[Character], mesh_lods.Deformation | None]):
@@ -337,7 +380,8 @@ def _sampled_once(sample: Callable[[Character], mesh_lods.Deformation | None]):
 def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
     """Positions of each skinned primitive's vertices in a few poses sampled from the animations.
 
-    Returns a function (mesh, primitive) -> (V, 3 * poses) float32, or None without animations.
+    Returns Poses, a function (mesh, primitive) -> (V, 3 * poses) float32, or None without
+    animations.
     """
     doc = ch.doc
     clips = doc.json.get("animations", [])
@@ -351,22 +395,25 @@ def deformation_for(ch: Character) -> mesh_lods.Deformation | None:
         picks += [(c, duration * (i + 1) / (per_clip + 1)) for i in range(per_clip)]
         if len(picks) >= POSE_SAMPLES:
             break
-    posed: dict[tuple[int, int], list[np.ndarray]] = {}
     owner: dict[int, int] = {}
     for n in anim.skinned_nodes(doc):
         owner.setdefault(doc.json["nodes"][n]["mesh"], n)
+    posed: dict[tuple[int, int], np.ndarray] = {}
+    for m in owner:
+        for p, prim in enumerate(doc.json["meshes"][m]["primitives"]):
+            count = (doc.json["accessors"][prim["attributes"]["POSITION"]]["count"]
+                     if "POSITION" in prim["attributes"] else 0)
+            posed[(m, p)] = np.empty((count, 3 * len(picks)), np.float32)
+    done = 0
     for c in sorted({c for c, _ in picks}):
         times = np.array([t for cc, t in picks if cc == c])
         pose = anim.sample_locals(doc, c, times)
         world = anim.world_matrices(doc, pose)
         for m, n in owner.items():
-            for p, points in enumerate(_skinned_float32(doc, n, pose, world)):
-                posed.setdefault((m, p), []).extend(points)
-
-    def attributes(mesh: int, prim: int) -> np.ndarray | None:
-        frames = posed.get((mesh, prim))
-        if not frames:
-            return None
-        return np.concatenate(frames, axis=1, dtype=np.float32)
-
-    return attributes
+            count = len(doc.json["meshes"][m]["primitives"])
+            _skin_into(doc, n, pose, world, [posed[(m, p)][:, 3 * done:3 * (done + len(times))]
+                                            for p in range(count)])
+        done += len(times)
+    for a in posed.values():
+        a.flags.writeable = False
+    return Poses(posed)

@@ -108,22 +108,41 @@ def _rebind_mesh(out: Output, ch: Character, plan: LodPlan, m: int, s: int, lod:
                                 "the skin's joint 0, as players do")
         # (3) Merge, keep the strongest, renormalize in the stored type.
         w_type = w_acc["componentType"] if w_acc["componentType"] in reduce_mod.UNITS else FLOAT
-        cleaned = reduce_mod.clean(folded, weights, limit, reduce_mod.UNITS[w_type])
         result.max_influences = max(result.max_influences, limit)
         # 8-bit joint indices cannot address more than 256 joints
         j_type = UNSIGNED_SHORT if len(lod.entries) > 256 else j_acc["componentType"]
-        stored = reduce_mod.stored_weights(cleaned, w_type)
+        stored_joints, stored = _cleaned(folded, weights, limit, w_type, DTYPES[j_type])
         for n in names:
             attrs.pop(n)
         written = {}
-        for i in range(cleaned.joints.shape[1] // 4):
+        for i in range(stored.shape[1] // 4):
             cols = slice(4 * i, 4 * i + 4)
-            written[f"JOINTS_{i}"] = out.add_accessor(
-                cleaned.joints[:, cols].astype(DTYPES[j_type]), j_type, "VEC4")
+            written[f"JOINTS_{i}"] = out.add_accessor(stored_joints[:, cols], j_type, "VEC4")
             written[f"WEIGHTS_{i}"] = out.add_accessor(stored[:, cols], w_type, "VEC4",
                                                        normalized=w_type != FLOAT)
         attrs.update(written)
         shared[key] = written
+
+
+CLEAN_BLOCK = 65536  # vertices cleaned at once: reduce.clean's int64 temporaries stay a few MB
+
+
+def _cleaned(joints: np.ndarray, weights: np.ndarray, limit: int, w_type: int,
+             j_dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """reduce.clean and stored_weights, a block of vertices at a time (each row is cleaned on
+    its own), written straight into the stored types: joints (V, M) `j_dtype`, weights (V, M).
+
+    joints (V, m) int64 already remapped, weights (V, m) float64.
+    """
+    slots = -(-limit // 4) * 4
+    out_j = np.empty((len(joints), slots), j_dtype)
+    out_w = np.empty((len(joints), slots), DTYPES[w_type])
+    for start in range(0, len(joints), CLEAN_BLOCK):
+        rows = slice(start, start + CLEAN_BLOCK)
+        cleaned = reduce_mod.clean(joints[rows], weights[rows], limit, reduce_mod.UNITS[w_type])
+        out_j[rows] = cleaned.joints
+        out_w[rows] = reduce_mod.stored_weights(cleaned, w_type)
+    return out_j, out_w
 
 
 def _skin_extras(ch: Character, plan: LodPlan, lod: SkinLod) -> dict:

@@ -33,7 +33,8 @@ def element_size(ctype: int, type_: str) -> int:
 
 
 def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> np.ndarray:
-    """Accessor values as a new (count, components) array of the accessor's dtype, sparse applied."""
+    """Accessor values as (count, components) in the accessor's dtype, sparse applied: a
+    read-only view of the buffer where the values are tightly packed, else a new array."""
     acc = gltf["accessors"][index]
     ctype, type_, count = acc["componentType"], acc["type"], acc["count"]
     dtype, ncomp = DTYPES[ctype], COMPONENTS[type_]
@@ -59,6 +60,7 @@ def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> 
                              f"{count}", file)
         vals = _strided(buffers[vview["buffer"]], vview.get("byteOffset", 0) + val.get("byteOffset", 0),
                         None, n, ctype, type_)
+        values = values.copy()  # never write into the buffer a view may read
         values[idx] = vals
     return values
 
@@ -71,6 +73,8 @@ def _strided(data: bytes, offset: int, stride: int | None, count: int, ctype: in
     stride = stride or size
     base = np.frombuffer(data, np.uint8, count=(stride * (count - 1) + size) if count else 0,
                          offset=offset)
+    if stride == size and rows == padded:  # tightly packed: a view of the buffer, not a copy
+        return base.view(dtype).reshape(count, cols * rows)
     rows_bytes = np.lib.stride_tricks.as_strided(base, shape=(count, size), strides=(stride, 1))
     flat = np.ascontiguousarray(rows_bytes).view(dtype).reshape(count, cols, padded)
     return np.ascontiguousarray(flat[:, :, :rows].reshape(count, cols * rows))

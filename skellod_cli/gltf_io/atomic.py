@@ -9,6 +9,7 @@ set of outputs, and earlier outputs at the same paths are restored.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import signal
 import tempfile
@@ -59,30 +60,66 @@ def write_files(files: list[tuple[Path, bytes]], inputs: Iterable[Path] = ()) ->
     """
     _refuse_inputs([p for p, _ in files], inputs)
     for path, _ in files:
-        if path.is_dir():
-            raise WriteError("cannot write: a folder of that name exists", str(path))
-    temps: list[tuple[str, Path]] = []
-    try:
+        _refuse_folder(path)
+    with Staging(inputs) as stage:
         for path, data in files:
-            folder = path.parent
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                with _signals_held():  # a temporary file is never created without being tracked
-                    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-                    temps.append((tmp, path))
-            except OSError as exc:
-                raise WriteError(f"cannot write to {folder}: {exc.strerror}", str(path)) from None
-            try:
-                os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(data)
-            except OSError as exc:
-                raise WriteError(f"cannot write: {exc.strerror}", str(path)) from None
+            stage.write(path, [data])
+        stage.commit()
+
+
+class Staging:
+    """Files written one by one to temporary files beside their targets, as they are made,
+    and renamed into place together by `commit`; leaving the block without a commit (an
+    error, an interrupt) removes them. So a big output never waits in memory for the others.
+
+        with Staging(inputs) as stage:
+            size, digest = stage.write(path, chunks)   # chunks: bytes-like pieces of the file
+            stage.commit()
+    """
+
+    def __init__(self, inputs: Iterable[Path] = ()):
+        self.inputs = list(inputs)
+        self.temps: list[tuple[str, Path]] = []
+
+    def __enter__(self) -> Staging:
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.discard()
+        return False
+
+    def write(self, path: Path, chunks: Iterable) -> tuple[int, str]:
+        """Write the bytes-like `chunks`, in order, as the file `path` will hold them; returns
+        its size and SHA-256 (hex). Refuses an input and a folder in the way (nothing is left)."""
+        _refuse_inputs([path], self.inputs)
+        _refuse_folder(path)
+        folder = path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with _signals_held():  # a temporary file is never created without being tracked
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+                self.temps.append((tmp, path))
+        except OSError as exc:
+            raise WriteError(f"cannot write to {folder}: {exc.strerror}", str(path)) from None
+        digest, size = hashlib.sha256(), 0
+        try:
+            os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
+            with os.fdopen(fd, "wb") as fh:
+                for chunk in chunks:
+                    fh.write(chunk)
+                    digest.update(chunk)
+                    size += memoryview(chunk).nbytes
+        except OSError as exc:
+            raise WriteError(f"cannot write: {exc.strerror}", str(path)) from None
+        return size, digest.hexdigest()
+
+    def commit(self) -> None:
+        """Rename every file written into place, all or none (then the error is raised)."""
         done = None
         try:
             with _signals_held() as interrupted:
-                done = _commit(temps, interrupted)
-                temps.clear()
+                done = _commit(self.temps, interrupted)
+                self.temps = []
         except KeyboardInterrupt:
             # held back during the renames, delivered as the block ends: undo them after all
             if done is not None:
@@ -93,13 +130,21 @@ def write_files(files: list[tuple[Path, bytes]], inputs: Iterable[Path] = ()) ->
             if backup:
                 with contextlib.suppress(OSError):
                     os.unlink(backup)
-    finally:
+
+    def discard(self) -> None:
+        """Remove the temporary files not committed."""
         with _signals_held():
-            for tmp, _ in temps:
+            for tmp, _ in self.temps:
                 try:
                     os.unlink(tmp)
                 except OSError:
                     pass
+            self.temps = []
+
+
+def _refuse_folder(path: Path) -> None:
+    if path.is_dir():
+        raise WriteError("cannot write: a folder of that name exists", str(path))
 
 
 def _commit(temps: list[tuple[str, Path]], interrupted) -> list[tuple[Path, str | None]]:

@@ -134,6 +134,12 @@ class Document:
             self._cache[key] = array
         return self._cache[key]
 
+    def forget_floats(self) -> None:
+        """Drop the float64 copies `floats` keeps (they are made again when asked for): on a big
+        mesh they weigh as much as the file, and a long step may not need them."""
+        for key in [k for k in self._cache if k[0] == "float"]:
+            del self._cache[key]
+
     def image_bytes(self, index: int) -> tuple[bytes, str] | None:
         """Bytes and mime type of image `index` when it lives in a URI; None when in a buffer view."""
         image = self.json["images"][index]

@@ -90,37 +90,49 @@ class Output:
         return index
 
 
-def to_glb(out: Output, image_uris: dict[int, str] | None = None) -> bytearray:
-    """The output as GLB bytes; images in `image_uris` (index -> URI) are referenced, not embedded."""
-    gltf, binary = _pack(out, image_uris)
-    if binary:
-        gltf["buffers"] = [{"byteLength": len(binary)}]
+def glb_chunks(out: Output, image_uris: dict[int, str] | None = None) -> list:
+    """The output as a GLB file: bytes-like pieces (header, JSON chunk, then each buffer view
+    as a view of its values) to write one after the other. Nothing big is copied, so a big
+    character never holds a second, encoded copy of its binary; images in `image_uris`
+    (index -> URI) are referenced, not embedded."""
+    gltf, pieces, length = _pack(out, image_uris)
+    if length:
+        gltf["buffers"] = [{"byteLength": length}]
     else:
         gltf.pop("buffers", None)
     text = _dump(gltf)
     text += b" " * (-len(text) % 4)
-    pad = -len(binary) % 4
-    size = 12 + 8 + len(text) + (8 + len(binary) + pad if binary else 0)
-    # one buffer filled in place: a big character's binary chunk is copied once, not per step
-    glb = bytearray(struct.pack("<III", GLB_MAGIC, 2, size))
-    glb += struct.pack("<II", len(text), CHUNK_JSON)
-    glb += text
-    if binary:
-        glb += struct.pack("<II", len(binary) + pad, CHUNK_BIN)
-        glb += binary
-        glb += b"\0" * pad
-    return glb
+    pad = -length % 4
+    size = 12 + 8 + len(text) + (8 + length + pad if length else 0)
+    head = [struct.pack("<III", GLB_MAGIC, 2, size), struct.pack("<II", len(text), CHUNK_JSON),
+            text]
+    if not length:
+        return head
+    return [*head, struct.pack("<II", length + pad, CHUNK_BIN), *pieces, b"\0" * pad]
+
+
+def gltf_chunks(out: Output, bin_name: str, image_uris: dict[int, str] | None = None
+                ) -> tuple[bytes, list]:
+    """The output as (.gltf JSON bytes, the .bin as bytes-like pieces, see glb_chunks); the JSON
+    refers to the .bin as `bin_name`."""
+    gltf, pieces, length = _pack(out, image_uris)
+    if length:
+        gltf["buffers"] = [{"byteLength": length, "uri": bin_name}]
+    else:
+        gltf.pop("buffers", None)
+    return _dump(gltf, indent=True), pieces
+
+
+def to_glb(out: Output, image_uris: dict[int, str] | None = None) -> bytes:
+    """The output as GLB bytes (glb_chunks joined)."""
+    return b"".join(glb_chunks(out, image_uris))
 
 
 def to_gltf(out: Output, bin_name: str, image_uris: dict[int, str] | None = None
-            ) -> tuple[bytes, bytearray]:
+            ) -> tuple[bytes, bytes]:
     """The output as (.gltf JSON bytes, .bin bytes); the JSON refers to the .bin as `bin_name`."""
-    gltf, binary = _pack(out, image_uris)
-    if binary:
-        gltf["buffers"] = [{"byteLength": len(binary), "uri": bin_name}]
-    else:
-        gltf.pop("buffers", None)
-    return _dump(gltf, indent=True), binary
+    text, pieces = gltf_chunks(out, bin_name, image_uris)
+    return text, b"".join(pieces)
 
 
 def _dump(gltf: dict, indent: bool = False) -> bytes:
@@ -140,23 +152,32 @@ def image_data(doc: Document, index: int) -> tuple[bytes, str]:
     return doc.image_bytes(index)
 
 
-def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, bytearray]:
+def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, list, int]:
+    """The JSON to write, and the one binary buffer as pieces laid end to end (each view's
+    bytes, padding between them) with its length."""
     gltf = copy.deepcopy(out.json)
     data = dict(out.data)
     prefix_of = dict(out.prefix_of)
     source = _prune_accessors(gltf, data, prefix_of)
     usage = _usage(gltf)
-    blob = bytearray()
+    pieces: list = []
+    length = 0
     views: list[dict] = []
 
-    def add_view(raw: bytes, target: int | None = None, stride: int | None = None) -> int:
-        blob.extend(b"\0" * (-len(blob) % ALIGN))
-        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)}
+    def add_view(raw, target: int | None = None, stride: int | None = None) -> int:
+        nonlocal length
+        pad = -length % ALIGN
+        if pad:
+            pieces.append(b"\0" * pad)
+            length += pad
+        size = memoryview(raw).nbytes
+        view = {"buffer": 0, "byteOffset": length, "byteLength": size}
         if stride:
             view["byteStride"] = stride
         if target:
             view["target"] = target
-        blob.extend(raw)
+        pieces.append(raw)
+        length += size
         views.append(view)
         return len(views) - 1
 
@@ -203,7 +224,7 @@ def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, 
         gltf["bufferViews"] = views
     else:
         gltf.pop("bufferViews", None)
-    return gltf, blob
+    return gltf, pieces, length
 
 
 def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[np.ndarray, int | None]:

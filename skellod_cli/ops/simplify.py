@@ -693,6 +693,8 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
         local = lookup[cur]
         positions = mesh.positions[used]
         attrs = mesh.attributes[used] if mesh.attributes is not None else None
+    if len(positions) >= TRIM_VERTICES:
+        _trim_heap()
     best, ask = None, target
     for _ in range(_RETRIES):
         out, error = mesh.core.simplify(local, positions, 3 * ask, attrs, mesh.weights,
@@ -706,6 +708,19 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
             break
         ask += target - out.size // 3  # undershot by the dropped triangles: ask for that many more
     return best
+
+
+TRIM_VERTICES = 65536  # meshes from this size hand freed memory back before the core runs
+
+
+def _trim_heap() -> None:
+    """Give the memory that earlier steps freed back to the system before the core makes its
+    big allocations: glibc keeps freed blocks of big arrays in its heap (tens of MB on a
+    million-triangle mesh). Does nothing where the C library is not glibc."""
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (AttributeError, OSError):
+        pass
 
 
 def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
@@ -731,6 +746,8 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
         sums = np.zeros((len(wused), mesh.attributes.shape[1]))
         np.add.at(sums, slot, mesh.attributes[split])
         wattrs = sums / np.bincount(slot, minlength=len(wused))[:, None]
+    if len(wused) >= TRIM_VERTICES:
+        _trim_heap()
     best, ask = None, target
     for _ in range(2 * _RETRIES):
         wout, werror = mesh.core.simplify(tri, mesh.wpositions[wused], 3 * ask, wattrs,

@@ -2,7 +2,8 @@
 
     python bench/build_probe.py INPUT SIDECAR OUT_DIR REPEATS [notrace]   # prints one JSON object
 
-Memory is reported two ways. Peak RSS growth: the process's peak resident set during the first
+Time is reported as wall seconds and as the process's CPU seconds (all threads), which a
+machine shared with other work disturbs less. Memory is reported two ways. Peak RSS growth: the process's peak resident set during the first
 build minus its resident set just before it, which counts everything the build touches,
 native libraries included (Linux: the peak is reset through /proc/self/clear_refs and read as
 VmHWM; elsewhere it falls back to ru_maxrss, whose peak may predate the build). Traced peak:
@@ -51,9 +52,18 @@ def ru_maxrss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kilobytes
 
 
-def build_once(options: pipeline.BuildOptions, source: Path) -> float:
-    start = time.perf_counter()
+def cpu_seconds() -> float:
+    """CPU time of this process so far (all its threads, user and system)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def build_once(options: pipeline.BuildOptions, source: Path, cpu: list | None = None) -> float:
+    """Wall seconds of one build; its CPU seconds are appended to `cpu` when given."""
+    start, start_cpu = time.perf_counter(), cpu_seconds()
     pipeline.build(source, options)
+    if cpu is not None:
+        cpu.append(cpu_seconds() - start_cpu)
     return time.perf_counter() - start
 
 
@@ -63,10 +73,12 @@ def first_build(options: pipeline.BuildOptions, source: Path) -> dict:
     before = status_mb("VmRSS")
     exact = before is not None and reset_peak()
     base = before if exact else ru_maxrss_mb()
-    seconds = build_once(options, source)
+    cpu: list[float] = []
+    seconds = build_once(options, source, cpu)
     peak = status_mb("VmHWM") if exact else ru_maxrss_mb()
-    return {"first_seconds": seconds, "rss_before_mb": base, "peak_rss_mb": peak,
-            "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss"}
+    return {"first_seconds": seconds, "first_cpu_seconds": cpu[0], "rss_before_mb": base,
+            "peak_rss_mb": peak, "peak_rss_growth_mb": peak - base,
+            "rss_method": "VmHWM" if exact else "ru_maxrss"}
 
 
 def main(argv: list[str]) -> None:
@@ -78,8 +90,11 @@ def main(argv: list[str]) -> None:
         pass  # the build falls back to fast-simplification and says so itself
     result = first_build(options, source)
     # later runs are warm (caches, page faults): their median is the steady build time
-    seconds = [build_once(options, source) for _ in range(repeats)]
+    cpu: list[float] = []
+    seconds = [build_once(options, source, cpu) for _ in range(repeats)]
     result["seconds"] = statistics.median(seconds) if seconds else result["first_seconds"]
+    result["all_seconds"] = [result["first_seconds"], *seconds]
+    result["all_cpu_seconds"] = [result["first_cpu_seconds"], *cpu]
     if "notrace" not in argv[4:]:
         tracemalloc.start()
         build_once(options, source)

@@ -84,6 +84,7 @@ BISECTIONS = 4           # runs refining the cap between one that stops short an
 # the largest one's peak resident set under PEAK_GOAL times its file size, its build time at
 # most GROWTH_GOAL times the first one's.
 SCALING_SIZES = (200_000, 1_000_000)
+SCALING_REPEATS = 2  # warm builds after the first one (whose peak memory is measured)
 PEAK_GOAL, GROWTH_GOAL = 10.0, 5.0
 
 
@@ -649,14 +650,15 @@ def bench_scaling(settings: Settings, tmp: Path) -> list[dict]:
             out = tmp / f"tube{triangles}-out"
             out.mkdir(parents=True, exist_ok=True)
             proc = subprocess.run([sys.executable, str(BENCH / "build_probe.py"), str(path),
-                                   str(sidecar), str(out), "1", "notrace"],
+                                   str(sidecar), str(out), str(SCALING_REPEATS), "notrace"],
                                   capture_output=True, text=True, timeout=1200)
             if proc.returncode != 0:
                 lines = (proc.stderr or proc.stdout).strip().splitlines()
                 raise RuntimeError(lines[-1] if lines else f"exit code {proc.returncode}")
             row.update(json.loads(proc.stdout.strip().splitlines()[-1]))
-            # the faster of the two builds: the machine is shared, so the slower one says less
-            row["best_seconds"] = min(row["first_seconds"], row["seconds"])
+            # the fastest build: the machine is shared, so the slower ones say less
+            row["best_seconds"] = min(row["all_seconds"])
+            row["best_cpu_seconds"] = min(row["all_cpu_seconds"])
         except Exception as exc:  # noqa: BLE001
             row["notes"] = [failure(exc)]
         rows.append(row)
@@ -668,16 +670,18 @@ def print_scaling(rows: list[dict]) -> None:
             "influences, one clip; LODs 50%/0.5 and 25%/0.25, chain=True; a fresh process each)")
     first = next((r for r in rows if "best_seconds" in r), None)
 
-    def growth(r: dict) -> str:
-        if first is None or "best_seconds" not in r:
+    def growth(r: dict, key: str) -> str:
+        if first is None or key not in r:
             return "-"
-        return num(r["best_seconds"] / first["best_seconds"], ".2f")
+        return num(r[key] / first[key], ".2f")
 
     print(table([
         Column("triangles", lambda r: f"{r['triangles']:,}"),
         Column("file MB", lambda r: num(r.get("file_mb"), ".1f")),
         Column("build s", lambda r: num(r.get("best_seconds"), ".2f")),
-        Column("x first", growth),
+        Column("x first", lambda r: growth(r, "best_seconds")),
+        Column("CPU s", lambda r: num(r.get("best_cpu_seconds"), ".2f")),
+        Column("x first CPU", lambda r: growth(r, "best_cpu_seconds")),
         Column("peak RSS MB", lambda r: num(r.get("peak_rss_mb"), ".1f")),
         Column("+MB", lambda r: num(r.get("peak_rss_growth_mb"), ".1f")),
         Column("peak / file", lambda r: num(r["peak_rss_mb"] / r["file_mb"], ".1f")
@@ -685,8 +689,10 @@ def print_scaling(rows: list[dict]) -> None:
         Column("+ / file", lambda r: num(r["peak_rss_growth_mb"] / r["file_mb"], ".1f")
                if "peak_rss_growth_mb" in r else "-"),
     ], rows))
-    print(f"  build s: the faster of a first and a warm build; peak RSS: the process's peak "
-          f"resident set during the first build (+MB: above its resident set before it).\n  "
+    print(f"  build s: the fastest of a first and {SCALING_REPEATS} warm builds (CPU s: the "
+          f"least CPU time, every thread, which other work on the machine disturbs less);\n  "
+          f"peak RSS: the process's peak resident set during the first build (+MB: above its "
+          f"resident set before it).\n  "
           f"goals: the largest peaks below {PEAK_GOAL:g} x its file, and builds in at most "
           f"{GROWTH_GOAL:g} x the first one's time.")
     print_notes(rows)

@@ -311,6 +311,9 @@ def weld_vertices(columns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray
     return renumber[inverse.reshape(-1)], first[rank].astype(np.int64)
 
 
+_HASH_MIX = np.uint64(0x9E3779B97F4A7C15)  # odd, bits spread: 2^64 / golden ratio
+
+
 def _equal_rows(words: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Groups of equal rows of (n, w) uint64 words, found by sorting one 64-bit hash per row
     (a sort of n integers, where sorting whole rows costs seconds on a million vertices).
@@ -318,11 +321,10 @@ def _equal_rows(words: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     Returns (first (g,) int64, the lowest row of each group in hash order; group (n,) int64 of
     each row), or None when two different rows share a hash (then nothing is decided here).
     """
-    mix = np.uint64(0x9E3779B97F4A7C15)
     h = np.zeros(len(words), np.uint64)
     for c in range(words.shape[1]):  # a loop over words, not rows
         h ^= words[:, c]
-        h *= mix
+        h *= _HASH_MIX
         h ^= h >> np.uint64(29)
     order = np.argsort(h, kind="stable")  # stable: each group starts with its lowest row
     sorted_h = h[order]
@@ -719,7 +721,7 @@ def _trim_heap() -> None:
     million-triangle mesh). Does nothing where the C library is not glibc."""
     try:
         ctypes.CDLL(None).malloc_trim(0)
-    except (AttributeError, OSError):
+    except (AttributeError, OSError, TypeError):  # no such function, or no C library handle
         pass
 
 

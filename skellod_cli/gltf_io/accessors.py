@@ -42,7 +42,8 @@ def span(ctype: int, type_: str, count: int, stride: int | None = None) -> int:
 
 
 def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> np.ndarray:
-    """Accessor values as a new (count, components) array of the accessor's dtype, sparse applied."""
+    """Accessor values as (count, components) in the accessor's dtype, sparse applied: a
+    read-only view of the buffer where the values are tightly packed, else a new array."""
     acc = gltf["accessors"][index]
     ctype, type_, count = acc["componentType"], acc["type"], acc["count"]
     dtype, ncomp = DTYPES[ctype], COMPONENTS[type_]
@@ -68,8 +69,7 @@ def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> 
                              f"{count}", file)
         vals = _strided(buffers[vview["buffer"]], vview.get("byteOffset", 0) + val.get("byteOffset", 0),
                         None, n, ctype, type_)
-        if not values.flags.writeable:  # a view of the file's bytes
-            values = values.copy()
+        values = values.copy()  # never write into the buffer a view may read
         values[idx] = vals
     return values
 
@@ -83,6 +83,8 @@ def _strided(data: bytes, offset: int, stride: int | None, count: int, ctype: in
     need = stride * (count - 1) + size if count else 0
     have = min(need, span(ctype, type_, count, stride))
     base = np.frombuffer(data, np.uint8, count=have, offset=offset)
+    if stride == size and rows == padded:  # tightly packed: a view of the buffer, not a copy
+        return base.view(dtype).reshape(count, cols * rows)
     if have < need:  # the last matrix's column padding may lie past the data: never read
         base = np.concatenate([base, np.zeros(need - have, np.uint8)])
     rows_bytes = np.lib.stride_tricks.as_strided(base, shape=(count, size), strides=(stride, 1))

@@ -13,6 +13,7 @@ def animations(fc) -> None:
     gltf = fc.gltf
     fc.report(animation_rules.layout_problems(gltf))
     fc.report(animation_rules.channel_problems(gltf))
+    bad_format = set(animation_rules.times_not_float(gltf))
     for a, anim in enumerate(gltf.get("animations", [])):
         drives: dict[int, list[str]] = {}
         rotations: dict[int, int] = {}  # sampler -> rotation channels it drives
@@ -21,14 +22,16 @@ def animations(fc) -> None:
             what = f"{node_text(gltf, target['node'])} {target.get('path')}" if "node" in target \
                 else f"{target.get('path')}"
             drives.setdefault(channel["sampler"], []).append(what)
-            if target.get("path") == "rotation" and "node" in target:
+            if target.get("path") == "rotation" and "node" in target and \
+                    animation_rules.output_format_ok(gltf["accessors"][
+                        anim["samplers"][channel["sampler"]]["output"]], "rotation"):
                 rotations[channel["sampler"]] = rotations.get(channel["sampler"], 0) + 1
         name = anim_text(gltf, a)
         for s, sampler in enumerate(anim.get("samplers", [])):
             where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
             at = ptr("animations", a, "samplers", s, "input")
-            if not stored(gltf, sampler["input"]):
-                continue  # zeros by definition, as the validator reads them: nothing to check
+            if not stored(gltf, sampler["input"]) or (a, s) in bad_format:
+                continue  # zeros by definition, or not times at all: nothing to check
             times = fc.decoded(sampler["input"], "anim-times-not-increasing", where, at)
             if times is None:
                 continue

@@ -11,14 +11,17 @@ from skellod_cli.errors import InputError, SkellodError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
-from skellod_cli.rules.names import anim_text, is_index, ptr, skin_text
+from skellod_cli.rules import animation as animation_rules
+from skellod_cli.rules.names import anim_text, is_index, ptr
+from skellod_cli.rules.skins import ibm_format_ok
 
 
 def read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[Problem]]:
     """The document, the glTF JSON the rules check, and the problem of each dangling reference
     patched out of it.
 
-    The reader rejects some problems that are rules here: too few inverse bind matrices, a
+    The reader rejects some problems that are rules here: too few inverse bind matrices or
+    ones that are not float MAT4, a
     channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
     On failure the file is read once more with those patched; any other problem keeps the
     reader's own error.
@@ -71,14 +74,22 @@ def _read_patched(path: Path, resource_root: Path | None):
 
 
 def _patch_for_checks(gltf: dict) -> bool:
-    """Make duplicate joints and malformed influence sets pass the structure check; whether
-    anything changed. The rules report both from the unpatched JSON."""
+    """Make duplicate joints, short or malformed inverse bind matrices and malformed influence
+    sets pass the structure check; whether anything changed. The rules report them from the
+    unpatched JSON."""
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
     for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):
             continue
+        ibm = skin.get("inverseBindMatrices")
+        acc = accessors[ibm] if is_index(ibm, len(accessors)) else None
+        if isinstance(acc, dict) and (not isinstance(acc.get("count"), int) or acc["count"] < len(joints)
+                                      or not ibm_format_ok(acc)):
+            del skin["inverseBindMatrices"]  # the rules check the matrices from the accessor
+            changed = True
         seen = set()
         for k, j in enumerate(joints):
             if is_index(j, len(nodes)) and j in seen:
@@ -86,7 +97,6 @@ def _patch_for_checks(gltf: dict) -> bool:
                 joints[k] = len(nodes) - 1
                 changed = True
             seen.add(j)
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
 
     def usable(a, kind: str, count) -> bool:
         acc = accessors[a] if is_index(a, len(accessors)) else None
@@ -96,6 +106,20 @@ def _patch_for_checks(gltf: dict) -> bool:
             return False
         return (acc.get("componentType"), bool(acc.get("normalized", False))) in INFLUENCE_FORMATS[kind]
 
+    for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
+        samplers = anim.get("samplers") if isinstance(anim, dict) else None
+        for sampler in samplers if isinstance(samplers, list) else []:
+            i = sampler.get("input") if isinstance(sampler, dict) else None
+            acc = accessors[i] if is_index(i, len(accessors)) else None
+            if isinstance(acc, dict) and isinstance(acc.get("count"), int) and (
+                    acc.get("type"), acc.get("componentType")) != ("SCALAR", FLOAT):
+                # key times of a format glTF forbids: the reader gets zeros in their place
+                accessors.append({"componentType": FLOAT, "type": "SCALAR", "count": acc["count"],
+                                  "min": [0.0], "max": [0.0]})
+                sampler["input"] = len(accessors) - 1
+                changed = True
+        if isinstance(samplers, list):
+            changed |= _patch_outputs(anim, accessors)
     for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for prim in prims if isinstance(prims, list) else []:
@@ -116,28 +140,47 @@ def _patch_for_checks(gltf: dict) -> bool:
     return changed
 
 
+def _patch_outputs(anim: dict, accessors: list) -> bool:
+    """Point each channel whose values have a format glTF forbids for its path, or too few
+    values for its key times, at a new sampler of zeros; whether it changed any."""
+    changed = False
+    samplers = anim["samplers"]
+    channels = anim.get("channels") if isinstance(anim.get("channels"), list) else []
+    for channel in channels:
+        s = channel.get("sampler") if isinstance(channel, dict) else None
+        target = channel.get("target") if isinstance(channel, dict) else None
+        if not is_index(s, len(samplers)) or not isinstance(target, dict) or \
+                target.get("path") not in animation_rules.PATH_TYPES or \
+                not isinstance(samplers[s], dict):
+            continue
+        sampler, path = samplers[s], target["path"]
+        i, o = sampler.get("input"), sampler.get("output")
+        if not (is_index(i, len(accessors)) and is_index(o, len(accessors))
+                and isinstance(accessors[i], dict) and isinstance(accessors[o], dict)
+                and isinstance(accessors[i].get("count"), int)
+                and isinstance(accessors[o].get("count"), int)):
+            continue
+        keys = accessors[i]["count"] * (3 if sampler.get("interpolation") == "CUBICSPLINE" else 1)
+        if animation_rules.output_format_ok(accessors[o], path) and (
+                path == "weights" or accessors[o]["count"] >= keys):
+            continue
+        accessors.append({"componentType": FLOAT, "type": animation_rules.PATH_TYPES[path],
+                          "count": max(keys, accessors[o]["count"])})
+        samplers.append(dict(sampler, output=len(accessors) - 1))
+        channel["sampler"] = len(samplers) - 1
+        changed = True
+    return changed
+
+
 # (component type, normalized) that glTF allows for the influence attributes.
 INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)},
                       "WEIGHTS": {(FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True)}}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:
-    """Remove short inverse bind matrix references and channel targets past the node array."""
+    """Remove channel targets past the node array."""
     out = []
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
-    skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
-    for s, skin in enumerate(skins):
-        if not isinstance(skin, dict) or not isinstance(skin.get("joints"), list):
-            continue
-        ibm = skin.get("inverseBindMatrices")
-        if is_index(ibm, len(accessors)) and isinstance(accessors[ibm], dict):
-            count = accessors[ibm].get("count")
-            if isinstance(count, int) and count < len(skin["joints"]):
-                out.append(Problem("ibm-count", f"{skin_text(gltf, s)} has {count} inverse bind matrices "
-                            f"(accessor {ibm}) for {len(skin['joints'])} joints; the checks below "
-                            "use identity matrices", ptr("skins", s, "inverseBindMatrices")))
-                del skin["inverseBindMatrices"]
     animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
     for a, anim in enumerate(animations):
         channels = anim.get("channels") if isinstance(anim, dict) else None

@@ -47,6 +47,13 @@ def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> 
     acc = gltf["accessors"][index]
     ctype, type_, count = acc["componentType"], acc["type"], acc["count"]
     dtype, ncomp = DTYPES[ctype], COMPONENTS[type_]
+    sparse = acc.get("sparse") or {}
+    for v in (acc.get("bufferView"), sparse.get("indices", {}).get("bufferView"),
+              sparse.get("values", {}).get("bufferView")):
+        # a buffer declared without data (checked against its byteLength) holds no bytes
+        if v is not None and not len(buffers[gltf["bufferViews"][v]["buffer"]]):
+            raise InputError(f"accessor {index} reads buffer {gltf['bufferViews'][v]['buffer']}, "
+                             "which has no data", file)
     if "bufferView" in acc:
         view = gltf["bufferViews"][acc["bufferView"]]
         values = _strided(buffers[view["buffer"]], view.get("byteOffset", 0) + acc.get("byteOffset", 0),

@@ -36,14 +36,25 @@ class MeshOptions:
 
 MESH_DEFAULTS = MeshOptions()
 
-# Other (normal, pose, regularize) settings tried for each primitive; the least deviating layout
-# wins. Regularized simplification (almeshopt's core only) keeps triangles even in size: alone it
-# loses on most characters, but it wins where a part would otherwise collapse early.
-CANDIDATES = ((0.0, 0.0, False), (0.5, 1.0, False), (0.0, 4.0, False), (0.02, 1.0, False),
-              (0.1, 2.0, True), (0.0, 4.0, True))
+# Other (normal, pose, regularize, merge copies first) settings tried for each primitive; the
+# least deviating layout wins. Regularized simplification (almeshopt's core only) keeps triangles
+# even in size: alone it loses on most characters, but it wins where a part would otherwise
+# collapse early. Copies merged only after simplifying look like seams to the simplifier, which
+# then keeps their edges: worse on the Fox, far better on character-female-a.
+CANDIDATES = ((0.0, 0.0, False, True), (0.5, 1.0, False, True), (0.0, 4.0, False, True),
+              (0.02, 1.0, False, True), (0.1, 2.0, True, True), (0.0, 4.0, True, True),
+              (0.0, 8.0, False, True), (0.1, 2.0, False, False), (0.0, 0.0, False, False),
+              (0.0, 4.0, False, False), (0.0, 8.0, False, False))
 PROBES = 2048        # dropped vertices measured per LOD when choosing between weightings
 MEAN_WEIGHT = 2.0    # the mean distance's share of that choice: the largest alone is one vertex
 SCORED_FRAMES = 9    # the rest pose and the sampled poses
+# The choice is also measured at poses the simplifier does not weigh (between the weighed ones),
+# so a layout that fits only those does not win: about this many more.
+EXTRA_POSES = 8
+MAX_POSED_VERTICES = 200_000  # meshes larger than this are measured at the weighed poses only
+# After the choice, the vertex that deviates most in each LOD is kept, one more per round, for
+# as long as that lowers the deviation: a feature that collapses early (a tip, an ear) stays.
+KEEP_ROUNDS = 8
 MAX_SCORED_TRIANGLES = 25_000  # above this a primitive is simplified with the default weighting
 BIG_POSES = 4        # and weighs at most this many of the sampled poses
 
@@ -113,13 +124,15 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
         [(positions * np.float32(scales.get(m, 1.0)), indices)
          for m, _, _, positions, indices in parts], nested, sim)
     # (3) Each primitive's nested LODs.
+    extra_poses = _ExtraPoses(doc)
     for (m, p, prim, positions, indices), budget in zip(parts, budgets):
         progress.advance(1, f"mesh {m} primitive {p}")
         identical = identical_vertices(doc, prim, len(positions))
         # the poses are not kept here: _best_layout lets go of a big primitive's early
         layout = _best_layout(doc, prim, positions, indices, list(budget),
                               deformation(m, p) if deformation and m in skinned else None,
-                              options, sim, identical)
+                              options, sim, identical,
+                              extra_poses.frames(m, p, len(positions)) if m in skinned else None)
         status = "simplified" if m in skinned else "unskinned"
         result.primitives[(m, p)] = PrimitiveLayout(m, p, status, layout)
     result.primitives = dict(sorted(result.primitives.items()))
@@ -167,66 +180,137 @@ def identical_vertices(doc: Document, prim: dict, n: int) -> np.ndarray | None:
 def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.ndarray,
                  fractions: list[float], posed: np.ndarray | None, options: MeshOptions,
                  sim: simplify.SimplifyOptions,
-                 identical: np.ndarray | None = None) -> simplify.VipmLayout:
-    """Simplify with each weighting of `CANDIDATES` and keep the layout that deviates least.
+                 identical: np.ndarray | None = None,
+                 more_frames: list[np.ndarray] | None = None) -> simplify.VipmLayout:
+    """Simplify with each weighting of `CANDIDATES`, keep the layout that deviates least, then
+    keep in it the vertices that deviate most while that helps (KEEP_ROUNDS).
 
-    The deviation is measured posed, as it will be seen: in the rest pose and in the sampled
-    poses, the largest distance of an input vertex from each LOD's surface, summed over LODs.
-    Weighing normals and poses helps a bending limb and can cost a small feature elsewhere,
-    so measuring beats trusting one weighting everywhere.
+    The deviation is measured posed, as it will be seen: in the rest pose, in the sampled
+    poses and in `more_frames` ((n, 3) float64 positions each), the largest distance of an
+    input vertex from each LOD's surface, summed over LODs. Weighing normals and poses helps a
+    bending limb and can cost a small feature elsewhere, so measuring beats trusting one
+    weighting everywhere.
     """
     # a big primitive keeps the default weighting: measuring it would cost more than it gains
     others = CANDIDATES if len(indices) // 3 <= MAX_SCORED_TRIANGLES else ()
     frames = [positions.astype(np.float64)] if others else []
     if others and posed is not None and len(posed) == len(positions):
         frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
-    frames = frames[:SCORED_FRAMES]
+    frames = frames[:SCORED_FRAMES] + (list(more_frames or []) if others else [])
     used = np.unique(indices) if others else None
-    extent = (float(np.ptp(positions[used], axis=0).max()) or 1.0) if others else 1.0
+    # vertices at one place in every frame (same position and skinning) are measured once
+    place = simplify.weld_vertices([f + 0.0 for f in frames])[0] if others else None
+    extent = (float(np.ptp(frames[0][used], axis=0).max()) or 1.0) if others else 1.0
     best, best_score = None, np.inf
     tried: set = set()
-    default = (options.normal_weight, options.pose_weight, sim.regularize)
-    for normal_weight, pose_weight, regularize in (default, *others):
+    default = (options.normal_weight, options.pose_weight, sim.regularize, sim.merge_copies_first)
+    copies = bool(others) and identical is not None and len(np.unique(identical[used])) < len(used)
+    # (1) The candidates.
+    for normal_weight, pose_weight, regularize, first in (default, *others):
+        first = first or not copies  # without copies both ways are one
         weighting = dataclasses.replace(options, normal_weight=normal_weight, pose_weight=pose_weight)
         extra, weights = _attributes(doc, prim, positions, weighting, posed, not others)
         if not others:
             posed = None  # the only weighting: its attributes hold what the simplifier needs
-        key = (None if extra is None else (normal_weight, pose_weight), regularize)
+        key = (None if extra is None else (normal_weight, pose_weight), regularize, first)
         if key in tried or (regularize and not simplify.can_regularize(sim)):
             continue
         tried.add(key)
-        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights,
-                                    dataclasses.replace(sim, regularize=regularize), identical)
+        run = dataclasses.replace(sim, regularize=regularize, merge_copies_first=first)
+        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical)
         if not others:
             return layout
-        score = _posed_deviation(layout, frames, used) / extent
-        if score < best_score - 1e-12:
-            best, best_score = layout, score
+        score, worst = _posed_deviation(layout, frames, used, place)
+        if score / extent < best_score - 1e-12:
+            best, best_score, best_worst = layout, score / extent, worst
+            best_run = (extra, weights, run)
+    # (2) Keep each LOD's most deviating vertex, one more per round, while that helps.
+    extra, weights, run = best_run
+    keep = [np.zeros(0, np.int64) for _ in fractions]
+    for _ in range(KEEP_ROUNDS):
+        keep = [np.union1d(kept, [v]) if v >= 0 else kept for kept, v in zip(keep, best_worst)]
+        layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical,
+                                    keep)
+        score, worst = _posed_deviation(layout, frames, used, place)
+        if score / extent >= best_score - 1e-12:
+            break
+        best, best_score, best_worst = layout, score / extent, worst
     return best
 
 
-def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray) -> float:
+class _ExtraPoses:
+    """More poses to measure layouts in: a skinned primitive's world positions (n, 3) float64
+    at EXTRA_POSES or so times, at least two per clip at odd multiples of duration / (2 count)
+    (the weighed poses sit at multiples of duration / (count + 1)), skinned by the first node
+    that draws its mesh with a skin, one mesh at a time and only when asked for."""
+
+    def __init__(self, doc: Document):
+        from skellod_cli import anim
+
+        self.doc, self.cache = doc, {}
+        self.owner: dict[int, int] = {}
+        for n in anim.skinned_nodes(doc):
+            self.owner.setdefault(doc.json["nodes"][n]["mesh"], n)
+        clips = [c for c in range(len(doc.json.get("animations", [])))
+                 if anim.clip_duration(doc, c) > 0][:EXTRA_POSES]
+        self.times = []
+        for c in clips:
+            count = max(2, EXTRA_POSES // len(clips))
+            self.times.append((c, anim.clip_duration(doc, c) * (np.arange(count) + 0.5) / count))
+
+    def frames(self, mesh: int, prim: int, n: int) -> list[np.ndarray] | None:
+        from skellod_cli import anim
+
+        node = self.owner.get(mesh)
+        if node is None or not self.times:
+            return None
+        if mesh not in self.cache:
+            prims = self.doc.json["meshes"][mesh]["primitives"]
+            total = sum(self.doc.json["accessors"][p["attributes"]["POSITION"]]["count"]
+                        for p in prims if "POSITION" in p["attributes"])
+            if total > MAX_POSED_VERTICES:
+                self.cache[mesh] = None
+            else:
+                per_prim: list[list[np.ndarray]] = [[] for _ in prims]
+                for c, times in self.times:
+                    for p, points in enumerate(anim.skinned_positions(
+                            self.doc, node, anim.sample_locals(self.doc, c, times))):
+                        per_prim[p] += list(points)
+                self.cache[mesh] = per_prim
+        frames = self.cache[mesh]
+        if frames is None or prim >= len(frames) or not frames[prim] or len(frames[prim][0]) != n:
+            return None
+        return frames[prim]
+
+
+def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray,
+                     place: np.ndarray) -> tuple[float, list[int]]:
     """Sum over LODs of the largest distance of an input vertex from that LOD's surface, plus
     MEAN_WEIGHT times the mean (kept vertices count as 0), each the worst over the frames (each
     (n, 3) vertex positions of one pose).
 
-    Only vertices the LOD dropped can be off its surface; at most PROBES of them, evenly spread,
-    are measured, so choosing a weighting costs about the same on any mesh size.
+    Only vertices the LOD dropped can be off its surface; one per place (`place` (n,) ids:
+    equal where vertices coincide in every frame), at most PROBES of them, evenly spread, are
+    measured, so choosing a weighting costs about the same on any mesh size. Also returns per
+    LOD the input vertex farthest off (-1 for LOD0 and where none is).
     """
-    total = 0.0
+    total, worst_vertices = 0.0, [-1]
     for k in range(1, len(layout.indices)):
+        worst_vertices.append(-1)
         tris = layout.order[layout.indices[k].astype(np.int64)].reshape(-1, 3)
-        dropped = np.setdiff1d(used, tris)
+        # one probe per place the LOD no longer has: a kept place is on its surface
+        gone = ~np.isin(place[used], place[tris])
+        _, first = np.unique(place[used[gone]], return_index=True)
+        dropped = used[gone][np.sort(first)]
         if not len(tris) or not len(dropped):
             continue
         probes = dropped[np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)]
-        worst = mean = 0.0
-        for points in frames:
-            d = surface.distance_to_surface(points[probes], points[tris])
-            worst = max(worst, float(d.max(initial=0.0)))
-            mean = max(mean, float(d.sum()) / len(used))
+        d = np.stack([surface.distance_to_surface(f[probes], f[tris]) for f in frames])
+        at = np.unravel_index(int(np.argmax(d)), d.shape)
+        worst, worst_vertices[k] = float(d[at]), int(probes[at[1]])
+        mean = float(d.sum(axis=1).max()) / len(np.unique(place[used]))
         total += worst + MEAN_WEIGHT * mean
-    return total
+    return total, worst_vertices
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,

@@ -524,3 +524,40 @@ def test_the_simplify_extra_asks_for_almeshopt_only_where_it_has_wheels():
     for version, system, machine in wheels + none:
         env = {"python_version": version, "sys_platform": system, "platform_machine": machine}
         assert req.marker.evaluate(env) == ((version, system, machine) in wheels), env
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b.values[0] in S.PREFERRED])
+def test_kept_vertices_stay_in_their_lods(backend):
+    """`keep` holds a position in the LOD it names (and so in every LOD before it), seams and
+    nesting intact; without it the simplifier drops that position."""
+    pos, idx, _ = uv_sphere()
+    opts = S.SimplifyOptions(backend=backend)
+    free = S.vipm_lods(pos, idx, FRACTIONS, options=opts)
+    wid, _ = S.weld_positions(pos)
+    used = np.unique(idx)
+    dropped = used[~np.isin(wid[used], wid[free.order[free.indices[2]]])]
+    held = dropped[::7][:4]
+    keep = [np.zeros(0, np.int64), np.zeros(0, np.int64), held]
+    layout = S.vipm_lods(pos, idx, FRACTIONS, options=opts, keep=keep)
+    check_layout(layout, pos, idx, FRACTIONS)
+    check_seams_closed(layout, pos, idx)
+    for k in (1, 2):
+        kept = wid[layout.order[layout.indices[k]]]
+        assert np.isin(wid[held], kept).all()
+    assert not np.isin(wid[held], wid[free.order[free.indices[2]]]).any()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_copies_can_merge_after_simplifying(backend):
+    """With merge_copies_first off the copies simplify apart, yet each simplified LOD still
+    uses one vertex per set of copies."""
+    pos, idx, uv = uv_sphere()
+    flat = idx.astype(np.int64)
+    upos, uuv = pos[flat], uv[flat]
+    ids, _ = S.weld_vertices([upos, uuv])
+    opts = S.SimplifyOptions(backend=backend, merge_copies_first=False)
+    layout = S.vipm_lods(upos, np.arange(len(flat)), FRACTIONS, options=opts, identical=ids)
+    check_layout(layout, upos, np.arange(len(flat)), FRACTIONS)
+    for k in range(1, len(FRACTIONS)):
+        used = layout.order[: layout.prefix[k]]
+        assert len(np.unique(ids[used])) == len(used)

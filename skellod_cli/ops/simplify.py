@@ -114,6 +114,10 @@ class SimplifyOptions:
     # ask the core for evenly sized triangles (meshopt_SimplifyRegularize); only almeshopt's
     # core has it, the others ignore it
     regularize: bool = False
+    # merge the copies of `identical` before simplifying (True), or simplify with every copy
+    # apart and merge them in the output only (False): copies look like seams to the
+    # seam-following pass, which then keeps their edges, for better or worse
+    merge_copies_first: bool = True
     # reorder each simplified LOD's triangles for the post-transform vertex cache, with a
     # meshoptimizer core whenever one loads; LOD0 always keeps the input triangle order
     optimize_cache: bool = True
@@ -161,6 +165,7 @@ def vipm_lods(
     attribute_weights: np.ndarray | None = None,
     options: SimplifyOptions = SIMPLIFY_DEFAULTS,
     identical: np.ndarray | None = None,
+    keep: Sequence[np.ndarray] | None = None,
 ) -> VipmLayout:
     """Nested LODs of one triangle mesh with a VIPM vertex order.
 
@@ -174,6 +179,9 @@ def vipm_lods(
     weld_vertices: vertices with one id are copies of each other in every attribute, and each
     simplified LOD uses one of them (the lowest LOD0 uses), so split copies of a flat-shaded or
     unindexed export weld before simplifying and the LOD's vertex prefix holds no copies.
+    keep: per LOD, integer ids of input vertices whose positions that LOD and every LOD before
+    it keep (a meshoptimizer core locks them; fast-simplification ignores it); keep[0] is not
+    read.
 
     A LOD with fraction 1.0, or whose predecessor has fewer than MIN_TRIANGLES triangles, repeats
     the previous LOD. Seams stay closed (see the module docstring). Data that
@@ -196,17 +204,27 @@ def vipm_lods(
     copy_of = _representatives(identical, used, n)
 
     lods, errors = [idx.astype(np.uint32, copy=False)], [0.0]
-    for fraction in fracs[1:]:
-        cur = lods[-1]
+    cur = lods[0]  # what the next step simplifies: the last LOD, copies apart or merged
+    for k, fraction in enumerate(fracs[1:], start=1):
         target = max(1, math.floor(fraction * t0 + 0.5))
         if fraction >= 1.0 or cur.size < 3 * MIN_TRIANGLES or 3 * target >= cur.size:
-            lods.append(cur)
+            lods.append(lods[-1])
             errors.append(errors[-1])
             continue
-        new, error = step(mesh, copy_of[cur], target)
+        first = options.merge_copies_first
+        lock = None
+        held = (np.concatenate([np.asarray(h, np.int64).reshape(-1) for h in keep[k:]])
+                if keep is not None and keep[k:] else np.zeros(0, np.int64))
+        if held.size:  # a LOD can only hold what the one before it still has
+            lock = np.zeros(n, bool)
+            lock[held] = True
+            lock[copy_of[held]] = True
+        raw, error = step(mesh, copy_of[cur] if first else cur, target, lock)
+        new = copy_of[raw]
         if options.optimize_cache and cache_core is not None and new.size:
             new = cache_core.optimize_vertex_cache(new, n)
         lods.append(new)
+        cur = new if first else raw
         errors.append(errors[-1] + (error / scale if scale > 0 else 0.0))
 
     order, prefix, remapped = _vipm_order(lods, n)
@@ -635,8 +653,8 @@ def _welded_triangles(mesh: _Mesh, cur: np.ndarray) -> tuple[np.ndarray, np.ndar
     return wused, local.reshape(-1, 3)
 
 
-def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
-               ) -> tuple[np.ndarray, float]:
+def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int,
+               lock: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Simplify the split vertices of `cur` towards `target` triangles (compacted: cheaper
     than Sparse); returns the result nearest the target over a few requests and its error."""
     used = np.unique(cur)
@@ -646,10 +664,11 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
         local = np.searchsorted(used, cur).astype(np.uint32)
         positions = mesh.positions[used]
         attrs = mesh.attributes[used] if mesh.attributes is not None else None
+        lock = lock[used] if lock is not None else None
     best, ask = None, target
     for _ in range(_RETRIES):
         out, error = mesh.core.simplify(local, positions, 3 * ask, attrs, mesh.weights,
-                                        options=options)
+                                        vertex_lock=lock, options=options)
         # where split vertices of one position meet (a pole, a corner of three UV charts) it can
         # leave triangles with two corners at one position: zero area, so dropped and not counted
         out = _drop_zero_area(mesh, used[out])
@@ -661,12 +680,16 @@ def _seam_pass(mesh: _Mesh, cur: np.ndarray, target: int, options: int
     return best
 
 
-def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
-    """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error."""
+def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int,
+                        lock: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """LOD from `cur` (3t,) uint32 with about `target` triangles; returns it and its absolute error.
+
+    lock (n,) bool or None: input vertices whose positions stay.
+    """
     options = _ERROR_ABSOLUTE | (_LOCK_BORDER if mesh.lock_border else 0)
     options |= mesh.core.regularize if mesh.regularize else 0
     # (1) Seam-following simplification of the split vertices.
-    out, error = _seam_pass(mesh, cur, target, options)
+    out, error = _seam_pass(mesh, cur, target, options, lock)
     if abs(out.size // 3 - target) <= target * _SLACK:
         return out, error
     if out.size < 3 * target:
@@ -684,10 +707,13 @@ def _step_meshoptimizer(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.n
         sums = np.zeros((len(wused), mesh.attributes.shape[1]))
         np.add.at(sums, slot, mesh.attributes[split])
         wattrs = sums / np.bincount(slot, minlength=len(wused))[:, None]
+    wlock = None
+    if lock is not None:  # by position: a locked vertex's own triangles may be gone by now
+        wlock = np.isin(wused, mesh.wid[lock])
     best, ask = None, target
     for _ in range(2 * _RETRIES):
         wout, werror = mesh.core.simplify(tri, mesh.wpositions[wused], 3 * ask, wattrs,
-                                          mesh.weights, options=options)
+                                          mesh.weights, vertex_lock=wlock, options=options)
         got = _unweld(mesh, out, wused[wout])
         if best is None or abs(got.size - 3 * target) < abs(best[0].size - 3 * target):
             best = (got, werror)
@@ -707,7 +733,8 @@ def _drop_zero_area(mesh: _Mesh, tris: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(tris.reshape(-1, 3)[keep].reshape(-1), np.uint32)
 
 
-def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int) -> tuple[np.ndarray, float]:
+def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int,
+               lock: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Like _step_meshoptimizer with fast-simplification on the welded topology."""
     import fast_simplification
 

@@ -8,6 +8,8 @@ prefix ``[0, prefix[k])`` of one shared vertex buffer.
 Copies. An exporter may store one vertex several times (unindexed or flat-shaded meshes); given
 which vertices are copies in every attribute (`identical`, from weld_vertices), each simplified
 LOD uses one of them, so its vertex prefix holds no copies while LOD0 keeps the input as it is.
+The copies are merged before simplifying, or (merge_copies_first=False) only in the output: kept
+apart they look like seams to the seam-following pass below, which then keeps their edges.
 
 Seams. glTF splits a vertex wherever its UV or normal differs, so one position appears as
 several vertices. Positions are welded (bit-identical after -0.0 -> 0.0) to find them.
@@ -735,7 +737,8 @@ def _drop_zero_area(mesh: _Mesh, tris: np.ndarray) -> np.ndarray:
 
 def _step_fast(mesh: _Mesh, cur: np.ndarray, target: int,
                lock: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-    """Like _step_meshoptimizer with fast-simplification on the welded topology."""
+    """Like _step_meshoptimizer with fast-simplification on the welded topology (it cannot lock
+    vertices, so `lock` is not read)."""
     import fast_simplification
 
     wused, tri = _welded_triangles(mesh, cur)

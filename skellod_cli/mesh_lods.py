@@ -220,7 +220,7 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical)
         if not others:
             return layout
-        score, worst = _posed_deviation(layout, frames, used, place)
+        score, worst = _posed_deviation(layout, frames, used, place, best_score * extent)
         if score / extent < best_score - 1e-12:
             best, best_score, best_worst = layout, score / extent, worst
             best_run = (extra, weights, run)
@@ -231,7 +231,7 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         keep = [np.union1d(kept, [v]) if v >= 0 else kept for kept, v in zip(keep, best_worst)]
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical,
                                     keep)
-        score, worst = _posed_deviation(layout, frames, used, place)
+        score, worst = _posed_deviation(layout, frames, used, place, best_score * extent)
         if score / extent >= best_score - 1e-12:
             break
         best, best_score, best_worst = layout, score / extent, worst
@@ -284,7 +284,7 @@ class _ExtraPoses:
 
 
 def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray,
-                     place: np.ndarray) -> tuple[float, list[int]]:
+                     place: np.ndarray, bound: float = np.inf) -> tuple[float, list[int]]:
     """Sum over LODs of the largest distance of an input vertex from that LOD's surface, plus
     MEAN_WEIGHT times the mean (kept vertices count as 0), each the worst over the frames (each
     (n, 3) vertex positions of one pose).
@@ -292,7 +292,8 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
     Only vertices the LOD dropped can be off its surface; one per place (`place` (n,) ids:
     equal where vertices coincide in every frame), at most PROBES of them, evenly spread, are
     measured, so choosing a weighting costs about the same on any mesh size. Also returns per
-    LOD the input vertex farthest off (-1 for LOD0 and where none is).
+    LOD the input vertex farthest off (-1 for LOD0 and where none is). Stops with inf as soon
+    as the sum reaches `bound`: such a layout cannot win.
     """
     total, worst_vertices = 0.0, [-1]
     for k in range(1, len(layout.indices)):
@@ -305,10 +306,16 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
         if not len(tris) or not len(dropped):
             continue
         probes = dropped[np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)]
-        d = np.stack([surface.distance_to_surface(f[probes], f[tris]) for f in frames])
-        at = np.unravel_index(int(np.argmax(d)), d.shape)
-        worst, worst_vertices[k] = float(d[at]), int(probes[at[1]])
-        mean = float(d.sum(axis=1).max()) / len(np.unique(place[used]))
+        places = len(np.unique(place[used]))
+        worst = mean = 0.0
+        for f in frames:
+            d = surface.distance_to_surface(f[probes], f[tris])
+            at = int(np.argmax(d))
+            if float(d[at]) > worst:
+                worst, worst_vertices[k] = float(d[at]), int(probes[at])
+            mean = max(mean, float(d.sum()) / places)
+            if total + (worst + MEAN_WEIGHT * mean) >= bound:
+                return np.inf, worst_vertices
         total += worst + MEAN_WEIGHT * mean
     return total, worst_vertices
 

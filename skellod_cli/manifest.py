@@ -55,12 +55,20 @@ def budget_entry(plan, choices) -> dict:
     if choice is None:
         return {}
     spec = plan.spec
-    return {"budget": {"max_error": spec.max_error,
-                       "bones": "auto" if spec.bones_auto else "given",
-                       "triangles": "auto" if spec.triangles_auto else "given",
-                       # bones-only error plus mesh error: what the choice was held to
-                       "bound_rel": round(choice.error_rel, 8),
-                       "bones_rel": round(choice.error_bones_rel, 8)}}
+    entry = {"max_error": spec.max_error,
+             "bones": "auto" if spec.bones_auto else "given",
+             "triangles": "auto" if spec.triangles_auto else "given",
+             # the combined error the choice measured, and its skin's alone
+             "measured_rel": round(choice.error_rel, 8),
+             "bones_rel": round(choice.error_bones_rel, 8)}
+    # what one step fewer on each chosen axis measures: over the budget
+    if choice.fewer_bones is not None:
+        entry["fewer_bones"] = {"bones": choice.fewer_bones,
+                                "error_rel": round(choice.fewer_bones_rel, 8)}
+    if choice.fewer_triangles is not None:
+        entry["fewer_triangles"] = {"triangle_fraction": choice.fewer_triangles,
+                                    "error_rel": round(choice.fewer_triangles_rel, 8)}
+    return {"budget": entry}
 
 
 def drawn_counts(out: Output) -> tuple[int, int]:

@@ -1,24 +1,25 @@
-"""The triangle side of an error budget: how far simplifying moves the posed surface.
+"""The triangle side of an error budget: the LOD meshes a list of fractions gives, as build
+writes them, matched to the input's mesh as `verify` matches a LOD file.
 
-The fraction is searched on a ladder (1, 0.9, 0.81, ..., each about 10 % fewer triangles):
-a binary search, each rung simplified as build will. The mesh error of a rung is the error
-model's (`ops.deviation`) with every joint animated, at every sampled frame of every clip. A
-LOD's combined error is at most its bones-only error plus its mesh error (each point of a LOD
-is a blend of kept vertices, none of which moves more than the bones-only error), so a budget
-is met when that sum is within it.
+Fractions are searched on a ladder (1, 0.9, 0.81, ..., each about 10 % fewer triangles). Build
+simplifies every LOD of a character together (each LOD from the one before, the layout chosen
+over all of them), so a LOD's mesh depends on every LOD's fraction: a candidate is always
+simplified with the whole list of fractions, and each list once.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from skellod_cli import anim, mesh_lods, verify
+from skellod_cli.gltf_io import Document
 from skellod_cli.ops import deviation
 
 STEP = 0.9             # each rung keeps about 10 % fewer triangles than the one above
 SMALLEST = 0.02        # the ladder stops here: below, meshes are mostly gone
-CHUNK_FRAMES = 64      # frames posed at once
-KEEP_VALUES = 16_000_000  # posed coordinates kept in memory between rungs (64 MB); beyond, replayed
+KEEP_PLANS = 8         # simplified lists of fractions kept (the last one is build's)
 
 
 def ladder(ceiling: float = 1.0) -> list[float]:
@@ -29,70 +30,89 @@ def ladder(ceiling: float = 1.0) -> list[float]:
     return out
 
 
-class MeshMeasure:
-    """Mesh error (fraction of the size) of simplifying every skinned primitive to a fraction,
-    under the error model with every joint animated; each fraction simplified and measured once.
+def nested(fractions: list[float]) -> tuple[float, ...]:
+    """The fractions as build simplifies them: LOD0 whole, none above the LOD before."""
+    out = [1.0]
+    for f in fractions[1:]:
+        out.append(min(out[-1], float(f)))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class NodeLod:
+    """One skinned node's LOD mesh, matched to the input's in the bind pose as verify does.
+
+    source (W,) int64: the input vertex (in the node's mesh) each LOD vertex copies;
+    correspondence: input mesh against LOD mesh; alone: the same on the input's vertices
+    (`deviation.on_source`), which a LOD skin posed on the input's vertices measures.
     """
 
-    def __init__(self, ch, size: float, clips: list[int], fps: float, deform=None):
-        """`deform` is the posed-positions function build weighs the simplifier with."""
-        self.ch, self.size = ch, size
-        self.deform = deform
-        self.cache: dict[float, float] = {1.0: 0.0}
-        doc = ch.doc
+    source: np.ndarray
+    correspondence: deviation.Correspondence
+    alone: deviation.Correspondence
+
+
+class Meshes:
+    """The LOD meshes of a character for lists of fractions, simplified as build simplifies."""
+
+    def __init__(self, doc: Document, options: mesh_lods.MeshOptions = mesh_lods.MESH_DEFAULTS,
+                 deformation: mesh_lods.Deformation | None = None):
+        self.doc, self.options, self.deformation = doc, options, deformation
         self.nodes = anim.skinned_nodes(doc)
         self.meshes = {n: verify.node_mesh(doc, n) for n in self.nodes}
-        self.times = [(c, anim.clip_times(doc, c, fps)) for c in clips] or [(None, np.zeros(1))]
-        values = sum(len(t) for _, t in self.times) * sum(len(m.positions)
-                                                          for m in self.meshes.values()) * 3
-        self.posed = list(self._frames()) if values <= KEEP_VALUES else None
+        self.plans: dict[tuple[float, ...], mesh_lods.MeshPlan] = {}
+        self.lods: dict[tuple[tuple[float, ...], int], dict[int, NodeLod]] = {}
+        self.simplified = 0   # lists of fractions simplified so far
 
-    def __call__(self, fraction: float) -> float:
-        if fraction not in self.cache:
-            self.cache[fraction] = self._measure(fraction)
-        return self.cache[fraction]
+    def plan(self, fractions: list[float], progress=None) -> mesh_lods.MeshPlan:
+        """mesh_lods.plan of the fractions, each distinct (nested) list simplified once."""
+        key = nested(fractions)
+        if key not in self.plans:
+            if len(self.plans) >= KEEP_PLANS:
+                self.plans.pop(next(iter(self.plans)))
+            kwargs = {} if progress is None else {"progress": progress}
+            self.plans[key] = mesh_lods.plan(self.doc, list(key), self.options, self.deformation,
+                                             **kwargs)
+            self.simplified += 1
+        return self.plans[key]
 
-    def _frames(self):
-        """{node: (T_c, V, 3) float32} per chunk of frames of every clip, in the full pose."""
-        doc = self.ch.doc
-        for clip, times in self.times:
-            for start in range(0, len(times), CHUNK_FRAMES):
-                pose = anim.sample_locals(doc, clip, times[start:start + CHUNK_FRAMES])
-                world = anim.world_matrices(doc, pose)
-                yield {n: np.concatenate(anim.skinned_positions(doc, n, pose, world), axis=1)
-                       .astype(np.float32) for n in self.nodes}
+    def lod(self, fractions: list[float], level: int) -> dict[int, NodeLod]:
+        """Per skinned node, LOD `level`'s mesh when every LOD has its fraction in `fractions`."""
+        key = (nested(fractions), level)
+        if key not in self.lods:
+            self.lods[key] = self._match(key[0], level)
+        return self.lods[key]
 
-    def _measure(self, fraction: float) -> float:
-        doc = self.ch.doc
-        plan = mesh_lods.plan(doc, [1.0, fraction], mesh_lods.MESH_DEFAULTS, self.deform)
-        pairs = {}
+    def _match(self, fractions: tuple[float, ...], level: int) -> dict[int, NodeLod]:
+        plan = self.plan(list(fractions)) if fractions[level] < 1.0 else None
+        out = {}
         for n in self.nodes:
             nm = self.meshes[n]
-            m = doc.json["nodes"][n]["mesh"]
-            source, tris = [], []
+            if plan is None:  # every triangle: each input vertex is kept as itself
+                every = np.arange(len(nm.positions), dtype=np.int64)
+                corr = deviation.identity(every)
+                out[n] = NodeLod(every, corr, deviation.on_source(corr, every))
+                continue
+            m = self.doc.json["nodes"][n]["mesh"]
+            source, tris, base = [], [], 0
             for p in range(len(nm.offsets) - 1):
                 entry = plan.primitives.get((m, p))
                 lay = entry.layout if entry is not None else None
                 first, count = int(nm.offsets[p]), int(nm.offsets[p + 1] - nm.offsets[p])
-                base = sum(len(s) for s in source)
-                if lay is None:
-                    source.append(np.arange(first, first + count))
+                if lay is None:  # kept as it is (too small, not triangles)
+                    source.append(np.arange(first, first + count, dtype=np.int64))
                     inside = (nm.triangles >= first) & (nm.triangles < first + count)
                     tris.append(nm.triangles[inside.all(axis=1)] - first + base)
                 else:
-                    source.append(first + lay.order[:lay.prefix[1]].astype(np.int64))
-                    tris.append(lay.indices[1].astype(np.int64).reshape(-1, 3) + base)
+                    source.append(first + lay.order[:lay.prefix[level]].astype(np.int64))
+                    tris.append(lay.indices[level].astype(np.int64).reshape(-1, 3) + base)
+                base += len(source[-1])
             source = np.concatenate(source) if source else np.zeros(0, np.int64)
             tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
-            pairs[n] = (deviation.correspond(nm.positions, nm.triangles, nm.positions[source],
-                                             tris, source), source)
-        worst = 0.0
-        for chunk in (self.posed if self.posed is not None else self._frames()):
-            for n, (corr, source) in pairs.items():
-                full = chunk[n]
-                worst = max(worst, float(deviation.deviation(corr, full, full[:, source])
-                                         .error.max(initial=0.0)))
-        return worst / self.size
+            corr = deviation.correspond(nm.positions, nm.triangles, nm.positions[source], tris,
+                                        source)
+            out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
+        return out
 
 
 def fewest_triangles(rungs: list[float], within) -> float:

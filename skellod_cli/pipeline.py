@@ -119,18 +119,20 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         problems = repairs.input_problems(ch.doc)
     warnings = list(ch.notes) + ch.doc.warnings + [repairs.warning(p) for p in problems]
     poses = _sampled_once(deformation_for)
-    with _timed(timings, "budgets"):
-        plans, choices = budgets.resolve(ch, plan_lods(ch), progress, poses)
-    fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
     mesh_options = mesh_lods.MeshOptions(simplifier=options.simplifier,
                                          lock_border=options.lock_borders)
-    with _timed(timings, "simplify"), _backend_notice(warnings):
-        deformation = poses(ch) if any(f < 1.0 for f in fractions) else None
-        try:
-            mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation, progress)
-        except ImportError as exc:  # a simplifier asked for by name is not installed
-            raise UsageError(f"--simplifier {options.simplifier}: {exc}",
-                             hint="install it, or use --simplifier auto") from exc
+    with _backend_notice(warnings), _simplifier_named(options.simplifier):
+        with _timed(timings, "budgets"):
+            resolved = budgets.resolve(ch, plan_lods(ch), mesh_options, progress, poses)
+        plans, choices = resolved.plans, resolved.choices
+        fractions = [1.0] + [p.spec.triangles for p in plans[1:]]
+        with _timed(timings, "simplify"):
+            if resolved.meshes is not None:  # simplified already while measuring the budgets
+                mesh_plan = resolved.meshes.plan(fractions, progress)
+            else:
+                deformation = poses(ch) if any(f < 1.0 for f in fractions) else None
+                mesh_plan = mesh_lods.plan(ch.doc, fractions, mesh_options, deformation,
+                                           progress)
     if list(mesh_plan.fractions) != fractions:
         warnings.append("LOD triangle fractions must not grow with the level (each LOD is "
                         f"simplified from the one before); using {list(mesh_plan.fractions)}")
@@ -268,6 +270,16 @@ def _image_files(ch: Character, folder: Path, stem: str
 
 def _backend(mesh_plan: mesh_lods.MeshPlan) -> str | None:
     return next((p.layout.backend for p in mesh_plan.primitives.values() if p.layout), None)
+
+
+@contextmanager
+def _simplifier_named(name: str) -> Iterator[None]:
+    """A simplifier asked for by name that is not installed is a usage error."""
+    try:
+        yield
+    except ImportError as exc:
+        raise UsageError(f"--simplifier {name}: {exc}",
+                         hint="install it, or use --simplifier auto") from exc
 
 
 class _backend_notice:

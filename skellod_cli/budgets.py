@@ -26,7 +26,7 @@ from skellod_cli import anim, mesh_budget, mesh_lods, verify
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.errors import ConfigError
 from skellod_cli.gltf_io.influences import influence_sets
-from skellod_cli.ops import deviation, rebind
+from skellod_cli.ops import deviation, rebind, skinning
 from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.progress import SILENT, Progress
@@ -35,7 +35,8 @@ BONES_SHARE = 0.5      # of a budget that also chooses triangles, what the bones
 FPS = 30.0             # samples per second, plus every key time: verify's default
 PASSES = 3             # rounds of choosing every LOD again with the others' choices
 CHUNK_VALUES = 400_000  # posed coordinates per chunk of frames, as verify poses them
-KEEP_VALUES = 16_000_000  # posed coordinates kept between measurements (64 MB); beyond, replayed
+KEEP_VALUES = 48_000_000  # posed coordinates kept between measurements (192 MB); beyond,
+                          # the clips are played again for each
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,8 @@ class Playback:
 
     Positions are posed in float32 relative to the joints' centre, chunk by chunk, by verify's
     NodePoser; the LOD's own vertices are the LOD skin's posed input vertices at their sources,
-    as they are in a file build writes.
+    as they are in a file build writes. A LOD skin is posed as the skin of every joint (with the
+    same max_influences) with only the vertices whose influences differ skinned again.
     """
 
     def __init__(self, ch: Character, progress: Progress = SILENT):
@@ -92,12 +94,12 @@ class Playback:
         vertices = sum(int(p.offsets[-1]) for p in self.posers.values())
         frames = sum(len(t) for t in self.times)
         self.step = max(8, CHUNK_VALUES // max(1, 3 * vertices))
-        # the input's posed vertices and a LOD skin's, plus the world matrices, kept if small
-        kept = frames * (6 * vertices + 32 * len(doc.json.get("nodes", [])))
-        self.kept = kept <= KEEP_VALUES
+        # the input's posed vertices and the whole LOD skin's, and the world matrices, kept if
+        # they fit; otherwise every measurement plays the clips again
+        self.kept = frames * (6 * vertices + 32 * len(doc.json.get("nodes", []))) <= KEEP_VALUES
         self.frames = list(self._play(progress)) if self.kept and self.nodes else None
-        self.skins: dict[tuple[int, int], dict[int, verify.NodePoser]] = {}
-        self.moved: tuple[tuple[int, int] | None, list] = (None, [])
+        self.bases: dict[int, tuple[dict, list]] = {}   # max_influences -> (influences, poses)
+        self.skins: dict[tuple[int, int], dict] = {}
         self.cache: dict[tuple, tuple[float, float]] = {}
         self.measured = 0
 
@@ -116,15 +118,49 @@ class Playback:
                 yield pose, world, origin, {n: self.posers[n].pose(pose, world, origin)
                                             for n in self.nodes}
 
-    def skin(self, k: int, max_influences: int) -> dict[int, verify.NodePoser]:
-        """Per skinned node, the LOD skin of the first k joints on the input's vertices."""
+    def _base(self, max_influences: int) -> tuple[dict, list | None]:
+        """The skin of every joint trimmed to max_influences: per node its influences and
+        poser, and its posed vertices per chunk when they are kept."""
+        if max_influences not in self.bases:
+            top = len(self.ch.skeleton)
+            influences = {n: lod_influences(self.ch, n, top, max_influences) for n in self.nodes}
+            posers = {n: verify.NodePoser(self.ch.doc, n, influences[n]) for n in self.nodes}
+            poses = ([{n: posers[n].pose(pose, world, origin) for n in self.nodes}
+                      for pose, world, origin, _ in self.frames] if self.frames is not None
+                     else None)
+            self.bases[max_influences] = ({n: (influences[n], posers[n]) for n in self.nodes},
+                                          poses)
+        return self.bases[max_influences]
+
+    def skin(self, k: int, max_influences: int) -> dict:
+        """Per skinned node, how the LOD skin of the first k joints differs from the base: a
+        NodePoser of the whole mesh (morphed meshes), or (rows, skin, Prepared) per primitive
+        whose influences differ."""
         key = (k, max_influences)
         if key not in self.skins:
             if len(self.skins) > 4:
                 self.skins.pop(next(iter(self.skins)))
-            self.skins[key] = {n: verify.NodePoser(self.ch.doc, n,
-                                                   lod_influences(self.ch, n, k, max_influences))
-                               for n in self.nodes}
+            base, _ = self._base(max_influences)
+            doc = self.ch.doc
+            out = {}
+            for n in self.nodes:
+                influences = lod_influences(self.ch, n, k, max_influences)
+                prims = doc.json["meshes"][doc.json["nodes"][n]["mesh"]]["primitives"]
+                if any(p.get("targets") for p in prims):
+                    out[n] = verify.NodePoser(doc, n, influences)
+                    continue
+                offsets, parts = self.posers[n].offsets, []
+                for p, (mine, theirs) in enumerate(zip(influences, base[n][0])):
+                    if mine is None:
+                        continue
+                    rows = np.flatnonzero((mine[0] != theirs[0]).any(axis=1)
+                                          | (mine[1] != theirs[1]).any(axis=1))
+                    if len(rows):
+                        points = doc.floats(prims[p]["attributes"]["POSITION"])[rows]
+                        parts.append((offsets[p] + rows, skinning.prepare(
+                            points, mine[0][rows], mine[1][rows])))
+                out[n] = parts
+            self.skins[key] = out
         return self.skins[key]
 
     def error(self, k: int, max_influences: int, lod: dict[int, mesh_budget.NodeLod],
@@ -135,29 +171,31 @@ class Playback:
         if key is not None and (k, max_influences, key) in self.cache:
             return self.cache[(k, max_influences, key)]
         self.measured += 1
+        doc = self.ch.doc
         skins = self.skin(k, max_influences)
-        reuse = self.kept and self.moved[0] == (k, max_influences)
-        moved_frames = self.moved[1] if reuse else []
+        base, base_poses = self._base(max_influences)
         total = bones = 0.0
         frames = self.frames if self.frames is not None else self._play()
         for c, (pose, world, origin, full) in enumerate(frames):
-            if reuse:
-                moved = moved_frames[c]
-            else:
-                moved = {n: skins[n].pose(pose, world, origin) for n in self.nodes}
-                if self.kept:
-                    moved_frames.append(moved)
             for n in self.nodes:
+                if isinstance(skins[n], verify.NodePoser):
+                    moved = skins[n].pose(pose, world, origin)
+                else:
+                    moved = (base_poses[c][n] if base_poses is not None
+                             else base[n][1].pose(pose, world, origin))
+                    if skins[n]:
+                        moved = moved.copy()
+                        matrices = anim.skin_matrices(doc, doc.json["nodes"][n]["skin"], world)
+                        for rows, prepared in skins[n]:
+                            moved[rows] = skinning.skin(prepared, matrices, origin)
                 corr = lod[n].correspondence
-                kept, dropped = deviation.displacements_planar(full[n], moved[n],
+                kept, dropped = deviation.displacements_planar(full[n], moved,
                                                                [corr.kept, corr.dropped])
-                [rest] = deviation.deviations_planar(lod[n].alone, full[n], [moved[n]])
+                [rest] = deviation.deviations_planar(lod[n].alone, full[n], [moved])
                 bones = max(bones, float(kept.error.max(initial=0.0)),
                             float(dropped.error.max(initial=0.0)))
                 total = max(total, float(kept.error.max(initial=0.0)),
                             float(rest.error.max(initial=0.0)))
-        if self.kept:
-            self.moved = ((k, max_influences), moved_frames)
         out = (total / self.size, bones / self.size)
         if key is not None:
             self.cache[(k, max_influences, key)] = out

@@ -10,7 +10,8 @@ simplified character from the original, both posed by skellod's player at severa
 5 bytes per LOD file against the input, 6 how build's memory and time grow with the size of a
 synthetic character, verify: verify speed (vertex-frames per second of skinning and the error
 model) and memory, analyze: sampling the clips and the greedy removal order, batch: `skellod
-batch` over every sample character with one and two workers, and reruns.
+batch` over every sample character with one and two workers, and reruns, budgets: build with
+a LOD given only `max_error`, against the same counts given.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -36,6 +37,7 @@ from pathlib import Path
 import analyze_bench
 import anim_bench
 import batch_bench
+import budgets_bench
 import big_character
 import numpy as np
 import surface
@@ -828,8 +830,15 @@ def print_batch(rows: list[dict], single: float) -> None:
           f"of them in its own process peaks at {single:.0f} MB.")
 
 
+def run_budgets(settings: Settings, tmp: Path, results: dict) -> None:
+    heading("budgets: build with one LOD given only max_error")
+    results["budgets"] = budgets_bench.bench_budgets()
+    budgets_bench.print_rows(results["budgets"])
+
+
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_scaling, "verify": run_verify, "analyze": run_analyze, "batch": run_batch}
+            "6": run_scaling, "verify": run_verify, "analyze": run_analyze, "batch": run_batch,
+            "budgets": run_budgets}
 
 
 def main(argv: list[str] | None = None) -> int:

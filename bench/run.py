@@ -37,8 +37,8 @@ from pathlib import Path
 import analyze_bench
 import anim_bench
 import batch_bench
-import budgets_bench
 import big_character
+import budgets_bench
 import numpy as np
 import surface
 import verify_bench

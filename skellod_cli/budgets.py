@@ -327,13 +327,13 @@ class _Search:
             if spec.triangles_auto and searched_f != k:
                 rungs = mesh_budget.ladder(ceiling)
                 rungs = rungs[rungs.index(f) if f in rungs else 0:]
-                f = (mesh_budget.fewest_triangles(rungs, lambda x: within(k, x))
-                     if searched_f is None else _walk_down(rungs, lambda x: within(k, x)))
+                f = (mesh_budget.fewest_triangles(rungs, lambda x, k=k: within(k, x))
+                     if searched_f is None else _walk_down(rungs, lambda x, k=k: within(k, x)))
                 searched_f = k
             if spec.bones_auto and searched_k != f:
                 below = [n for n in self.options if n <= k][::-1]
-                k = (fewest(below[::-1], lambda n: within(n, f)) if searched_k is None
-                     else _walk_down(below, lambda n: within(n, f)))
+                k = (fewest(below[::-1], lambda n, f=f: within(n, f)) if searched_k is None
+                     else _walk_down(below, lambda n, f=f: within(n, f)))
                 searched_k = f
             if ((not spec.triangles_auto or searched_f == k)
                     and (not spec.bones_auto or searched_k == f)):

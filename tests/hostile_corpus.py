@@ -354,7 +354,7 @@ def top_level() -> list[Case]:
         case("version-number", lambda g: g["asset"].update(version=2.0), ("asset.version",)),
         case("nodes-object", lambda g: g.update(nodes={"0": {}}), ("'nodes' must be an array",)),
         case("nodes-entries-numbers", lambda g: g.update(nodes=[1, 2]), ("must be an object",)),
-        case("meshes-null", lambda g: g.update(meshes=None), ("'meshes' must be an array",)),
+        case("meshes-null", lambda g: g.update(meshes=None), ("/meshes is null",)),
         case("extensions-used-number", lambda g: g.update(extensionsUsed=5), ("extensionsUsed",)),
         case("extensions-used-objects", lambda g: g.update(extensionsUsed=[{}]),
              ("extensionsUsed",)),
@@ -1098,12 +1098,13 @@ def buffers_without_data() -> list[Case]:
              "skins": [{"inverseBindMatrices": 0, "joints": [1, 2, 3], "skeleton": 0}]}
     out.append(_json_case("valid-skin-ibm-without-data", "valid", json.dumps(zeros).encode(),
                           {**SKINNED_OK, "verify": {0, 1}}, valid=True))
-    # used, a buffer without data is an error: refused with its reason
+    # used, a buffer without data is read by the reports and refused, with its reason, by
+    # what needs the data
     used = copy.deepcopy(g)
     del used["buffers"][0]
     used["buffers"] = [{"byteLength": len(b)}]
     out.append(_json_case("gltf-used-buffer-without-uri", "data", json.dumps(used).encode(),
-                          MALFORMED, ("has no uri",)))
+                          BUILD_ONLY, ("has no uri",)))
     return out
 
 

@@ -32,12 +32,28 @@ def element_size(ctype: int, type_: str) -> int:
     return cols * padded * DTYPES[ctype].itemsize
 
 
+def span(ctype: int, type_: str, count: int, stride: int | None = None) -> int:
+    """Bytes `count` elements reach from the first one's start: the last matrix needs no
+    padding after its last column (the glTF-Validator's rule too)."""
+    cols, rows, padded = layout(ctype, type_)
+    item = DTYPES[ctype].itemsize
+    last = ((cols - 1) * padded + rows) * item
+    return (stride or element_size(ctype, type_)) * (count - 1) + last if count else 0
+
+
 def decode_accessor(gltf: dict, buffers: list[bytes], index: int, file: str) -> np.ndarray:
     """Accessor values as (count, components) in the accessor's dtype, sparse applied: a
     read-only view of the buffer where the values are tightly packed, else a new array."""
     acc = gltf["accessors"][index]
     ctype, type_, count = acc["componentType"], acc["type"], acc["count"]
     dtype, ncomp = DTYPES[ctype], COMPONENTS[type_]
+    sparse = acc.get("sparse") or {}
+    for v in (acc.get("bufferView"), sparse.get("indices", {}).get("bufferView"),
+              sparse.get("values", {}).get("bufferView")):
+        # a buffer declared without data (checked against its byteLength) holds no bytes
+        if v is not None and not len(buffers[gltf["bufferViews"][v]["buffer"]]):
+            raise InputError(f"accessor {index} reads buffer {gltf['bufferViews'][v]['buffer']}, "
+                             "which has no data", file)
     if "bufferView" in acc:
         view = gltf["bufferViews"][acc["bufferView"]]
         values = _strided(buffers[view["buffer"]], view.get("byteOffset", 0) + acc.get("byteOffset", 0),
@@ -71,10 +87,13 @@ def _strided(data: bytes, offset: int, stride: int | None, count: int, ctype: in
     cols, rows, padded = layout(ctype, type_)
     size = cols * padded * dtype.itemsize
     stride = stride or size
-    base = np.frombuffer(data, np.uint8, count=(stride * (count - 1) + size) if count else 0,
-                         offset=offset)
+    need = stride * (count - 1) + size if count else 0
+    have = min(need, span(ctype, type_, count, stride))
+    base = np.frombuffer(data, np.uint8, count=have, offset=offset)
     if stride == size and rows == padded:  # tightly packed: a view of the buffer, not a copy
         return base.view(dtype).reshape(count, cols * rows)
+    if have < need:  # the last matrix's column padding may lie past the data: never read
+        base = np.concatenate([base, np.zeros(need - have, np.uint8)])
     rows_bytes = np.lib.stride_tricks.as_strided(base, shape=(count, size), strides=(stride, 1))
     flat = np.ascontiguousarray(rows_bytes).view(dtype).reshape(count, cols, padded)
     return np.ascontiguousarray(flat[:, :, :rows].reshape(count, cols * rows))

@@ -16,7 +16,7 @@ from skellod_cli.components import UNSIGNED_BYTE as UBYTE
 from skellod_cli.components import UNSIGNED_INT as UINT
 from skellod_cli.components import UNSIGNED_SHORT as USHORT
 from skellod_cli.errors import InputError
-from skellod_cli.gltf_io.accessors import COMPONENTS, element_size
+from skellod_cli.gltf_io.accessors import COMPONENTS, element_size, span
 
 ARRAYS = ("accessors", "animations", "bufferViews", "buffers", "cameras", "images", "materials",
           "meshes", "nodes", "samplers", "scenes", "skins", "textures")
@@ -118,15 +118,17 @@ def _ext(obj: dict, name: str):
 
 
 def check_tree(gltf: dict, file: str) -> None:
-    """Nesting depth, and every `extensions` of a glTF object an object.
+    """Nesting depth, no null property, and every `extensions` of a glTF object an object.
 
     `extras` and the payload of each extension are free-form JSON, so only their depth is
     checked. Iterative, so a file nested a million levels deep fails here instead of in the
     stack.
     """
-    stack = [(gltf, 1, False)]
+    # each entry keeps (parent's place, key), so a message can name the path without building
+    # a string for every value
+    stack = [(gltf, 1, False, None)]
     while stack:
-        value, depth, free = stack.pop()
+        value, depth, free, place = stack.pop()
         if depth > MAX_DEPTH:
             raise InputError(f"JSON is nested more than {MAX_DEPTH} levels deep", file)
         if isinstance(value, dict):
@@ -135,14 +137,27 @@ def check_tree(gltf: dict, file: str) -> None:
                     if not isinstance(item, dict):
                         raise InputError(f"'extensions' must be an object, not {_show(item)}",
                                          file)
-                    stack.extend((payload, depth + 2, True) for payload in item.values()
+                    stack.extend((payload, depth + 2, True, None) for payload in item.values()
                                  if isinstance(payload, (dict, list)))
                 elif isinstance(item, (dict, list)):
-                    stack.append((item, depth + 1, free or key == "extras"))
+                    stack.append((item, depth + 1, free or key == "extras", (place, key)))
+                elif item is None and not free and key != "extras":
+                    # no glTF property may be null; code reading `key in obj` would see one
+                    raise InputError(f"{_pointer((place, key))} is null; glTF properties cannot "
+                                     "be null", file)
         else:
-            for item in value:
+            for i, item in enumerate(value):
                 if isinstance(item, (dict, list)):
-                    stack.append((item, depth + 1, free))
+                    stack.append((item, depth + 1, free, (place, i)))
+
+
+def _pointer(place) -> str:
+    """A JSON pointer ('/accessors/0/sparse') from nested (parent, key) pairs."""
+    keys = []
+    while place is not None:
+        place, key = place
+        keys.append(_show(key).strip("'") if isinstance(key, str) else str(key))
+    return "/" + "/".join(reversed(keys))
 
 
 def check_top(gltf: dict, file: str) -> None:
@@ -358,7 +373,7 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
         if offset % DTYPES[ctype].itemsize:
             p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
             good = False
-        end = offset + stride * (n - 1) + size
+        end = offset + span(ctype, type_, n, stride)
         if end > view["byteLength"]:
             p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view {b}")
             good = False
@@ -406,7 +421,7 @@ def _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout)
             good = False
             continue
         view = views[b]
-        end = offset + n * element_size(ctype, type_)
+        end = offset + span(ctype, type_, n)
         if end > view["byteLength"]:
             p.add(f"{where} {part} read {end - view['byteLength']} bytes past the end of buffer "
                   f"view {b}")

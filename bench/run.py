@@ -11,7 +11,8 @@ simplified character from the original, both posed by skellod's player at severa
 synthetic character, verify: verify speed (vertex-frames per second of skinning and the error
 model) and memory, analyze: sampling the clips, the greedy removal order and the deviation of LODs from analyze's
 sidecar against init's at 50 % and 25 % of the bones, batch: `skellod
-batch` over every sample character with one and two workers, and reruns.
+batch` over every sample character with one and two workers, and reruns, budgets: build with
+a LOD given only `max_error`, against the same counts given.
 The characters are read in place from sample_assets/; everything written goes to a
 temporary folder.
 """
@@ -38,6 +39,7 @@ import analyze_bench
 import anim_bench
 import batch_bench
 import big_character
+import budgets_bench
 import numpy as np
 import surface
 import verify_bench
@@ -838,8 +840,15 @@ def print_batch(rows: list[dict], single: float) -> None:
           f"of them in its own process peaks at {single:.0f} MB.")
 
 
+def run_budgets(settings: Settings, tmp: Path, results: dict) -> None:
+    heading("budgets: build with one LOD given only max_error")
+    results["budgets"] = budgets_bench.bench_budgets()
+    budgets_bench.print_rows(results["budgets"])
+
+
 SECTIONS = {"1": run_read, "2": run_build, "3": run_playback, "4": run_simplify, "5": run_sizes,
-            "6": run_scaling, "verify": run_verify, "analyze": run_analyze, "batch": run_batch}
+            "6": run_scaling, "verify": run_verify, "analyze": run_analyze, "batch": run_batch,
+            "budgets": run_budgets}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -481,3 +481,14 @@ def test_cases_marked_valid_are_valid_for_the_khronos_validator(tmp_path: Path):
                                             if m["severity"] == 0] or r.get("fatal")
               for r in reports if r.get("errors")}
     assert len(reports) == len(paths) and not errors, errors
+
+
+@pytest.mark.parametrize("name", ["data-less-inverse-bind-matrices", "data-less-mesh"])
+def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name):
+    """Bytes a .gltf does not carry are not checked, as by the glTF-Validator: no error."""
+    case = next(c for c in CASES if c.name == name)
+    _run(case, "inspect", tmp_path, capsys)
+    code, stdout, stderr = run_cli(capsys, "validate", tmp_path / "asset" / "a.gltf", "--json")
+    findings = json.loads(stdout)["findings"]
+    assert code == 0, stderr
+    assert not [f for f in findings if f["severity"] == "error"], findings

@@ -102,6 +102,8 @@ def inverse_bind_matrices(fc, s: int, skin: dict) -> None:
         fc.compressed.add(acc)
         return
     except InputError:  # the reader refuses NaN or infinity: count them in the stored values
+        if not fc.doc.has_data(acc):  # a buffer without data: nothing to check
+            return
         try:
             values = decode_accessor(fc.doc.json, fc.doc.buffers, acc, fc.doc.name)
         except InputError as exc:

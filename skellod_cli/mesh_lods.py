@@ -235,10 +235,14 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         if score / extent < best_score - 1e-12:
             best, best_score, best_worst = layout, score / extent, worst
             best_run = (extra, weights, run)
-    # (2) Keep each LOD's most deviating vertex, one more per round, while that helps.
+    if best is None:  # no layout measured finitely (non-finite poses): keep the last one
+        return layout
+    # (2) Keep each LOD's most deviating vertex, one more per round, while that helps
+    # (fast-simplification cannot lock a vertex, and with nothing off the surface none helps).
     extra, weights, run = best_run
     keep = [np.zeros(0, np.int64) for _ in fractions]
-    for _ in range(KEEP_ROUNDS):
+    rounds = KEEP_ROUNDS if best.backend != "fast-simplification" else 0
+    for _ in range(rounds if any(v >= 0 for v in best_worst) else 0):
         keep = [np.union1d(kept, [v]) if v >= 0 else kept for kept, v in zip(keep, best_worst)]
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical,
                                     keep)

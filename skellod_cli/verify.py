@@ -785,8 +785,9 @@ class _Linear:
         if not nodes:
             self.layout = None
             return
-        points = np.concatenate([posers[n].parts[p][1] for n in nodes
-                                 for p in range(len(posers[n].parts)) if posers[n].parts[p]])
+        points = np.concatenate([np.zeros((0, 3))] + [
+            posers[n].parts[p][1] for n in nodes
+            for p in range(len(posers[n].parts)) if posers[n].parts[p]])
         center = (points.min(axis=0) + points.max(axis=0)) / 2 if len(points) else np.zeros(3)
         self.center = center
         self.sides = {n: posers[n].side(self.columns, 0) for n in nodes}

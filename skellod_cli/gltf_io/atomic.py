@@ -103,8 +103,9 @@ class Staging:
             raise WriteError(f"cannot write to {folder}: {exc.strerror}", str(path)) from None
         digest, size = hashlib.sha256(), 0
         try:
-            os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
-            with os.fdopen(fd, "wb") as fh:
+            fh = os.fdopen(fd, "wb")  # owns the descriptor from here, closed whatever happens
+            with fh:
+                os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
                 for chunk in chunks:
                     fh.write(chunk)
                     digest.update(chunk)

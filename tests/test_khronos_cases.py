@@ -129,6 +129,21 @@ def _rig_with(change) -> bytes:
     return hc.glb(gltf, binary)
 
 
+def _as_floats(value):
+    """Every integer of a JSON tree written as a float (3 as 3.0), as some exporters do."""
+    if isinstance(value, dict):
+        return {k: _as_floats(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_as_floats(v) for v in value]
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+def _floats_everywhere(gltf: dict) -> None:
+    floats = _as_floats(gltf)
+    floats["asset"] = gltf["asset"]
+    gltf.update(floats)
+
+
 POINTER = {"KHR_animation_pointer": {"pointer": "/nodes/2/rotation"}}
 
 
@@ -161,6 +176,8 @@ def skinned_cases() -> list[Case]:
         Case("rig-two-scenes", _rig_with(lambda g: scenes(g, 2, 1)), ".glb", build=0, valid=True),
         Case("rig-scenes-without-default", _rig_with(lambda g: scenes(g, 2, None)), ".glb",
              build=0, valid=True),
+        Case("rig-integers-written-as-floats", _rig_with(_floats_everywhere), ".glb", build=0,
+             valid=True),
         Case("rig-custom-properties", _rig_with(lambda g: [o.update(customProperty=[1, {"a": 2}])
                                                           for o in (g, g["skins"][0], g["nodes"][1],
                                                                     g["animations"][0])]),
@@ -250,6 +267,9 @@ def valid_cases() -> list[Case]:
         Case("buffer-external-and-data-uri", external, valid=True, words=("no skins",),
              extra={"valid.bin": bytes(16)}),
         Case("asset-only", _doc(), valid=True, words=("no skins",)),
+        Case("accessor-integer-written-as-float", _doc(accessors=[
+            {"type": "SCALAR", "componentType": 5125.0, "count": 1.0, "min": [1.0]}]),
+             valid=True, words=("no skins",)),
         Case("scenes-two-none-default", _doc(scenes=[{}, {"nodes": [0]}], nodes=[{}]),
              valid=True, words=("no skins",)),
         Case("glb-minimal", _glb(minimal), ".glb", valid=True, words=("no skins",)),
@@ -432,6 +452,15 @@ def test_matrix_columns_are_padded_except_after_the_last(tmp_path: Path):
     doc = read(path)
     assert doc.accessor(0).tolist() == [[1, 2, -3, -4], [5, 6, -7, -8]]
     assert doc.accessor(1).tolist() == [list(range(1, 10)), list(range(10, 19))]
+
+
+def test_integers_written_as_floats_read_as_the_integers(tmp_path: Path):
+    plain, floats = tmp_path / "p.glb", tmp_path / "f.glb"
+    plain.write_bytes(hc.glb(*hc.rig()))
+    floats.write_bytes(_rig_with(_floats_everywhere))
+    a, b = read(plain), read(floats)
+    assert a.json == b.json and isinstance(b.json["skins"][0]["joints"][0], int)
+    assert all(np.array_equal(a.accessor(i), b.accessor(i)) for i in range(len(a.json["accessors"])))
 
 
 def test_sparse_values_over_a_packed_view_replace_their_elements(tmp_path: Path):

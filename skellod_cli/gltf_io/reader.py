@@ -279,7 +279,8 @@ def _parse_json(data: bytes, name: str) -> dict:
         return int(token)
 
     try:
-        gltf = json.loads(text, parse_constant=no_constants, parse_float=finite, parse_int=bounded)
+        gltf = json.loads(text, parse_constant=no_constants, parse_float=finite, parse_int=bounded,
+                          object_hook=_integral_floats_as_ints)
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
                          name) from None
@@ -294,6 +295,38 @@ def _parse_json(data: bytes, name: str) -> dict:
     if _LONE_SURROGATE_ESCAPE.search(text):
         _refuse_lone_surrogates(gltf, name)
     return gltf
+
+
+# Properties whose values are glTF integers (indices, counts, sizes, enums), alone or in lists.
+_INTEGER_KEYS = frozenset((
+    "buffer", "bufferView", "byteOffset", "byteLength", "byteStride", "count", "componentType",
+    "target", "mode", "indices", "material", "mesh", "skin", "camera", "skeleton",
+    "inverseBindMatrices", "sampler", "input", "output", "node", "scene", "source", "index",
+    "texCoord", "magFilter", "minFilter", "wrapS", "wrapT", "light", "children", "joints",
+    "nodes"))
+_INDEX_MAPS = ("attributes", "targets")
+
+
+def _whole(value):
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, list):
+        return [_whole(v) if isinstance(v, float) else v for v in value]
+    return value
+
+
+def _integral_floats_as_ints(obj: dict) -> dict:
+    """JSON does not tell 1 from 1.0, and the glTF-Validator accepts `"count": 3.0`: an integer
+    property written as a whole float is read as that integer."""
+    for key in _INTEGER_KEYS.intersection(obj):
+        obj[key] = _whole(obj[key])
+    for key in _INDEX_MAPS:
+        maps = obj.get(key)
+        for mapping in [maps] if isinstance(maps, dict) else maps if isinstance(maps, list) else []:
+            if isinstance(mapping, dict):
+                for name, value in mapping.items():
+                    mapping[name] = _whole(value)
+    return obj
 
 
 def _refuse_lone_surrogates(gltf: dict, name: str) -> None:

@@ -8,6 +8,7 @@ the `--chain` file shares one vertex buffer between all LODs.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -214,6 +215,21 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
     extent = (float(np.ptp(frames[0][used], axis=0).max()) or 1.0) if others else 1.0
     best, best_score = None, np.inf
     tried: set = set()
+    scored: set = set()  # layouts measured: settings that give one layout again are not
+    order = list(range(len(frames)))  # the best layout's most deviating frames first
+
+    def measure(layout: simplify.VipmLayout) -> tuple[float, list[int]]:
+        nonlocal order
+        digest = _digest(layout)
+        if digest in scored:  # measured already: it cannot beat the best
+            return np.inf, []
+        scored.add(digest)
+        score, worst, share = _posed_deviation(layout, frames, used, place, best_score * extent,
+                                               order)
+        if score / extent < best_score - 1e-12:
+            order = [int(f) for f in np.argsort(-np.nan_to_num(share), kind="stable")]
+        return score, worst
+
     default = (options.normal_weight, options.pose_weight, sim.regularize, sim.merge_copies_first)
     copies = bool(others) and identical is not None and len(np.unique(identical[used])) < len(used)
     # (1) The candidates.
@@ -231,7 +247,7 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical)
         if not others:
             return layout
-        score, worst = _posed_deviation(layout, frames, used, place, best_score * extent)
+        score, worst = measure(layout)
         if score / extent < best_score - 1e-12:
             best, best_score, best_worst = layout, score / extent, worst
             best_run = (extra, weights, run)
@@ -246,11 +262,20 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
         keep = [np.union1d(kept, [v]) if v >= 0 else kept for kept, v in zip(keep, best_worst)]
         layout = simplify.vipm_lods(positions, indices, fractions, extra, weights, run, identical,
                                     keep)
-        score, worst = _posed_deviation(layout, frames, used, place, best_score * extent)
+        score, worst = measure(layout)
         if score / extent >= best_score - 1e-12:
             break
         best, best_score, best_worst = layout, score / extent, worst
     return best
+
+
+def _digest(layout: simplify.VipmLayout) -> bytes:
+    """A fingerprint of a layout's vertex order and LOD triangles."""
+    h = hashlib.blake2b(layout.order.tobytes())
+    for lod in layout.indices:
+        h.update(len(lod).to_bytes(8, "little"))
+        h.update(lod.tobytes())
+    return h.digest()
 
 
 class _ExtraPoses:
@@ -299,7 +324,8 @@ class _ExtraPoses:
 
 
 def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray,
-                     place: np.ndarray, bound: float = np.inf) -> tuple[float, list[int]]:
+                     place: np.ndarray, bound: float = np.inf, order: list[int] | None = None
+                     ) -> tuple[float, list[int], np.ndarray]:
     """Sum over LODs of the largest distance of an input vertex from that LOD's surface, plus
     MEAN_WEIGHT times the mean (kept vertices count as 0), each the worst over the frames (each
     (n, 3) vertex positions of one pose).
@@ -307,32 +333,41 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
     Only vertices the LOD dropped can be off its surface; one per place (`place` (n,) ids:
     equal where vertices coincide in every frame), at most PROBES of them, evenly spread, are
     measured, so choosing a weighting costs about the same on any mesh size. Also returns per
-    LOD the input vertex farthest off (-1 for LOD0 and where none is). Stops with inf as soon
-    as the sum reaches `bound`: such a layout cannot win.
+    LOD the input vertex farthest off (-1 for LOD0 and where none is), and per frame its share
+    (F,) float64 (the sum over LODs of its own largest and MEAN_WEIGHT times mean distance).
+
+    The frames are measured in `order` (default: as given), every LOD at each, and it stops
+    with inf as soon as the sum of what is measured reaches `bound`: such a layout cannot win,
+    and a frame that deviated most for another layout, measured first, tells that soonest.
     """
-    total, worst_vertices = 0.0, [-1]
+    lods = []  # per LOD: (LOD index, probes, triangles (t, 3) of input vertices)
+    places = len(np.unique(place[used]))
     for k in range(1, len(layout.indices)):
-        worst_vertices.append(-1)
         tris = layout.order[layout.indices[k].astype(np.int64)].reshape(-1, 3)
         # one probe per place the LOD no longer has: a kept place is on its surface
         gone = ~np.isin(place[used], place[tris])
         _, first = np.unique(place[used[gone]], return_index=True)
         dropped = used[gone][np.sort(first)]
-        if not len(tris) or not len(dropped):
-            continue
-        probes = dropped[np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)]
-        places = len(np.unique(place[used]))
-        worst = mean = 0.0
-        for f in frames:
-            d = surface.distance_to_surface(f[probes], f[tris])
+        if len(tris) and len(dropped):
+            at = np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)
+            lods.append((k, dropped[at], tris))
+    worst_vertices = [-1] * len(layout.indices)
+    worst, mean = np.zeros(len(layout.indices)), np.zeros(len(layout.indices))
+    share = np.zeros(len(frames))
+    for f in range(len(frames)) if order is None else order:
+        for k, probes, tris in lods:
+            d = surface.distance_to_surface(frames[f][probes], frames[f][tris])
             at = int(np.argmax(d))
-            if float(d[at]) > worst:
-                worst, worst_vertices[k] = float(d[at]), int(probes[at])
-            mean = max(mean, float(d.sum()) / places)
-            if total + (worst + MEAN_WEIGHT * mean) >= bound:
-                return np.inf, worst_vertices
-        total += worst + MEAN_WEIGHT * mean
-    return total, worst_vertices
+            if float(d[at]) > worst[k]:
+                worst[k], worst_vertices[k] = float(d[at]), int(probes[at])
+            mean[k] = max(mean[k], float(d.sum()) / places)
+            share[f] += float(d[at]) + MEAN_WEIGHT * float(d.sum()) / places
+            if (worst + MEAN_WEIGHT * mean).sum() >= bound:
+                return np.inf, worst_vertices, share
+    total = 0.0
+    for k, _, _ in lods:  # summed in LOD order, as the bound it is compared with
+        total += worst[k] + MEAN_WEIGHT * mean[k]
+    return total, worst_vertices, share
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,

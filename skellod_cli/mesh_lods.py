@@ -218,16 +218,22 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
     scored: set = set()  # layouts measured: settings that give one layout again are not
     order = list(range(len(frames)))  # the best layout's most deviating frames first
 
+    # the best layout's distances, to measure one that differs from it in a few triangles
+    # (keeping one more vertex) on those alone; not where a frame is not finite
+    reuse = bool(others) and all(np.isfinite(f).all() for f in frames) and len(place) < 2 ** 20
+    measured = None
+
     def measure(layout: simplify.VipmLayout) -> tuple[float, list[int]]:
-        nonlocal order
+        nonlocal order, measured
         digest = _digest(layout)
         if digest in scored:  # measured already: it cannot beat the best
             return np.inf, []
         scored.add(digest)
-        score, worst, share = _posed_deviation(layout, frames, used, place, best_score * extent,
-                                               order)
+        score, worst, share, found = _posed_deviation(layout, frames, used, place,
+                                                      best_score * extent, order, measured)
         if score / extent < best_score - 1e-12:
             order = [int(f) for f in np.argsort(-np.nan_to_num(share), kind="stable")]
+            measured = found if reuse else None
         return score, worst
 
     default = (options.normal_weight, options.pose_weight, sim.regularize, sim.merge_copies_first)
@@ -323,9 +329,22 @@ class _ExtraPoses:
         return frames[prim]
 
 
+@dataclass
+class _Measured:
+    """What measuring one layout found, for measuring the next one with less work: per LOD k
+    its triangles (`triangles[k]`, sorted keys of corner triples in corner order), and per
+    (k, frame) the probes (m,) int64 ascending, their distances (m,) float64 and the key of
+    the triangle each is nearest to (m,) int64."""
+
+    triangles: dict[int, np.ndarray] = field(default_factory=dict)
+    nearest: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=dict)
+
+
 def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used: np.ndarray,
-                     place: np.ndarray, bound: float = np.inf, order: list[int] | None = None
-                     ) -> tuple[float, list[int], np.ndarray]:
+                     place: np.ndarray, bound: float = np.inf, order: list[int] | None = None,
+                     before: _Measured | None = None
+                     ) -> tuple[float, list[int], np.ndarray, _Measured]:
     """Sum over LODs of the largest distance of an input vertex from that LOD's surface, plus
     MEAN_WEIGHT times the mean (kept vertices count as 0), each the worst over the frames (each
     (n, 3) vertex positions of one pose).
@@ -333,15 +352,19 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
     Only vertices the LOD dropped can be off its surface; one per place (`place` (n,) ids:
     equal where vertices coincide in every frame), at most PROBES of them, evenly spread, are
     measured, so choosing a weighting costs about the same on any mesh size. Also returns per
-    LOD the input vertex farthest off (-1 for LOD0 and where none is), and per frame its share
-    (F,) float64 (the sum over LODs of its own largest and MEAN_WEIGHT times mean distance).
+    LOD the input vertex farthest off (-1 for LOD0 and where none is), per frame its share
+    (F,) float64 (the sum over LODs of its own largest and MEAN_WEIGHT times mean distance),
+    and what was found (for `before` of the next call: a layout that differs from that one in
+    a few triangles is measured on those alone, with the same result).
 
     The frames are measured in `order` (default: as given), every LOD at each, and it stops
     with inf as soon as the sum of what is measured reaches `bound`: such a layout cannot win,
     and a frame that deviated most for another layout, measured first, tells that soonest.
     """
-    lods = []  # per LOD: (LOD index, probes, triangles (t, 3) of input vertices)
+    lods = []  # per LOD: (LOD index, probes, triangles (t, 3) of input vertices, their keys)
     places = len(np.unique(place[used]))
+    found = _Measured()
+    n = len(place)
     for k in range(1, len(layout.indices)):
         tris = layout.order[layout.indices[k].astype(np.int64)].reshape(-1, 3)
         # one probe per place the LOD no longer has: a kept place is on its surface
@@ -350,24 +373,105 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
         dropped = used[gone][np.sort(first)]
         if len(tris) and len(dropped):
             at = np.linspace(0, len(dropped) - 1, min(PROBES, len(dropped))).astype(np.int64)
-            lods.append((k, dropped[at], tris))
+            keys = (tris[:, 0] * n + tris[:, 1]) * n + tris[:, 2]
+            found.triangles[k] = np.unique(keys)
+            lods.append((k, np.unique(dropped[at]), tris, keys))
     worst_vertices = [-1] * len(layout.indices)
     worst, mean = np.zeros(len(layout.indices)), np.zeros(len(layout.indices))
     share = np.zeros(len(frames))
     for f in range(len(frames)) if order is None else order:
-        for k, probes, tris in lods:
-            d = surface.distance_to_surface(frames[f][probes], frames[f][tris])
+        for k, probes, tris, keys in lods:
+            old = None
+            if before is not None and k in before.triangles and (k, f) in before.nearest:
+                old = (before.triangles[k], *before.nearest[(k, f)])
+            d, near = _nearest(frames[f], probes, tris, keys, old)
+            found.nearest[(k, f)] = (probes, d, near)
             at = int(np.argmax(d))
             if float(d[at]) > worst[k]:
                 worst[k], worst_vertices[k] = float(d[at]), int(probes[at])
             mean[k] = max(mean[k], float(d.sum()) / places)
             share[f] += float(d[at]) + MEAN_WEIGHT * float(d.sum()) / places
             if (worst + MEAN_WEIGHT * mean).sum() >= bound:
-                return np.inf, worst_vertices, share
+                return np.inf, worst_vertices, share, found
     total = 0.0
-    for k, _, _ in lods:  # summed in LOD order, as the bound it is compared with
+    for k, *_ in lods:  # summed in LOD order, as the bound it is compared with
         total += worst[k] + MEAN_WEIGHT * mean[k]
-    return total, worst_vertices, share
+    return total, worst_vertices, share, found
+
+
+# probe-triangle pairs per probe tested at most instead of a full search (which costs about
+# as much as this many per probe)
+INCREMENTAL_PAIRS = 256
+CLOSER_BLOCK = 100_000  # probe-triangle pairs compared at once (a few MB of temporaries)
+
+
+def _nearest(points: np.ndarray, probes: np.ndarray, tris: np.ndarray, keys: np.ndarray,
+             old: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m,) float64 from each probe's point (`points` (n, 3), `probes` (m,) int64
+    ascending) to the nearest of the triangles `tris` (t, 3), and that triangle's key (m,).
+
+    old: (sorted keys of another LOD's triangles, its probes, distances and nearest keys).
+    A probe measured there whose nearest triangle is still here is nearer to none of the
+    triangles both have, so only the triangles new here are tested against it, and the others
+    against every triangle; where that makes many pairs, a full search is made instead.
+    """
+    if old is not None:
+        old_keys, old_probes, old_d, old_near = old
+        added = np.flatnonzero(~_sorted_has(old_keys, keys))
+        at = np.searchsorted(old_probes, probes).clip(max=max(len(old_probes) - 1, 0))
+        known = (old_probes[at] == probes) if len(old_probes) else np.zeros(len(probes), bool)
+        known[known] = _sorted_has(np.unique(keys), old_near[at[known]])
+        rest = np.flatnonzero(~known)
+        pairs = int(known.sum()) * len(added) + len(rest) * len(tris)
+        if pairs <= INCREMENTAL_PAIRS * len(probes):
+            d = np.where(known, old_d[at], np.inf)
+            near = np.where(known, old_near[at], -1)
+            _closer(points, probes, np.flatnonzero(known), tris[added], keys[added], d, near)
+            # the nearest centroid bounds the distance of each other probe from above
+            centroids = points[tris].mean(axis=1)
+            step = max(1, CLOSER_BLOCK // len(tris))
+            for s in range(0, len(rest), step):
+                r = rest[s:s + step]
+                gap = points[probes[r]][:, None] - centroids[None]
+                d[r] = np.sqrt(np.einsum("wtj,wtj->wt", gap, gap).min(axis=1))
+            _closer(points, probes, rest, tris, keys, d, near)
+            return d, near
+    d, which = surface.nearest_triangles(points[probes], points[tris])
+    return d, keys[which]
+
+
+def _sorted_has(table: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(v,) bool: whether each of `values` is in `table` (sorted ascending)."""
+    if not len(table):
+        return np.zeros(len(values), bool)
+    at = np.searchsorted(table, values).clip(max=len(table) - 1)
+    return table[at] == values
+
+
+def _closer(points: np.ndarray, probes: np.ndarray, which: np.ndarray, tris: np.ndarray,
+            keys: np.ndarray, d: np.ndarray, near: np.ndarray) -> None:
+    """Lower d[which] (and set near[which]) where one of `tris` (a, 3) is as near to the
+    probe or nearer; only pairs whose bounding-box distance is within d are measured exactly."""
+    if not len(which) or not len(tris):
+        return
+    corners = points[tris]
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    step = max(1, CLOSER_BLOCK // len(tris))
+    for s in range(0, len(which), step):
+        w = which[s:s + step]
+        p = points[probes[w]][:, None]
+        gap = np.maximum(np.maximum(lo[None] - p, p - hi[None]), 0.0)
+        q, t = np.nonzero(np.einsum("wtj,wtj->wt", gap, gap) <= (d[w] ** 2)[:, None])
+        if not len(q):
+            continue
+        c = corners[t]
+        dist = surface.point_triangle_distance(points[probes[w[q]]], c[:, 0], c[:, 1], c[:, 2])
+        first = np.lexsort((dist, q))  # per probe, its nearest pair first
+        heads = first[np.r_[True, q[first][1:] != q[first][:-1]]]
+        better = dist[heads] <= d[w[q[heads]]]
+        d[w[q[heads]][better]] = dist[heads][better]
+        near[w[q[heads]][better]] = keys[t[heads][better]]
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,

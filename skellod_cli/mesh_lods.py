@@ -402,6 +402,7 @@ def _posed_deviation(layout: simplify.VipmLayout, frames: list[np.ndarray], used
 # probe-triangle pairs per probe tested at most instead of a full search (which costs about
 # as much as this many per probe)
 INCREMENTAL_PAIRS = 256
+LOOSE = 1.0 + 1e-9  # bounds are loosened by this, so rounding cannot exclude the nearest
 CLOSER_BLOCK = 100_000  # probe-triangle pairs compared at once (a few MB of temporaries)
 
 
@@ -413,29 +414,52 @@ def _nearest(points: np.ndarray, probes: np.ndarray, tris: np.ndarray, keys: np.
 
     old: (sorted keys of another LOD's triangles, its probes, distances and nearest keys).
     A probe measured there whose nearest triangle is still here is nearer to none of the
-    triangles both have, so only the triangles new here are tested against it, and the others
-    against every triangle; where that makes many pairs, a full search is made instead.
+    triangles both have, so only the triangles new here are tested against it. Any other
+    probe is tested against every triangle within a bound of its distance: that to a corner
+    of its old nearest triangle that is still here, else to the nearest centroid. Where that
+    makes many pairs, a full search is made instead.
     """
     if old is not None:
         old_keys, old_probes, old_d, old_near = old
+        n = len(points)
         added = np.flatnonzero(~_sorted_has(old_keys, keys))
         at = np.searchsorted(old_probes, probes).clip(max=max(len(old_probes) - 1, 0))
-        known = (old_probes[at] == probes) if len(old_probes) else np.zeros(len(probes), bool)
-        known[known] = _sorted_has(np.unique(keys), old_near[at[known]])
-        rest = np.flatnonzero(~known)
-        pairs = int(known.sum()) * len(added) + len(rest) * len(tris)
+        seen = (old_probes[at] == probes) if len(old_probes) else np.zeros(len(probes), bool)
+        known = seen.copy()
+        known[seen] = _sorted_has(np.unique(keys), old_near[at[seen]])
+        d = np.where(known, old_d[at], np.inf)
+        near = np.where(known, old_near[at], -1)
+        moved = np.flatnonzero(seen & ~known)
+        if len(moved):
+            here = np.zeros(n, bool)
+            here[tris.reshape(-1)] = True
+            k = old_near[at[moved]]
+            corners = np.stack([k // (n * n), (k // n) % n, k % n], axis=1)
+            gap = points[corners] - points[probes[moved]][:, None]
+            d[moved] = np.where(here[corners], np.sqrt(np.einsum("wcj,wcj->wc", gap, gap)),
+                                np.inf).min(axis=1) * LOOSE
+        known = np.flatnonzero(known)
+        rest = np.flatnonzero(~np.isin(np.arange(len(probes)), known))
+        unbounded = rest[~np.isfinite(d[rest])]
+        slabs = (_Slabs(points, tris[added], keys[added]), _Slabs(points, tris, keys))
+        pairs = 2 * len(unbounded) * len(tris) + slabs[0].count(points[probes[known]], d[known])
         if pairs <= INCREMENTAL_PAIRS * len(probes):
-            d = np.where(known, old_d[at], np.inf)
-            near = np.where(known, old_near[at], -1)
-            _closer(points, probes, np.flatnonzero(known), tris[added], keys[added], d, near)
-            # the nearest centroid bounds the distance of each other probe from above
-            centroids = points[tris].mean(axis=1)
-            step = max(1, CLOSER_BLOCK // len(tris))
-            for s in range(0, len(rest), step):
-                r = rest[s:s + step]
-                gap = points[probes[r]][:, None] - centroids[None]
-                d[r] = np.sqrt(np.einsum("wtj,wtj->wt", gap, gap).min(axis=1))
-            _closer(points, probes, rest, tris, keys, d, near)
+            bounded = rest[np.isfinite(d[rest])]
+            pairs += slabs[1].count(points[probes[bounded]], d[bounded])
+        if pairs <= INCREMENTAL_PAIRS * len(probes):
+            if len(unbounded):  # the nearest centroid bounds the distance from above
+                centroids = points[tris].mean(axis=1)
+                step = max(1, CLOSER_BLOCK // len(tris))
+                for s in range(0, len(unbounded), step):
+                    r = unbounded[s:s + step]
+                    gap = points[probes[r]][:, None] - centroids[None]
+                    d[r] = np.sqrt(np.einsum("wtj,wtj->wt", gap, gap).min(axis=1)) * LOOSE
+            slabs[0].closer(points, probes, known, d, near)
+            slabs[1].closer(points, probes, rest, d, near)
+            missing = near < 0  # none within the bound (it cannot be, but rounding)
+            if missing.any():
+                dist, which = surface.nearest_triangles(points[probes[missing]], points[tris])
+                d[missing], near[missing] = dist, keys[which]
             return d, near
     d, which = surface.nearest_triangles(points[probes], points[tris])
     return d, keys[which]
@@ -449,29 +473,60 @@ def _sorted_has(table: np.ndarray, values: np.ndarray) -> np.ndarray:
     return table[at] == values
 
 
-def _closer(points: np.ndarray, probes: np.ndarray, which: np.ndarray, tris: np.ndarray,
-            keys: np.ndarray, d: np.ndarray, near: np.ndarray) -> None:
-    """Lower d[which] (and set near[which]) where one of `tris` (a, 3) is as near to the
-    probe or nearer; only pairs whose bounding-box distance is within d are measured exactly."""
-    if not len(which) or not len(tris):
-        return
-    corners = points[tris]
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
-    step = max(1, CLOSER_BLOCK // len(tris))
-    for s in range(0, len(which), step):
-        w = which[s:s + step]
-        p = points[probes[w]][:, None]
-        gap = np.maximum(np.maximum(lo[None] - p, p - hi[None]), 0.0)
-        q, t = np.nonzero(np.einsum("wtj,wtj->wt", gap, gap) <= (d[w] ** 2)[:, None])
-        if not len(q):
-            continue
-        c = corners[t]
-        dist = surface.point_triangle_distance(points[probes[w[q]]], c[:, 0], c[:, 1], c[:, 2])
-        first = np.lexsort((dist, q))  # per probe, its nearest pair first
-        heads = first[np.r_[True, q[first][1:] != q[first][:-1]]]
-        better = dist[heads] <= d[w[q[heads]]]
-        d[w[q[heads]][better]] = dist[heads][better]
-        near[w[q[heads]][better]] = keys[t[heads][better]]
+class _Slabs:
+    """Triangles (a, 3) sorted along the longest axis of their points, so the ones that can be
+    within a distance of a point are found as one run of them: those starting within that
+    distance (plus the widest triangle's width) below the point and above it."""
+
+    def __init__(self, points: np.ndarray, tris: np.ndarray, keys: np.ndarray):
+        self.corners = points[tris]
+        self.lo, self.hi = self.corners.min(axis=1), self.corners.max(axis=1)
+        self.keys = keys
+        self.axis = int(np.argmax(np.ptp(points, axis=0)))
+        starts = self.lo[:, self.axis]
+        self.order = np.argsort(starts, kind="stable")
+        self.starts = starts[self.order]
+        self.width = float((self.hi - self.lo)[:, self.axis].max(initial=0.0))
+
+    def runs(self, at: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First position (w,) and length (w,) of the run of each point (w, 3) within d (w,)."""
+        x = at[:, self.axis]
+        first = np.searchsorted(self.starts, x - d - self.width, "left")
+        return first, np.searchsorted(self.starts, x + d, "right") - first
+
+    def count(self, at: np.ndarray, d: np.ndarray) -> int:
+        """Pairs `closer` would test for these points (w, 3) and distances (w,)."""
+        return int(self.runs(at, d)[1].sum()) if len(self.keys) and len(at) else 0
+
+    def closer(self, points: np.ndarray, probes: np.ndarray, which: np.ndarray, d: np.ndarray,
+               near: np.ndarray) -> None:
+        """Lower d[which] (and set near[which]) where a triangle is as near to the probe or
+        nearer; only pairs whose bounding-box distance is within d are measured exactly."""
+        if not len(which) or not len(self.keys):
+            return
+        first, count = self.runs(points[probes[which]], d[which])
+        ends = np.cumsum(count)
+        s = 0
+        while s < len(which):  # blocks of probes holding about CLOSER_BLOCK pairs
+            e = max(s + 1, int(np.searchsorted(ends, ends[s] - count[s] + CLOSER_BLOCK, "right")))
+            w, c = which[s:e], count[s:e]
+            q = np.repeat(np.arange(len(w)), c)
+            offset = np.arange(len(q)) - np.repeat(np.cumsum(c) - c, c)
+            t = self.order[np.repeat(first[s:e], c) + offset]
+            p = points[probes[w[q]]]
+            gap = np.maximum(np.maximum(self.lo[t] - p, p - self.hi[t]), 0.0)
+            keep = np.einsum("ij,ij->i", gap, gap) <= d[w[q]] ** 2
+            q, t, p = q[keep], t[keep], p[keep]
+            s = e
+            if not len(q):
+                continue
+            c3 = self.corners[t]
+            dist = surface.point_triangle_distance(p, c3[:, 0], c3[:, 1], c3[:, 2])
+            order = np.lexsort((dist, q))  # per probe, its nearest pair first
+            heads = order[np.r_[True, q[order][1:] != q[order][:-1]]]
+            better = dist[heads] <= d[w[q[heads]]]
+            d[w[q[heads]][better]] = dist[heads][better]
+            near[w[q[heads]][better]] = self.keys[t[heads][better]]
 
 
 def _attributes(doc: Document, prim: dict, positions: np.ndarray, options: MeshOptions,

@@ -60,6 +60,7 @@ class Meshes:
         self.doc, self.options, self.deformation = doc, options, deformation
         self.nodes = anim.skinned_nodes(doc)
         self.meshes = {n: verify.node_mesh(doc, n) for n in self.nodes}
+        self.probes = verify.probe_poses(doc, self.nodes)  # as verify settles its matches
         self.plans: dict[tuple[float, ...], mesh_lods.MeshPlan] = {}
         self.lods: dict[tuple[tuple[float, ...], int], dict[int, NodeLod]] = {}
         self.simplified = 0   # lists of fractions simplified so far
@@ -110,7 +111,7 @@ class Meshes:
             source = np.concatenate(source) if source else np.zeros(0, np.int64)
             tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
             corr = deviation.correspond(nm.positions, nm.triangles, nm.positions[source], tris,
-                                        source)
+                                        source, self.probes[n])
             out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
         return out
 

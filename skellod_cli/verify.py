@@ -50,6 +50,9 @@ REST_POSE = "(rest pose)"
 LINEAR = True              # measure fixed rows over joint matrices (False: pose every vertex and
                            # gather, as morphing meshes always are)
 LINEAR_FRAMES = 256        # frames played at once when no vertex is gathered
+PROBE_POSES = 16           # poses (besides the rest pose) that settle near ties of the bind-pose
+                           # correspondence (`deviation.correspond`), spread over the clips
+PROBE_VALUES = 24_000_000  # at most about this many coordinates of them (fewer poses if larger)
 
 
 @dataclass(frozen=True)
@@ -316,11 +319,38 @@ class NodePair:
                                         # it is the input's own skin (the bones alone are 0)
 
 
+def probe_poses(doc: Document, nodes: list[int]) -> dict[int, np.ndarray]:
+    """node -> (P, V, 3) float32 world positions of its mesh's vertices (as `node_mesh` orders
+    them) in the rest pose and at up to PROBE_POSES times spread over the clips, at odd
+    multiples of duration / (2 count): the poses a correspondence is settled in."""
+    if not nodes:
+        return {}
+    clips = [c for c in range(len(doc.json.get("animations", [])))
+             if anim.clip_duration(doc, c) > 0][:PROBE_POSES]
+    vertices = sum(int(node_mesh_offsets(doc, n)[-1]) for n in nodes)
+    poses = int(np.clip(PROBE_VALUES // max(1, 3 * vertices) - 1, 0, PROBE_POSES))
+    samples = [(None, np.zeros(1))]
+    if clips and poses:
+        count = max(1, poses // len(clips))
+        for c in clips[:poses]:
+            samples.append((c, anim.clip_duration(doc, c) * (np.arange(count) + 0.5) / count))
+    out: dict[int, list] = {n: [] for n in nodes}
+    for clip, times in samples:
+        posed = positions(doc, nodes, anim.sample_locals(doc, clip, times))
+        for n in nodes:
+            parts = [posed[(n, p)] for p in range(len(node_mesh_offsets(doc, n)) - 1)]
+            out[n].append(np.concatenate(parts, axis=1).astype(np.float32) if parts
+                          else np.zeros((len(times), 0, 3), np.float32))
+    return {n: np.concatenate(v) for n, v in out.items()}
+
+
 def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
-              max_influences: int | None, lod_name: str, same_motion: bool = False) -> NodePair:
+              max_influences: int | None, lod_name: str, same_motion: bool = False,
+              poses: np.ndarray | None = None) -> NodePair:
     """Match node `node` of the LOD with the input's: vertices, surfaces and skins.
 
-    same_motion: the LOD's nodes and animations are the input's (see `same_motion_as`).
+    same_motion: the LOD's nodes and animations are the input's (see `same_motion_as`);
+    poses: the node's vertices in a few poses (`probe_poses`), which settle near ties.
     """
     in_prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
     lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
@@ -336,7 +366,7 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
     source = np.concatenate(source) if source else np.zeros(0, np.int64)
     try:
         corr = deviation.correspond(mine.positions, mine.triangles, theirs.positions,
-                                    theirs.triangles, source)
+                                    theirs.triangles, source, poses)
     except ValueError as exc:
         raise InputError(f"node {node}: {exc}", lod_name) from None
     bones = lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name)
@@ -599,11 +629,13 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     # (2) Fix each LOD's correspondence with the input in the bind pose.
     progress.task("matching LODs to the input", len(lods))
     same_motion = [same_motion_as(doc, lod) for lod in lods]
+    probes = probe_poses(doc, nodes)
     pairs = []
     for entry, lod, path, same in zip(manifest["lods"], lods, paths, same_motion):
         limit = entry.get("max_influences")
         limit = limit if _is_int(limit) and limit > 0 else None
-        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name, same) for n in nodes])
+        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name, same, probes[n])
+                      for n in nodes])
         progress.advance(1, path.name)
     diagonal = bind_diagonal(doc, nodes)
     # (3) Play each clip once per document, chunk by chunk, and measure every LOD.

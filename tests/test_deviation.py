@@ -115,6 +115,41 @@ def test_a_lod_that_moves_off_the_original_is_seen_from_its_side():
     assert np.allclose(dev.direction[0], [1, 0, 0])
 
 
+def _touching_parts():
+    """A dropped vertex 0.01 above triangle A and 0.012 below triangle B, a pose in which A
+    moves away, and the LOD keeping A, B and two far vertices."""
+    src = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0],               # A
+                    [0, 0, 0.022], [1, 0, 0.022], [0, 1, 0.022],   # B
+                    [0.2, 0.2, 0.01],                              # the dropped vertex
+                    [5, 0, 0], [5, 1, 0]], float)
+    src_tris = np.array([[0, 1, 2], [3, 4, 5], [6, 7, 8]])
+    source = np.array([0, 1, 2, 3, 4, 5, 7, 8])
+    moved = src.copy()
+    moved[:3, 2] -= 1.0
+    return src, src_tris, source, np.stack([src, moved])
+
+
+def test_a_near_tie_goes_to_the_triangle_that_stays_close_in_the_poses():
+    src, src_tris, source, poses = _touching_parts()
+    lod_tris = np.array([[0, 1, 2], [3, 4, 5]])
+    plain = deviation.correspond(src, src_tris, src[source], lod_tris, source)
+    settled = deviation.correspond(src, src_tris, src[source], lod_tris, source, poses)
+    assert list(plain.dropped) == list(settled.dropped) == [6]
+    assert sorted(plain.dropped_corners[0]) == [0, 1, 2]     # the closest in the bind pose
+    assert sorted(settled.dropped_corners[0]) == [3, 4, 5]   # the one that stays
+    assert settled.bind_error == pytest.approx(0.012)
+    # still a point of the LOD surface: never closer than the exact distance in any pose
+    for pose in poses:
+        point = settled.dropped_weights[0] @ pose[source][settled.dropped_corners[0]]
+        assert np.linalg.norm(pose[6] - point) >= exact_distance(
+            pose[6:7], pose[source], lod_tris, 2.0)[0] - 1e-12
+    # poses in which nothing moves apart keep the closest triangle
+    still = deviation.correspond(src, src_tris, src[source], lod_tris, source, poses[:1])
+    assert sorted(still.dropped_corners[0]) == [0, 1, 2]
+    with pytest.raises(ValueError, match="poses hold"):
+        deviation.correspond(src, src_tris, src[source], lod_tris, source, poses[:, :4])
+
+
 def test_bad_arguments_are_refused():
     pos, tris = grid(3)
     with pytest.raises(ValueError, match="lod_source"):

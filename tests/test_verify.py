@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 import reference
-from conftest import distinct_sidecar, sample
+from conftest import SAMPLES, distinct_sidecar, sample
 from gltf_builder import Builder
 
 from skellod_cli import anim, pipeline, verify
@@ -20,6 +20,7 @@ from skellod_cli.gltf_io import read
 
 ASSETS = ["CesiumMan.glb", "Fox.glb", "RiggedFigure.gltf", "RobotExpressive.glb",
           "InfiniteSkinnedTentacle.glb"]
+HUMANOID = SAMPLES / "humanoid" / "humanoid.glb"
 
 
 @pytest.fixture(scope="module")
@@ -362,7 +363,7 @@ def simplified(tmp_path_factory):
     def get(name):
         if name not in cache:
             folder = tmp_path_factory.mktemp(name.split(".")[0] + "-simplified")
-            asset = sample(name)
+            asset = HUMANOID if name == HUMANOID.name else sample(name)
             side = folder / f"{asset.stem}.skellod.yaml"
             side.write_text("skellod: 1\ndefault_importance: 1\nlods:\n"
                             + "".join(f"  - bones: \"{b}\"\n    triangles: {t}\n" for b, t in
@@ -391,7 +392,8 @@ def _posed_surface(doc, times):
     return np.concatenate(points, 1), np.concatenate(tris)
 
 
-@pytest.mark.parametrize("name", ["CesiumMan.glb", "Fox.glb", "RiggedFigure.gltf"])
+@pytest.mark.parametrize("name", ["CesiumMan.glb", "Fox.glb", "RiggedFigure.gltf",
+                                  "RobotExpressive.glb", "humanoid.glb"])
 def test_a_simplified_lod_error_bounds_the_exact_distance_and_grows_as_triangles_go(
         simplified, name):
     from test_deviation import exact_distance
@@ -400,7 +402,8 @@ def test_a_simplified_lod_error_bounds_the_exact_distance_and_grows_as_triangles
     src, src_tris = _posed_surface(read(asset), times)
     used = np.unique(src_tris)
     lods = report["lods"]
-    for lod in (lods[2], lods[4]):  # every bone, half and a quarter of the triangles
+    # every bone and half or a quarter of the triangles; half the bones and half the triangles
+    for lod in (lods[2], lods[3], lods[4]):
         out, out_tris = _posed_surface(read(folder / lod["file"]), times)
         exact = 0.0
         for f in range(len(times)):

@@ -56,9 +56,9 @@ def _assert_same(monkeypatch, asset, manifest, options, fast, slow):
         wa, wb = a["worst"], b["worst"]
         if wa == wb:
             continue
-        # a tie (a rigid part deviates alike at every time; seam vertices are duplicates;
-        # repeated segments move alike): the time the rows name is a worst time too
-        assert wa["clip"] == wb["clip"], (wa, wb)
+        # a tie (a rigid part deviates alike at every time, or in several clips; seam vertices
+        # are duplicates; repeated segments move alike): the clip and time the rows name are a
+        # worst time too
         index = a["clips"][[c["clip"] for c in a["clips"]].index(wa["clip"])]["index"]
         again = _gathered(monkeypatch, asset, manifest, verify.VerifyOptions(
             clips=() if index is None else (str(index),), times=(wa["time"],)))

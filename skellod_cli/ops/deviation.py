@@ -34,6 +34,12 @@ NAME = "deviation"
 CHUNK_VALUES = 1_000_000  # posed coordinates gathered at once (points x 3 x frames): cache-sized
 FRAMES = 64               # frames per product of `maxima`: a block's result stays in cache
 KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Deviation.kind`
+# Closest points nearly tied in the bind pose (within this many typical triangle sizes, at most
+# this many triangles) are settled by the poses `correspond` is given: on a crease or where two
+# parts touch, the closest triangle of the bind pose can belong to a part that moves away.
+STEADY_MARGIN = 0.5
+STEADY_CANDIDATES = 8
+STEADY_CHUNK = 262_144  # candidate pairs posed at once
 
 
 @dataclass(frozen=True)
@@ -88,12 +94,17 @@ class Deviation:
 
 
 def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positions: np.ndarray,
-               lod_triangles: np.ndarray, lod_source: np.ndarray | None = None) -> Correspondence:
+               lod_triangles: np.ndarray, lod_source: np.ndarray | None = None,
+               poses: np.ndarray | None = None) -> Correspondence:
     """Fix the correspondence between an original mesh and its LOD in the bind pose.
 
     src_positions (V, 3) float, src_triangles (F, 3) int, lod_positions (W, 3) float,
     lod_triangles (G, 3) int; lod_source (W,) int64 gives the original vertex each LOD vertex is
     a copy of (None: nothing is known, every point is matched by distance alone).
+    poses (P, V, 3) float: the original's vertices in a few poses (the LOD's posed as their
+    sources). With them, a point whose closest point is nearly tied between triangles (within
+    STEADY_MARGIN triangle sizes) takes the one that stays nearest through those poses: a
+    triangle that only passes close in the bind pose would over-estimate every other pose.
     """
     src = np.asarray(src_positions, np.float64).reshape(-1, 3)
     lod = np.asarray(lod_positions, np.float64).reshape(-1, 3)
@@ -126,6 +137,19 @@ def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positio
     if len(s_lod) and not len(src_tris):
         raise ValueError("the original has no triangles to match the LOD's triangles on")
     s_src, s_src_w, s_dist = _closest(s_points, src, src_tris)
+    # (4) Near ties: the triangle that stays nearest in the given poses.
+    if poses is not None and source is not None and len(poses):
+        posed = np.asarray(poses)
+        if posed.shape[1:] != (len(src), 3):
+            raise ValueError(f"poses hold {posed.shape[1:]} positions for {len(src)} vertices")
+        on_lod = posed[:, source]
+        d_corners, d_weights, d_dist = _steadiest(
+            src[dropped], d_dist, lod, lod_tris, posed[:, dropped], on_lod,
+            (d_corners, d_weights))
+        s_posed = (np.einsum("sk,pskj->psj", s_lod_w, on_lod[:, s_lod]) if len(s_lod)
+                   else np.zeros((len(posed), 0, 3)))
+        s_src, s_src_w, s_dist = _steadiest(s_points, s_dist, src, src_tris, s_posed, posed,
+                                            (s_src, s_src_w))
     bind = max(float(d_dist.max(initial=0.0)), float(s_dist.max(initial=0.0)))
     kept_dist = np.linalg.norm(src[kept] - lod[as_lod[kept]], axis=1).max(initial=0.0)
     return Correspondence(
@@ -150,6 +174,50 @@ def _closest(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray
     c = corners[which]
     weights = surface.closest_barycentric(points, c[:, 0], c[:, 1], c[:, 2])
     return triangles[which], weights, dist
+
+
+def _steadiest(points: np.ndarray, nearest: np.ndarray, positions: np.ndarray,
+               triangles: np.ndarray, posed_points: np.ndarray, posed_positions: np.ndarray,
+               closest: tuple[np.ndarray, np.ndarray]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Among the triangles within STEADY_MARGIN triangle sizes of each point's closest one (at
+    most STEADY_CANDIDATES), the one whose closest point (fixed in the bind pose) stays nearest
+    to the point on average over the poses: corners (m, 3) int64, weights (m, 3) float64 and
+    bind distance (m,) float64, as `_closest` gives them. points (m, 3) and nearest (m,) the
+    bind pose; posed_points (P, m, 3) and posed_positions (P, n, 3) the poses; `closest` the
+    corners and weights of the closest points, kept where nothing is steadier."""
+    corners_at, weights_at = closest
+    if not len(points) or not len(triangles):
+        return corners_at, weights_at, nearest
+    corners = positions[triangles]
+    sides = corners.max(axis=1) - corners.min(axis=1)
+    margin = STEADY_MARGIN * float(np.median(sides.max(axis=1)))
+    owner, tri, dist = surface.near_triangles(points, corners, nearest, margin,
+                                              STEADY_CANDIDATES)
+    if not len(owner):
+        return corners_at, weights_at, nearest
+    c = corners[tri]
+    weights = surface.closest_barycentric(points[owner], c[:, 0], c[:, 1], c[:, 2])
+    starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
+    sizes = np.diff(np.append(starts, len(owner)))
+    # the mean distance over the poses, not the largest: a triangle that is a little off in
+    # every pose would raise the floor of every frame
+    mean = np.zeros(len(owner))
+    for s in range(0, len(owner), STEADY_CHUNK):
+        e = slice(s, s + STEADY_CHUNK)
+        at, w, q = triangles[tri[e]], weights[e], owner[e]
+        for f in range(len(posed_points)):
+            here = np.einsum("ek,ekj->ej", w, posed_positions[f][at].astype(np.float64))
+            d = np.linalg.norm(posed_points[f][q].astype(np.float64) - here, axis=1)
+            mean[e] += np.where(np.isnan(d), np.inf, d) / len(posed_points)
+    low = np.minimum.reduceat(mean, starts)
+    pick = np.minimum.reduceat(np.where(mean == np.repeat(low, sizes), np.arange(len(owner)),
+                                        len(owner)), starts)
+    found = np.isfinite(low) & (pick < len(owner))
+    ids, pick = owner[starts[found]], pick[found]
+    corners_at, weights_at, nearest = corners_at.copy(), weights_at.copy(), nearest.copy()
+    corners_at[ids], weights_at[ids], nearest[ids] = triangles[tri[pick]], weights[pick], dist[pick]
+    return corners_at, weights_at, nearest
 
 
 def _samples(lod_tris: np.ndarray, source: np.ndarray | None, src_tris: np.ndarray

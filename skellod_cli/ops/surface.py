@@ -117,7 +117,14 @@ def _registrations(corners: np.ndarray, reach: float) -> int:
 def _grid_pass(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: float
                ) -> tuple[np.ndarray, np.ndarray]:
     """(m,) distance to the nearest triangle within `reach` of each point (or a farther
-    triangle's distance, or inf, where none is that close), and that triangle (m,) (or -1).
+    triangle's distance, or inf, where none is that close), and that triangle (m,) (or -1)."""
+    return _nearest(points, corners, *_cell_lists(points, corners, lo, reach))
+
+
+def _cell_lists(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles listed in each point's cell, as consecutive candidates (E,) int64 and their
+    count per point (m,) int64: every triangle within `reach` of the point, and some farther.
 
     The cells are `reach` wide. Each triangle is registered in every cell its bounding box grown
     by `reach` touches, so the cell of a point lists every triangle within `reach` of it, once.
@@ -140,7 +147,71 @@ def _grid_pass(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: f
     start = np.searchsorted(keys, wanted, "left")
     counts = np.searchsorted(keys, wanted, "right") - start
     first = np.repeat(start - (np.cumsum(counts) - counts), counts)
-    return _nearest(points, corners, tri[first + np.arange(counts.sum())], counts)
+    return tri[first + np.arange(counts.sum())], counts
+
+
+def near_triangles(points: np.ndarray, corners: np.ndarray, nearest: np.ndarray, margin: float,
+                   most: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangles (T, 3, 3) nearly as close to each point (m, 3) as its nearest: within
+    nearest (m,) + margin, at most `most` per point, the nearest first.
+
+    Returns (E,) int64 point, (E,) int64 triangle and (E,) float64 distance, sorted by point and
+    then distance. A point's nearest triangle is always among its own (ties in any order).
+    """
+    none = np.zeros(0, np.int64)
+    if not len(points) or not len(corners):
+        return none, none, np.zeros(0)
+    lo = np.minimum(points.min(axis=0), corners.reshape(-1, 3).min(axis=0))
+    hi = np.maximum(points.max(axis=0), corners.reshape(-1, 3).max(axis=0))
+    extent = float(np.linalg.norm(hi - lo)) or 1.0
+    wanted = np.asarray(nearest, np.float64) + margin
+    reach = max(_start_reach(corners, extent), 2.0 * margin)
+    todo = np.flatnonzero(np.isfinite(wanted) & np.all(np.isfinite(points), axis=1))
+    found = [(none, none, np.zeros(0))]
+    while len(todo):
+        while reach < extent and _registrations(corners, reach) > MAX_CELL_ENTRIES:
+            reach *= GRID_GROWTH
+        here = todo if reach >= extent else todo[wanted[todo] <= reach]
+        if len(here):
+            if reach >= extent:  # every triangle is a candidate of every point left
+                tri, counts = np.tile(np.arange(len(corners)), len(here)), np.full(
+                    len(here), len(corners))
+            else:
+                tri, counts = _cell_lists(points[here], corners, lo, reach)
+            found.append(_within(points, corners, here, tri, counts, wanted, most))
+        todo = todo[wanted[todo] > reach] if reach < extent else todo[:0]
+        reach *= GRID_GROWTH
+    owner, tri, dist = (np.concatenate([f[k] for f in found]) for k in range(3))
+    order = np.lexsort((dist, owner))
+    return owner[order], tri[order], dist[order]
+
+
+def _within(points: np.ndarray, corners: np.ndarray, here: np.ndarray, tri: np.ndarray,
+            counts: np.ndarray, wanted: np.ndarray, most: int) -> tuple:
+    """The candidates of points `here` closer than `wanted`, at most `most` per point."""
+    owner = np.repeat(here, counts)
+    out_owner, out_tri, out_dist = [owner[:0]], [tri[:0]], [np.zeros(0)]
+    box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
+    for s in range(0, len(owner), PAIR_CHUNK):
+        q, t = owner[s:s + PAIR_CHUNK], tri[s:s + PAIR_CHUNK]
+        p = points[q]
+        gap = np.maximum(np.maximum(box_lo[t] - p, p - box_hi[t]), 0.0)
+        keep = np.einsum("ij,ij->i", gap, gap) <= wanted[q] ** 2
+        q, t = q[keep], t[keep]
+        c = corners[t]
+        d = point_triangle_distance(points[q], c[:, 0], c[:, 1], c[:, 2])
+        keep = d <= wanted[q]
+        out_owner.append(q[keep])
+        out_tri.append(t[keep])
+        out_dist.append(d[keep])
+    owner, tri, dist = (np.concatenate(x) for x in (out_owner, out_tri, out_dist))
+    order = np.lexsort((dist, owner))
+    owner, tri, dist = owner[order], tri[order], dist[order]
+    starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]])) if len(owner) \
+        else np.zeros(0, np.int64)
+    rank = np.arange(len(owner)) - np.repeat(starts, np.diff(np.append(starts, len(owner))))
+    keep = rank < most
+    return owner[keep], tri[keep], dist[keep]
 
 
 def _key(ijk: np.ndarray, dims: np.ndarray) -> np.ndarray:

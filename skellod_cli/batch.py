@@ -23,6 +23,7 @@ from pathlib import Path
 from skellod_cli import config as config_mod
 from skellod_cli.errors import SkellodError, UsageError
 from skellod_cli.gltf_io.reader import SUFFIXES
+from skellod_cli.ops import simplify
 from skellod_cli.pipeline import BUILD_DEFAULTS, BuildOptions, recorded_options
 from skellod_cli.progress import SILENT, Progress
 
@@ -183,6 +184,10 @@ def up_to_date(task: Task, options: BuildOptions) -> dict | None:
         if (record["tool"] != f"skellod {__version__}"
                 or record["options"] != recorded_options(options)
                 or manifest["input"]["sha256"] != sha256_file(task.asset)):
+            return None
+        # "auto" simplifies with whichever core is installed: another one makes other meshes
+        backend = (manifest.get("mesh_report") or {}).get("backend")
+        if backend and options.simplifier == "auto" and backend != simplify.auto_backend():
             return None
         folder = task.asset.parent
         sources = {s["file"]: s["sha256"] for s in record["sources"]}

@@ -206,6 +206,28 @@ def test_rerun_skips_everything_up_to_date_and_rebuilds_what_changed(library, tm
     assert len(built(batch.run([work], forced), work)) == 5
 
 
+def test_another_installed_simplifier_rebuilds_what_auto_simplified(tmp_path, monkeypatch):
+    from skellod_cli.ops import simplify
+
+    work, dest = tmp_path / "lib", tmp_path / "out"
+    work.mkdir()
+    shutil.copy(sample("RiggedSimple.glb"), work / "RiggedSimple.glb")
+    (work / "RiggedSimple.skellod.yaml").write_text(
+        "skellod: 1\ndefault_importance: 1\nlods:\n  - bones: 2\n    triangles: 0.5\n")
+    options = batch.BatchOptions(build=BuildOptions(out_dir=dest), jobs=1)
+    assert built(batch.run([work], options), work) == ["RiggedSimple.glb"]
+    manifest = json.loads((dest / "RiggedSimple.skellod.json").read_text())
+    assert manifest["mesh_report"]["backend"] == simplify.auto_backend()
+    assert batch.run([work], options).count("skipped") == 1
+    monkeypatch.setattr(simplify, "auto_backend", lambda: "another-core")
+    assert built(batch.run([work], options), work) == ["RiggedSimple.glb"]
+    # a simplifier named on the command line is recorded in the options: that is enough
+    named = batch.BatchOptions(build=BuildOptions(out_dir=dest, simplifier="fast-simplification"),
+                               jobs=1)
+    assert built(batch.run([work], named), work) == ["RiggedSimple.glb"]
+    assert batch.run([work], named).count("skipped") == 1
+
+
 def test_shards_together_write_exactly_the_files_of_one_run(library, tmp_path):
     lib, out, _, _, _ = library
     shared = tmp_path / "out"

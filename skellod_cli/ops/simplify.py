@@ -650,6 +650,12 @@ def _check(positions, indices, fractions, attributes, attribute_weights, attribu
     return pos, idx, fracs, np.ascontiguousarray(att), wts[keep].astype(np.float32)
 
 
+def auto_backend() -> str:
+    """The backend "auto" takes on this machine now."""
+    core = _try_load_core()
+    return core.name if core is not None else "fast-simplification"
+
+
 def _try_load_core() -> MeshoptCore | None:
     for name in PREFERRED:
         try:

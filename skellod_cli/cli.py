@@ -404,7 +404,8 @@ def verify(input_path, manifest, clips, fps, times, max_error, curve, resource_r
               help="Named limits: mobile, webgl, desktop, renormalizing (see the README).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]),
               default=None, help="Report format (default text).")
-@click.option("--strict", is_flag=True, help="Treat warnings as errors.")
+@click.option("--strict", is_flag=True,
+              help="Treat warnings as errors, except advice on joint names and unweighted joints.")
 @click.option("--ignore", default=None, metavar="CODE,...", help="Codes to leave out.")
 @resource_root_option
 @json_option

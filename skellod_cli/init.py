@@ -11,6 +11,7 @@ from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
+from skellod_cli.gltf_io.reader import refuse_unsupported
 from skellod_cli.gltf_io.atomic import write_files
 from skellod_cli.inspect import influence_summary, pairs_of, tree_order
 from skellod_cli.ops import mirror
@@ -31,8 +32,10 @@ def suggest(subtree_share: np.ndarray) -> np.ndarray:
 def _sidecar(input_path: Path, resource_root: Path | None):
     """(YAML text, the Document it describes): every joint in tree order, indented in comments,
     with suggested importances."""
-    # Joints come from the JSON, so compressed files work; their weights are left out.
+    # Joints come from the JSON, so a buffer without data is no obstacle; but a sidecar for
+    # a file `build` refuses (compressed geometry) would be of no use, so it is refused alike.
     doc = read(input_path, resource_root, allow_compressed=True)
+    refuse_unsupported(doc.json, doc.name)
     sk = skeleton_mod.from_gltf(doc.json, doc.name)
     summary = influence_summary(doc, sk)
     carried = summary["totals"]
@@ -47,8 +50,8 @@ def _sidecar(input_path: Path, resource_root: Path | None):
         "# the share of skin weight each joint's subtree carries; edit them freely.",
     ]
     if summary["skipped"]:
-        lines.append(f"# The weights of {summary['skipped']} compressed primitive(s) could not "
-                     "be read and are not counted.")
+        lines.append(f"# The weights of {summary['skipped']} primitive(s) lie in a buffer "
+                     "without data and are not counted.")
     lines += [
         "skellod: 1",
         "default_importance: 1      # for joints not listed",

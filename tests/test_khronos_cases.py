@@ -147,6 +147,15 @@ def _floats_everywhere(gltf: dict) -> None:
 POINTER = {"KHR_animation_pointer": {"pointer": "/nodes/2/rotation"}}
 
 
+def _empty_arrays(gltf: dict) -> None:
+    """Every optional array an exporter may leave empty, at the top and inside objects."""
+    for key in ("cameras", "materials", "textures", "images", "samplers", "extensionsUsed"):
+        gltf[key] = []
+    gltf["nodes"][3]["children"] = []
+    gltf["scenes"].append({"nodes": []})
+    gltf["extras"] = {"kept": []}
+
+
 def skinned_cases() -> list[Case]:
     """A real skinned character with the suite's unusual but valid details: each builds."""
     def channel(target: dict):
@@ -178,6 +187,7 @@ def skinned_cases() -> list[Case]:
              build=0, valid=True),
         Case("rig-integers-written-as-floats", _rig_with(_floats_everywhere), ".glb", build=0,
              valid=True),
+        Case("rig-empty-arrays", _rig_with(_empty_arrays), ".glb", build=0),
         Case("rig-custom-properties", _rig_with(lambda g: [o.update(customProperty=[1, {"a": 2}])
                                                           for o in (g, g["skins"][0], g["nodes"][1],
                                                                     g["animations"][0])]),
@@ -322,6 +332,9 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        Case("skin-unresolved-everything", _doc(skins=[{"inverseBindMatrices": 0, "joints": [0],
+                                                        "skeleton": 0}]),
+             inspect=2, words=("node 0",)),
         Case("skin-ibm-too-few", _doc(nodes=[{}, {}, {}, {"children": [0, 1, 2]}],
                                       skins=[{"inverseBindMatrices": 0, "joints": [0, 1, 2]}],
                                       accessors=[{"type": "MAT4", "count": 2,
@@ -512,7 +525,8 @@ def test_cases_marked_valid_are_valid_for_the_khronos_validator(tmp_path: Path):
     assert len(reports) == len(paths) and not errors, errors
 
 
-@pytest.mark.parametrize("name", ["data-less-inverse-bind-matrices", "data-less-mesh"])
+@pytest.mark.parametrize("name", ["data-less-inverse-bind-matrices", "data-less-mesh",
+                                  "data-less-key-times"])
 def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name):
     """Bytes a .gltf does not carry are not checked, as by the glTF-Validator: no error."""
     case = next(c for c in CASES if c.name == name)
@@ -521,3 +535,77 @@ def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name)
     findings = json.loads(stdout)["findings"]
     assert code == 0, stderr
     assert not [f for f in findings if f["severity"] == "error"], findings
+
+
+UNRESOLVED = ("skin-unresolved-ibm", "skin-unresolved-joint", "skin-unresolved-skeleton",
+              "skin-unresolved-everything")
+
+
+def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path: Path, capsys):
+    """A skin naming a node or accessor that does not exist is a finding of validate, under
+    the validator's code and with its count; build refuses it (the cases' own test)."""
+    from conftest import validate_files
+
+    paths = []
+    for name in UNRESOLVED:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "a.gltf").write_bytes(next(c for c in CASES if c.name == name).data)
+        paths.append(folder / "a.gltf")
+    theirs = {Path(r["file"]).parent.name: sum(m["code"] == "UNRESOLVED_REFERENCE" for m in
+                                               r["messages"]) for r in validate_files(paths)}
+    for path in paths:
+        code, stdout, stderr = run_cli(capsys, "validate", path, "--json")
+        assert code == 1, stderr
+        found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-reference-missing"]
+        assert all(f["khronos"] == "UNRESOLVED_REFERENCE" and f["severity"] == "error" and
+                   f["pointer"].startswith("/skins/0/") for f in found)
+        assert sum(f["count"] for f in found) == theirs[path.parent.name] > 0, path.parent.name
+    assert theirs["skin-unresolved-everything"] == 3
+
+
+def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):
+    case = next(c for c in CASES if c.name == "rig-empty-arrays")
+    _, _, _, out = _run(case, "build", tmp_path, capsys)
+    from conftest import validate_files
+
+    outputs = sorted(out.glob("*.glb"))
+    reports = validate_files(outputs)
+    assert outputs and all(r["errors"] == 0 for r in reports), reports
+    for path in outputs:
+        gltf = read(path).json
+        assert "cameras" not in gltf and "extensionsUsed" not in gltf
+        assert "children" not in gltf["nodes"][3] and "nodes" not in gltf["scenes"][1]
+        assert gltf["extras"] == {"kept": []}  # user data is not glTF's to prune
+
+
+def test_init_refuses_what_build_refuses(tmp_path: Path, capsys):
+    """A file whose geometry needs a decoder skellod lacks: no sidecar for a build that
+    cannot happen, the same line as build's."""
+    gltf, binary = hc.rig()
+    gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["EXT_meshopt_compression"]
+    case = Case("rig-meshopt-required", hc.glb(gltf, binary), ".glb")
+    lines = {}
+    for command in ("build", "init"):
+        folder = tmp_path / command
+        folder.mkdir()
+        code, _, stderr, _ = _run(case, command, folder, capsys)
+        assert code == 2, stderr
+        lines[command] = stderr.splitlines()[0]
+    assert lines["init"] == lines["build"] and "EXT_meshopt_compression" in lines["init"]
+    code, stdout, _ = run_cli(capsys, "inspect", tmp_path / "init" / "asset" / "a.glb")
+    assert code == 0 and "EXT_meshopt_compression" in stdout
+
+
+def test_strict_passes_valid_files_whatever_their_joint_names(tmp_path: Path, capsys):
+    """Unnamed and unweighted joints are advice: --strict fails none of the valid cases for
+    them. Only zero inverse bind matrices (valid glTF, but every vertex collapses) fail it."""
+    failed = {}
+    for case in CASES:
+        if case.valid:
+            folder = tmp_path / case.name
+            folder.mkdir()
+            code, _, _, _ = _run(case, "validate --strict", folder, capsys)
+            if code:
+                failed[case.name] = code
+    assert failed == {"skin-ibm-without-data": 1}

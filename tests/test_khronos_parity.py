@@ -33,7 +33,8 @@ SKELETON_CODES = {k for _, k, _ in V.RULES.values() if k}
 # pointer is on a skeleton object.
 ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
-    "UNRESOLVED_REFERENCE": re.compile(r"^/animations/\d+/channels/\d+/target/node$"),
+    "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                       r"(joints/\d+|skeleton|inverseBindMatrices))$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -327,6 +328,29 @@ def times_without_bounds(a):
     a.gltf["accessors"][sampler["input"]].pop("max", None)
 
 
+def times_bounds_off(a):
+    _, _, sampler = _sampler(a, keys=3)
+    if sampler is None:
+        return False
+    times = a.floats(sampler["input"]).ravel()
+    a.gltf["accessors"][sampler["input"]].update(min=[float(times[0]) - 1.0],
+                                                 max=[float(times[-1]) / 2])
+
+
+def rotation_bounds_off(a):
+    _, _, sampler = _sampler(a, "rotation")
+    if sampler is None:
+        return False
+    a.gltf["accessors"][sampler["output"]].update(min=[0, 0, 0, 0], max=[1, 1, 1, 1])
+
+
+def ibm_bounds_off(a):
+    ibm, matrices = _ibm(a)
+    if ibm is None:
+        return False
+    a.gltf["accessors"][ibm].update(min=[float(v) + 0.5 for v in matrices.min(axis=0)])
+
+
 def times_wrong_format(a):
     _, _, sampler = _sampler(a)
     if sampler is None:
@@ -420,6 +444,19 @@ def channel_on_skinned_node(a):
                              "target": {"node": skinned[0], "path": "scale"}})
 
 
+def skin_joint_missing(a):
+    skin = a.gltf["skins"][0]
+    skin["joints"][len(skin["joints"]) // 2] = len(a.gltf["nodes"]) + 2
+
+
+def skin_skeleton_missing(a):
+    a.gltf["skins"][0]["skeleton"] = len(a.gltf["nodes"])
+
+
+def skin_ibm_missing(a):
+    a.gltf["skins"][-1]["inverseBindMatrices"] = len(a.gltf["accessors"]) + 7
+
+
 def target_missing(a):
     _, channel, _ = _sampler(a)
     if channel is None:
@@ -457,6 +494,9 @@ MUTATIONS = {
     times_negative: "ACCESSOR_ANIMATION_INPUT_NEGATIVE",
     times_without_bounds: "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS",
     times_wrong_format: "ANIMATION_SAMPLER_INPUT_ACCESSOR_INVALID_FORMAT",
+    times_bounds_off: "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND",
+    rotation_bounds_off: "ACCESSOR_MIN_MISMATCH",
+    ibm_bounds_off: "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND",
     output_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_too_few: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
@@ -467,6 +507,9 @@ MUTATIONS = {
     weights_without_morphs: "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS",
     channel_on_skinned_node: "ANIMATION_CHANNEL_TARGET_NODE_SKIN",
     target_missing: "UNRESOLVED_REFERENCE",
+    skin_joint_missing: "UNRESOLVED_REFERENCE",
+    skin_skeleton_missing: "UNRESOLVED_REFERENCE",
+    skin_ibm_missing: "UNRESOLVED_REFERENCE",
 }
 
 

@@ -18,7 +18,7 @@ from skellod_cli import validate as V
 from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig, Unsupported
 from skellod_cli.gltf_io import read
 from skellod_cli.rules import animation, influences, matrices, repairs
-from skellod_cli.validate.codes import BUILD_WARNS
+from skellod_cli.validate.codes import BUILD_WARNS, STYLE_RULES
 
 ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
 # Khronos codes whose counts validate reproduces.
@@ -391,8 +391,9 @@ def test_broken_exports_give_their_exit_code_and_finding(name, tmp_path, capsys)
     assert case is not None
     kind = {0: "system-out", 1: "failure", 2: "error"}[exit_code]
     assert case.find(kind) is not None and case.find(kind).text
-    if exit_code == 0:  # a warning: --strict makes it fail CI
-        assert skellod(capsys, "validate", path, *args, "--strict").code == 1
+    if exit_code == 0:  # a warning: --strict makes it fail CI, unless it is advice on style
+        strict = skellod(capsys, "validate", path, *args, "--strict").code
+        assert strict == (0 if code in STYLE_RULES else 1)
 
 
 def test_build_never_imports_the_linter():

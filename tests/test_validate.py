@@ -689,14 +689,26 @@ def test_no_skins(tmp_path):
     assert junit(report).find(".//testcase[@name='hierarchy-cycle']/failure") is not None
 
 
-def test_strict_and_ignore(tmp_path):
-    rig, nodes = base()
+def _flat_tail(tmp_path: Path) -> Path:
+    """The base rig with an unnamed joint and one singular inverse bind matrix."""
+    ibm = np.tile(np.eye(4), (5, 1, 1))
+    ibm[4, :3, :3] = np.diag([1.0, 0.0, 1.0])
+    rig, nodes = base(skin_kw={"inverse_bind_matrices": ibm})
     del rig.gltf["nodes"][nodes["Tail"]]["name"]
-    path = rig.write(tmp_path / "rig.glb")
+    return rig.write(tmp_path / "rig.glb")
+
+
+def test_strict_and_ignore(tmp_path):
+    path = _flat_tail(tmp_path)
     assert V.run([path]).exit_code == 0
     strict = V.run([path], V.ValidateOptions(strict=True))
-    assert strict.exit_code == 1 and only(strict, "joint-unnamed").severity == "error"
-    quiet = V.run([path], V.ValidateOptions(strict=True, ignore=("joint-unnamed",)))
+    assert strict.exit_code == 1 and only(strict, "ibm-not-invertible").severity == "error"
+    # advice on names stays advice: glTF allows unnamed joints
+    assert only(strict, "joint-unnamed").severity == "warning"
+    quiet = V.run([path], V.ValidateOptions(strict=True, ignore=("ibm-not-invertible",)))
+    assert codes(quiet) == {"joint-unnamed"} and quiet.exit_code == 0
+    quiet = V.run([path], V.ValidateOptions(strict=True, ignore=("ibm-not-invertible",
+                                                                 "joint-unnamed")))
     assert quiet.findings == [] and quiet.exit_code == 0
     case = junit(quiet).find(".//testcase[@name='joint-unnamed']")
     assert case.find("skipped") is not None
@@ -739,9 +751,7 @@ def _reports(tmp_path):
     """(report, expected exit code) for a clean, a warning-only, an error, a strict and an
     unreadable run."""
     clean = base()[0].write(tmp_path / "clean.glb")
-    rig, nodes = base()
-    del rig.gltf["nodes"][nodes["Tail"]]["name"]
-    warn = rig.write(tmp_path / "warn.glb")
+    warn = _flat_tail(tmp_path).rename(tmp_path / "warn.glb")
     rig, nodes = base()
     rig.gltf["nodes"][nodes["Tail"]]["name"] = "Head"
     err = rig.write(tmp_path / "err.glb")

@@ -208,7 +208,7 @@ def read(path: str | Path, resource_root: str | Path | None = None, strict: bool
     gltf = _parse_json(json_bytes, name)
     structure.check_top(gltf, name)
     if not allow_compressed:
-        _refuse_unsupported(gltf, name)
+        refuse_unsupported(gltf, name)
     buffer_paths: dict[int, Path] = {}
     buffers = _load_buffers(gltf, bin_chunk, path, root, name, paths=buffer_paths)
     image_paths = _image_paths(gltf, path, root, name)
@@ -349,7 +349,8 @@ def _refuse_lone_surrogates(gltf: dict, name: str) -> None:
                 stack.append((item, depth + 1))
 
 
-def _refuse_unsupported(gltf: dict, name: str) -> None:
+def refuse_unsupported(gltf: dict, name: str) -> None:
+    """Raise Unsupported when the file uses an extension whose data skellod cannot decode."""
     used = gltf.get("extensionsUsed", [])
     required = gltf.get("extensionsRequired", [])
     names = [x for value in (required, used) if isinstance(value, list) for x in value]

@@ -224,7 +224,28 @@ def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, 
         gltf["bufferViews"] = views
     else:
         gltf.pop("bufferViews", None)
+    _drop_empty_arrays(gltf)
     return gltf, pieces, length
+
+
+# Optional glTF arrays below the top level; glTF requires every array it defines to hold an item.
+_OPTIONAL_ARRAYS = {"nodes": ("children", "weights"), "scenes": ("nodes",), "meshes": ("weights",)}
+
+
+def _drop_empty_arrays(gltf: dict) -> None:
+    """Leave out the empty optional arrays an input may carry (`"animations": []`, a node's
+    `"children": []`), which the glTF-Validator reports as EMPTY_ENTITY; extras are kept."""
+    for key in [k for k, v in gltf.items() if v == [] and k != "extras"]:
+        del gltf[key]
+    for kind, keys in _OPTIONAL_ARRAYS.items():
+        for item in gltf.get(kind, []):
+            for key in keys:
+                if item.get(key) == []:
+                    del item[key]
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            if prim.get("targets") == []:
+                del prim["targets"]
 
 
 def _encode(values: np.ndarray, acc: dict, vertex: bool) -> tuple[np.ndarray, int | None]:

@@ -1,11 +1,12 @@
-"""Mesh data rules: the values `build` must decode and write, which must be finite and whose
-indices must point at existing vertices."""
+"""Data rules: mesh values `build` must decode and write, which must be finite and whose
+indices must point at existing vertices; and every accessor's declared bounds."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from skellod_cli.errors import InputError
+from skellod_cli.components import FLOAT
+from skellod_cli.errors import InputError, Unsupported
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io.accessors import decode_accessor
 from skellod_cli.rules import Problem, pointer, stored
@@ -49,4 +50,64 @@ def mesh_problems(doc: Document) -> list[Problem]:
             out.append(Problem("indices-out-of-range", f"accessor {index}: {bad} indices are past "
                                f"the {limit} vertices they index (up to {int(values.max())})", at,
                                count=bad))
+    return out
+
+
+# code -> (bound, whether it is the declared bound that is off, or values past it)
+BOUNDS_CODES = {"bounds-min-mismatch": ("min", "differs"), "bounds-max-mismatch": ("max", "differs"),
+                "bounds-below-min": ("min", "past"), "bounds-above-max": ("max", "past")}
+
+
+def bounds_problems(doc: Document) -> list[Problem]:
+    """Accessors whose declared `min`/`max` are not the bounds of their values, or that hold
+    values past them, one issue per component as the glTF-Validator counts; float bounds are
+    compared as float32, the stored values as they are stored (normalized integers too).
+    Accessors without stored or decodable values are not checked, nor non-finite values."""
+    out = []
+    for index, acc in enumerate(doc.json.get("accessors", [])):
+        declared = {k: acc.get(k) for k in ("min", "max")}
+        if not any(isinstance(v, list) for v in declared.values()) or not stored(doc.json, index) \
+                or not doc.has_data(index):
+            continue
+        try:
+            values = doc.accessor(index)
+        except Unsupported:
+            continue
+        except InputError:  # values the reader refuses for their use still have bounds
+            values = decode_accessor(doc.json, doc.buffers, index, doc.name)
+        finite = np.isfinite(values) if values.dtype.kind == "f" else np.ones(values.shape, bool)
+        usable = finite.any(axis=0)
+        if not len(values) or not usable.any():
+            continue
+        as_float = values.astype(np.float64)
+        actual = {"min": np.where(finite, as_float, np.inf).min(axis=0),
+                  "max": np.where(finite, as_float, -np.inf).max(axis=0)}
+        for code, (bound, kind) in BOUNDS_CODES.items():
+            given = declared[bound]
+            if not isinstance(given, list) or len(given) != values.shape[1] or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in given):
+                continue
+            given = np.array(given, np.float64)
+            if acc.get("componentType") == FLOAT:
+                given = given.astype(np.float32).astype(np.float64)
+            elif not (given == np.round(given)).all():
+                continue  # not integers: a schema error of the bound, whose values go unchecked
+            if kind == "differs":
+                off = usable & (given != actual[bound])
+            elif bound == "min":
+                off = usable & (np.where(finite, as_float, np.inf) < given).any(axis=0)
+            else:
+                off = usable & (np.where(finite, as_float, -np.inf) > given).any(axis=0)
+            if off.any():
+                c, n = int(np.flatnonzero(off)[0]), int(off.sum())
+                if kind == "differs":
+                    what = (f"the declared {bound} of {n} component(s) is not the {bound} of its "
+                            f"values (component {c}: {given[c]:g} declared, {actual[bound][c]:g} "
+                            "found)")
+                else:
+                    side = "below" if bound == "min" else "above"
+                    what = (f"{n} component(s) hold values {side} their declared {bound} "
+                            f"(component {c}: {bound} {given[c]:g}, values reach {actual[bound][c]:g})")
+                out.append(Problem(code, f"accessor {index}: {what}",
+                                   pointer("accessors", index, bound, c), count=n))
     return out

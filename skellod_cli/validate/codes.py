@@ -28,6 +28,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
                                                              "nodes"),
     "child-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a node lists the same child twice"),
+    "skin-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a skin's joint, skeleton or "
+                               "inverseBindMatrices names a node or accessor that does not exist"),
     "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
                                                      "joints"),
     "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin has fewer inverse bind matrices "
@@ -81,6 +83,14 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                         "values"),
     "indices-out-of-range": (ERROR, "ACCESSOR_INDEX_OOB", "mesh indices point past the vertices "
                                                           "they index"),
+    "bounds-min-mismatch": (ERROR, "ACCESSOR_MIN_MISMATCH", "an accessor's declared min is not "
+                            "the minimum of its values"),
+    "bounds-max-mismatch": (ERROR, "ACCESSOR_MAX_MISMATCH", "an accessor's declared max is not "
+                            "the maximum of its values"),
+    "bounds-below-min": (ERROR, "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND", "an accessor holds values "
+                         "below its declared min"),
+    "bounds-above-max": (ERROR, "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND", "an accessor holds values "
+                         "above its declared max"),
     "bones-over-target": (ERROR, None, "a skin has more joints than the max_bones target"),
     "influences-over-target": (ERROR, None, "vertices with more influences than the "
                                             "max_influences target"),
@@ -136,19 +146,24 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
-SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
+SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
                   "ibm-not-finite", "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
                   "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",
                   "joints-out-of-range", "weights-negative", "weights-not-normalized",
                   "weights-duplicate-joint", "joints-zero-weight", "joint-unweighted")
-DATA_RULES = ("data-not-finite", "indices-out-of-range")
+DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
+              "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
                    "anim-duplicate-target", "anim-target-matrix", "anim-weights-no-morphs",
                    "anim-target-skinned-node", "anim-output-format", "anim-output-count", "anim-cubic-one-key",
                    "anim-target-missing")
+# skellod's own advice on naming and stray joints: glTF allows both and nothing deforms
+# differently, so --strict leaves them warnings (a file the validator passes is not failed
+# for them); --ignore leaves them out.
+STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",

@@ -85,7 +85,8 @@ def skins(fc, fixed: dict) -> dict:
             fc.report([p for p in problems if p])
             if problems[1] is None:
                 inverse_bind_matrices(fc, s, skin)
-        fc.report(skin_rules.roots(gltf, s, list(first), parents))
+        if s not in fc.missing_joints:  # as the validator, which cannot place such a joint
+            fc.report(skin_rules.roots(gltf, s, list(first), parents))
     fc.report(skin_rules.ibm_strided(gltf))
     fc.report(skin_rules.meshes_without_joints(gltf))
     fc.report(skin_rules.skinned_nodes(gltf, parents))

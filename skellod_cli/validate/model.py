@@ -15,7 +15,7 @@ class ValidateOptions:
     max_influences: int | None = None  # distinct weighted joints per vertex
     max_depth: int | None = None       # joints on the path from a root, the root counting 1
     profile: str | None = None         # a name in PROFILES; beats the sidecar's validate.profile
-    strict: bool = False               # warnings become errors (severity and exit code)
+    strict: bool = False               # warnings but STYLE_RULES become errors (severity, exit code)
     ignore: tuple[str, ...] = ()       # codes left out of the report entirely
     resource_root: Path | None = None  # folder URIs may resolve into; default each file's folder
 

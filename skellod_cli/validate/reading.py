@@ -12,7 +12,7 @@ from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
-from skellod_cli.rules.names import anim_text, is_index, ptr
+from skellod_cli.rules.names import anim_text, is_index, ptr, skin_text
 from skellod_cli.rules.skins import ibm_format_ok
 
 
@@ -178,8 +178,9 @@ INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:
-    """Remove channel targets past the node array."""
-    out = []
+    """Remove channel targets past the node array, and a skin's references that resolve to
+    nothing (each one a finding, as the glTF-Validator reports it)."""
+    out = _patch_skin_references(gltf)
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
     animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
     for a, anim in enumerate(animations):
@@ -193,3 +194,71 @@ def _patch_references(gltf: dict) -> list[Problem]:
                             ptr("animations", a, "channels", c, "target", "node")))
                 del target["node"]
     return out
+
+
+def _patch_skin_references(gltf: dict) -> list[Problem]:
+    """A skin's joints past the node array become placeholder nodes under its skeleton, or the
+    root of its first joint (so JOINTS_n indices keep their joints and no false root is
+    found); a missing
+    skeleton or inverse bind matrices accessor is removed (identity matrices)."""
+    out = []
+    skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
+    nodes = gltf.get("nodes")
+    count = len(nodes) if isinstance(nodes, list) else 0
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    placeholders: dict[int, int] = {}
+    for s, skin in enumerate(skins):
+        if not isinstance(skin, dict):
+            continue
+        joints = skin.get("joints") if isinstance(skin.get("joints"), list) else []
+        for k, j in enumerate(joints):
+            if _past(j, count):
+                out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} joint {k} is "
+                                   f"node {j}, but the file has {count} nodes",
+                                   ptr("skins", s, "joints", k)))
+        for key, kind, limit in (("skeleton", "node", count),
+                                 ("inverseBindMatrices", "accessor", len(accessors))):
+            if _past(skin.get(key), limit):
+                out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} {key} is "
+                                   f"{kind} {skin[key]}, but the file has {limit} {kind}s",
+                                   ptr("skins", s, key)))
+                del skin[key]
+        if not any(_past(j, count) for j in joints):
+            continue
+        if not isinstance(nodes, list):
+            nodes = gltf["nodes"] = []
+        root = skin["skeleton"] if is_index(skin.get("skeleton"), count) else \
+            _top(nodes, next((j for j in joints if is_index(j, count)), None))
+        for k, j in enumerate(joints):
+            if _past(j, count):
+                if j not in placeholders:
+                    placeholders[j] = len(nodes)
+                    nodes.append({"name": f"(missing node {j})"})
+                    if root is not None:
+                        nodes[root].setdefault("children", []).append(placeholders[j])
+                joints[k] = placeholders[j]
+    return out
+
+
+def _past(value, count: int) -> bool:
+    """Whether `value` is an index past the end of an array of `count` items."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= count
+
+
+def _top(nodes: list, start: int | None) -> int | None:
+    """The topmost ancestor of node `start` (itself when it has no parent); stops at a loop."""
+    if start is None:
+        return None
+    parent = {}
+    for i, node in enumerate(nodes):
+        children = node.get("children") if isinstance(node, dict) else None
+        for c in children if isinstance(children, list) else []:
+            if is_index(c, len(nodes)):
+                parent.setdefault(c, i)
+    seen = {start}
+    while start in parent and parent[start] not in seen:
+        start = parent[start]
+        seen.add(start)
+    if not isinstance(nodes[start], dict):
+        return None
+    return start

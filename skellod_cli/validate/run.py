@@ -31,6 +31,7 @@ from skellod_cli.validate.codes import (
     PROFILES,
     RULES,
     SKELETON_RULES,
+    STYLE_RULES,
     WARNING,
     khronos,
     severity,
@@ -78,8 +79,8 @@ def run(paths: list[Path], options: ValidateOptions = VALIDATE_DEFAULTS) -> Repo
             results.append(FileResult(fc.label, fc.readable, tuple(fc.ran)))
     findings = [f for f in findings if f.code not in options.ignore]
     if options.strict:
-        findings = [dataclasses.replace(f, severity=ERROR) if f.severity == WARNING else f
-                    for f in findings]
+        findings = [dataclasses.replace(f, severity=ERROR)
+                    if f.severity == WARNING and f.code not in STYLE_RULES else f for f in findings]
     return Report(findings=findings, results=results, ignored=tuple(options.ignore))
 
 
@@ -124,6 +125,7 @@ class FileCheck:
         self.gltf: dict = {}
         self.relaxed: tuple[str, ...] = ()  # codes the profile makes warnings
         self.compressed: set[int] = set()  # accessors whose values could not be checked
+        self.missing_joints: set[int] = set()  # skins with a joint past the node array
 
     def add(self, code: str, message: str, pointer: str | None = None, line: int | None = None,
             sidecar: str | None = None, count: int = 1) -> None:
@@ -140,7 +142,11 @@ class FileCheck:
 
     def decoded(self, index: int, code: str, where: str, pointer: str) -> np.ndarray | None:
         """Accessor `index` as floats, or None after reporting under `code` the values the
-        reader refuses to decode (NaN or infinity where they must be finite)."""
+        reader refuses to decode (NaN or infinity where they must be finite). Values in a
+        buffer declared without data are not checked, as by the glTF-Validator."""
+        if not self.doc.has_data(index):
+            self.compressed.add(index)
+            return None
         try:
             return self.doc.floats(index)
         except Unsupported:
@@ -175,6 +181,8 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     config, side = _sidecar(fc)
     targets = _targets(fc, config, side)
     fc.report(patched)
+    fc.missing_joints = {int(p.pointer.split("/")[2]) for p in patched
+                         if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
     if fc.gltf.get("skins"):
@@ -193,14 +201,15 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
         fc.add("no-skins", "has no skins; the skeleton rules do not apply")
     fc.mark(*DATA_RULES)
     fc.report(data_rules.mesh_problems(fc.doc))
+    fc.report(data_rules.bounds_problems(fc.doc))
     fc.mark(*ANIMATION_RULES)
     animations.animations(fc)
     fc.compressed |= {i for i in range(len(fc.gltf.get("accessors", []))) if not fc.doc.has_data(i)}
     if fc.compressed:
         fc.mark("data-compressed")
-        fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold compressed data (Draco "
-               "or meshopt), which skellod cannot decode: the rules that need their values did "
-               "not run on them", count=len(fc.compressed))
+        fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold data skellod cannot "
+               "decode (Draco or meshopt compressed, or in a buffer declared without data): the "
+               "rules that need their values did not run on them", count=len(fc.compressed))
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

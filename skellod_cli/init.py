@@ -11,8 +11,8 @@ from skellod_cli import config as config_mod
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import UsageError
 from skellod_cli.gltf_io import read
-from skellod_cli.gltf_io.reader import refuse_unsupported
 from skellod_cli.gltf_io.atomic import write_files
+from skellod_cli.gltf_io.reader import refuse_unsupported
 from skellod_cli.inspect import influence_summary, pairs_of, tree_order
 from skellod_cli.ops import mirror
 from skellod_cli.ops import weights as weights_mod

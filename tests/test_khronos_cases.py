@@ -332,6 +332,9 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
+             build=0),
+        Case("skin-unresolved-on-node", _doc(nodes=[{"skin": 0}]), inspect=2, words=("skin 0",)),
         Case("skin-unresolved-everything", _doc(skins=[{"inverseBindMatrices": 0, "joints": [0],
                                                         "skeleton": 0}]),
              inspect=2, words=("node 0",)),
@@ -538,7 +541,7 @@ def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name)
 
 
 UNRESOLVED = ("skin-unresolved-ibm", "skin-unresolved-joint", "skin-unresolved-skeleton",
-              "skin-unresolved-everything")
+              "skin-unresolved-everything", "skin-unresolved-on-node")
 
 
 def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path: Path, capsys):
@@ -559,7 +562,7 @@ def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path
         assert code == 1, stderr
         found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-reference-missing"]
         assert all(f["khronos"] == "UNRESOLVED_REFERENCE" and f["severity"] == "error" and
-                   f["pointer"].startswith("/skins/0/") for f in found)
+                   f["pointer"].startswith(("/skins/0/", "/nodes/0/skin")) for f in found)
         assert sum(f["count"] for f in found) == theirs[path.parent.name] > 0, path.parent.name
     assert theirs["skin-unresolved-everything"] == 3
 
@@ -609,3 +612,19 @@ def test_strict_passes_valid_files_whatever_their_joint_names(tmp_path: Path, ca
             if code:
                 failed[case.name] = code
     assert failed == {"skin-ibm-without-data": 1}
+
+
+def test_a_skin_on_a_node_without_mesh_is_left_out_of_outputs(tmp_path: Path, capsys):
+    """glTF forbids it and it moves nothing: validate says so as the validator does, build
+    says what it did and writes valid outputs."""
+    from conftest import validate_files
+
+    case = next(c for c in CASES if c.name == "skin-on-node-without-mesh")
+    code, _, stderr, out = _run(case, "build", tmp_path, capsys)
+    assert code == 0 and "have a skin but no mesh" in stderr
+    assert all(r["errors"] == 0 for r in validate_files(sorted(out.glob("*.glb"))))
+    assert "skin" not in read(out / "a.lod0.glb").json["nodes"][0]
+    code, stdout, _ = run_cli(capsys, "validate", tmp_path / "asset" / "a.gltf", "--json")
+    found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-node-without-mesh"]
+    assert code == 1 and [(f["khronos"], f["count"], f["pointer"]) for f in found] == [
+        ("UNSATISFIED_DEPENDENCY", 1, "/nodes/0/skin")]

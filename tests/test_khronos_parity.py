@@ -34,7 +34,8 @@ SKELETON_CODES = {k for _, k, _ in V.RULES.values() if k}
 ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
-                                       r"(joints/\d+|skeleton|inverseBindMatrices))$"),
+                                       r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -457,6 +458,18 @@ def skin_ibm_missing(a):
     a.gltf["skins"][-1]["inverseBindMatrices"] = len(a.gltf["accessors"]) + 7
 
 
+def node_skin_missing(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    node = next(n for n in a.gltf["nodes"] if n.get("skin") == s)
+    node["skin"] = len(a.gltf["skins"]) + 3
+
+
+def skin_without_mesh(a):
+    a.gltf["nodes"].append({"name": "skinned but meshless", "skin": 0})
+
+
 def target_missing(a):
     _, channel, _ = _sampler(a)
     if channel is None:
@@ -510,6 +523,8 @@ MUTATIONS = {
     skin_joint_missing: "UNRESOLVED_REFERENCE",
     skin_skeleton_missing: "UNRESOLVED_REFERENCE",
     skin_ibm_missing: "UNRESOLVED_REFERENCE",
+    node_skin_missing: "UNRESOLVED_REFERENCE",
+    skin_without_mesh: "UNSATISFIED_DEPENDENCY",
 }
 
 

@@ -329,7 +329,8 @@ def test_build_and_validate_agree_on_the_hostile_corpus(case, tmp_path):
         codes = {f.code for f in report.findings}
         if "has no skins" in exc.message:  # nothing for build to do; validate says so
             assert "no-skins" in codes
-        elif isinstance(exc, Unsupported):  # build cannot decode it; validate checks the rest
+        elif isinstance(exc, Unsupported) or "has no uri" in exc.message:
+            # build cannot decode it (compressed, or no data: valid glTF); validate checks the rest
             assert "data-compressed" in codes or report.exit_code >= 1
         else:
             assert report.exit_code >= 1, f"build refuses what validate passes: {exc.message}"

@@ -224,8 +224,16 @@ def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, 
         gltf["bufferViews"] = views
     else:
         gltf.pop("bufferViews", None)
+    _drop_idle_skins(gltf)
     _drop_empty_arrays(gltf)
     return gltf, pieces, length
+
+
+def _drop_idle_skins(gltf: dict) -> None:
+    """Leave out the skin of a node without a mesh: it moves nothing, and glTF forbids it."""
+    for node in gltf.get("nodes", []):
+        if "skin" in node and "mesh" not in node:
+            del node["skin"]
 
 
 # Optional glTF arrays below the top level; glTF requires every array it defines to hold an item.

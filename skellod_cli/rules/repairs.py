@@ -20,6 +20,7 @@ REPAIRS = {
     "ibm-strided": "rewritten tightly packed",
     "ibm-not-affine": "their last row is set to 0 0 0 1",
     "no-common-root": "carried into the output unchanged",
+    "skin-node-without-mesh": "their skin, which moves nothing, is left out of the outputs",
     "weights-not-normalized": "renormalized",
     "weights-duplicate-joint": "the slots are merged",
     "anim-data-strided": "rewritten tightly packed",
@@ -39,6 +40,7 @@ def input_problems(doc: Document) -> list[Problem]:
             out += skin_rules.ibm_values(gltf, s, doc.floats(skin["inverseBindMatrices"]))
         out += skin_rules.roots(gltf, s, list(dict.fromkeys(skin["joints"])), parents)
     out += skin_rules.ibm_strided(gltf)
+    out += skin_rules.meshes_without_joints(gltf)
     for m, p, sets, s in influence_rules.skinned(gltf):
         attrs = gltf["meshes"][m]["primitives"][p]["attributes"]
         found = influence_rules.check(read_joints(doc, attrs, sets), read_weights(doc, attrs, sets),

@@ -113,17 +113,22 @@ def has_joints(prim: dict) -> bool:
 
 
 def meshes_without_joints(gltf: dict) -> list[Problem]:
-    """Nodes with a skin whose mesh has no influences in any primitive: the skin moves nothing;
-    and nodes whose mesh has influences but that have no skin."""
+    """Nodes with a skin but no mesh, or whose mesh has no influences in any primitive: the skin
+    moves nothing; and nodes whose mesh has influences but that have no skin."""
     def skinned(node: dict) -> bool:
         return any(has_joints(p) for p in gltf["meshes"][node["mesh"]]["primitives"])
 
     nodes = gltf.get("nodes", [])
+    meshless = [n for n, node in enumerate(nodes) if "skin" in node and "mesh" not in node]
     unskinned = [n for n, node in enumerate(nodes) if "skin" in node and "mesh" in node
                  and not skinned(node)]
     no_skin = [n for n, node in enumerate(nodes) if "skin" not in node and "mesh" in node
                and skinned(node)]
     out = []
+    if meshless:  # glTF: a node's skin needs its mesh
+        out.append(Problem("skin-node-without-mesh", f"{len(meshless)} node(s) have a skin but no "
+                           f"mesh: {list_nodes(gltf, meshless)}", pointer("nodes", meshless[0], "skin"),
+                           count=len(meshless)))
     if unskinned:
         out.append(Problem("skin-mesh-not-skinned", f"{len(unskinned)} node(s) have a skin but a "
                            f"mesh without JOINTS_n: {list_nodes(gltf, unskinned)}",

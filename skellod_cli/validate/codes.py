@@ -28,8 +28,9 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
                                                              "nodes"),
     "child-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a node lists the same child twice"),
-    "skin-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a skin's joint, skeleton or "
-                               "inverseBindMatrices names a node or accessor that does not exist"),
+    "skin-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a node's skin, or a skin's joint, "
+                               "skeleton or inverseBindMatrices, names an object that does not "
+                               "exist"),
     "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
                                                      "joints"),
     "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin has fewer inverse bind matrices "
@@ -48,6 +49,7 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                      "node"),
     "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
                                      "ancestor (or self) of every joint of the skin"),
+    "skin-node-without-mesh": (ERROR, "UNSATISFIED_DEPENDENCY", "a node has a skin but no mesh"),
     "skin-mesh-not-skinned": (ERROR, "NODE_SKIN_WITH_NON_SKINNED_MESH", "a node has a skin but "
                               "its mesh has no JOINTS_n"),
     "skin-not-in-scene": (ERROR, "NODE_SKIN_NO_SCENE", "a skinned node is in a scene that does not "
@@ -146,8 +148,9 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
-SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
-                  "ibm-not-finite", "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
+SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format",
+                  "ibm-strided", "ibm-not-affine", "ibm-not-finite", "ibm-not-invertible",
+                  "no-common-root", "skeleton-not-common-ancestor", "skin-node-without-mesh",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
                   "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",
@@ -167,8 +170,8 @@ STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",
-            "weights-not-normalized", "weights-duplicate-joint", "anim-data-strided",
-            "anim-times-no-bounds")
+               "skin-node-without-mesh", "weights-not-normalized", "weights-duplicate-joint",
+               "anim-data-strided", "anim-times-no-bounds")
 
 
 def severity(code: str) -> str:

@@ -12,7 +12,7 @@ from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
-from skellod_cli.rules.names import anim_text, is_index, ptr, skin_text
+from skellod_cli.rules.names import anim_text, is_index, node_text, ptr, skin_text
 from skellod_cli.rules.skins import ibm_format_ok
 
 
@@ -178,7 +178,7 @@ INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:
-    """Remove channel targets past the node array, and a skin's references that resolve to
+    """Remove channel targets past the node array, and skin references that resolve to
     nothing (each one a finding, as the glTF-Validator reports it)."""
     out = _patch_skin_references(gltf)
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
@@ -197,7 +197,8 @@ def _patch_references(gltf: dict) -> list[Problem]:
 
 
 def _patch_skin_references(gltf: dict) -> list[Problem]:
-    """A skin's joints past the node array become placeholder nodes under its skeleton, or the
+    """A node's skin past the skin array is removed. A skin's joints past the node array become
+    placeholder nodes under its skeleton, or the
     root of its first joint (so JOINTS_n indices keep their joints and no false root is
     found); a missing
     skeleton or inverse bind matrices accessor is removed (identity matrices)."""
@@ -207,6 +208,15 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
     count = len(nodes) if isinstance(nodes, list) else 0
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
     placeholders: dict[int, int] = {}
+    for n, node in enumerate(nodes if isinstance(nodes, list) else []):
+        if isinstance(node, dict) and _past(node.get("skin"), len(skins)):
+            out.append(Problem("skin-reference-missing", f"{node_text(gltf, n)} has skin "
+                               f"{node['skin']}, but the file has {len(skins)} skins",
+                               ptr("nodes", n, "skin")))
+            if "mesh" not in node:  # the validator still says the skin needs a mesh
+                out.append(Problem("skin-node-without-mesh", f"{node_text(gltf, n)} has a skin "
+                                   "but no mesh", ptr("nodes", n, "skin")))
+            del node["skin"]
     for s, skin in enumerate(skins):
         if not isinstance(skin, dict):
             continue

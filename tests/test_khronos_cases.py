@@ -187,6 +187,8 @@ def skinned_cases() -> list[Case]:
              build=0, valid=True),
         Case("rig-integers-written-as-floats", _rig_with(_floats_everywhere), ".glb", build=0,
              valid=True),
+        Case("rig-unused-accessor-of-unknown-type", _rig_with(lambda g: g["accessors"].append(
+            dict(g["accessors"][0], type="NotaVEC3"))), ".glb", build=0, valid=True),
         Case("rig-empty-arrays", _rig_with(_empty_arrays), ".glb", build=0),
         Case("rig-custom-properties", _rig_with(lambda g: [o.update(customProperty=[1, {"a": 2}])
                                                           for o in (g, g["skins"][0], g["nodes"][1],
@@ -277,6 +279,10 @@ def valid_cases() -> list[Case]:
         Case("buffer-external-and-data-uri", external, valid=True, words=("no skins",),
              extra={"valid.bin": bytes(16)}),
         Case("asset-only", _doc(), valid=True, words=("no skins",)),
+        Case("accessor-unknown-type", _doc(accessors=[{"componentType": FLOAT, "count": 24,
+                                                       "type": "NotaVEC3", "min": [-1, -1, -1],
+                                                       "max": [1, 1, 1]}]),
+             valid=True, words=("no skins",)),
         Case("accessor-integer-written-as-float", _doc(accessors=[
             {"type": "SCALAR", "componentType": 5125.0, "count": 1.0, "min": [1.0]}]),
              valid=True, words=("no skins",)),
@@ -332,6 +338,8 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        Case("mesh-positions-of-unknown-type", _rig_with(lambda g: g["accessors"][0].update(
+            type="NotaVEC3")), ".glb", inspect=2, words=("'NotaVEC3' is not a glTF accessor type",)),
         Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
              build=0),
         Case("skin-unresolved-on-node", _doc(nodes=[{"skin": 0}]), inspect=2, words=("skin 0",)),

@@ -66,9 +66,12 @@ class Layout:
     index_limit   accessor used as indices -> the smallest vertex count it indexes into
     finite        float accessors whose values must be finite (geometry, matrices, key times)
     notes         facts worth reporting that do not stop reading (joints outside every scene)
+    unknown_type  accessors of a type glTF does not define (maybe an extension's): valid while
+                  nothing uses them, and never decoded
     """
 
     no_data: set[int] = field(default_factory=set)
+    unknown_type: set[int] = field(default_factory=set)
     index_limit: dict[int, int] = field(default_factory=dict)
     finite: set[int] = field(default_factory=set)
     notes: list[str] = field(default_factory=list)
@@ -249,6 +252,11 @@ def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
         elif not isinstance(image.get("uri"), str):
             p.add(f"image {i} has neither a uri nor a bufferView")
     _check_materials(gltf, p, ref)
+    if layout.unknown_type and not p.items:
+        used = {holder[key] for holder, key in accessor_refs(gltf)}
+        for i in sorted(layout.unknown_type & used):
+            p.add(f"accessor {i}: type {_show(gltf['accessors'][i]['type'])} is not a glTF "
+                  "accessor type")
     if raise_problems:
         p.raise_any(include_graph=strict)
     if not p.graph and not p.items:
@@ -341,7 +349,11 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
     if not _is_int(ctype) or ctype not in DTYPES:
         p.add(f"{where}: componentType {_show(ctype)} is not a glTF component type")
         return False
-    if not isinstance(type_, str) or type_ not in COMPONENTS:
+    if isinstance(type_, str) and type_ not in COMPONENTS:
+        layout.unknown_type.add(i)  # the validator warns; only a use of it is an error
+        layout.no_data.add(i)
+        return False
+    if not isinstance(type_, str):
         p.add(f"{where}: type {_show(type_)} is not a glTF accessor type")
         return False
     if not _is_int(n) or not 1 <= n <= MAX_INDEX:

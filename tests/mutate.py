@@ -113,9 +113,10 @@ class Asset:
         acc.pop("byteOffset", None)
         acc.pop("sparse", None)
         acc["count"] = len(arr)
-        if "min" in acc and acc["componentType"] == FLOAT:
-            acc["min"] = [float(x) for x in arr.min(axis=0)] if len(arr) else acc["min"]
-            acc["max"] = [float(x) for x in arr.max(axis=0)] if len(arr) else acc["max"]
+        if "min" in acc and acc["componentType"] == FLOAT and np.isfinite(arr).any(axis=0).all():
+            finite = np.where(np.isfinite(arr), arr, np.nan)  # JSON cannot hold NaN bounds
+            acc["min"] = [float(x) for x in np.nanmin(finite, axis=0)]
+            acc["max"] = [float(x) for x in np.nanmax(finite, axis=0)]
 
     def accessor(self, values, ctype: int, type_: str, **props) -> int:
         arr = np.asarray(values).astype(DTYPES[ctype]).reshape(-1, WIDTH[type_])

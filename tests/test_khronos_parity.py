@@ -352,6 +352,23 @@ def ibm_bounds_off(a):
     a.gltf["accessors"][ibm].update(min=[float(v) + 0.5 for v in matrices.min(axis=0)])
 
 
+def _values_not_finite(a, path: str, rows: list[int]):
+    _, _, sampler = _sampler(a, path, keys=max(rows) + 1)
+    if sampler is None or a.gltf["accessors"][sampler["output"]]["componentType"] != FLOAT:
+        return False
+    values = a.floats(sampler["output"]).copy()
+    values[rows, 0] = [np.nan, np.inf][:len(rows)]
+    a.replace(sampler["output"], values.astype(np.float32))
+
+
+def translation_not_finite(a):
+    return _values_not_finite(a, "translation", [1, 2])
+
+
+def rotation_not_finite(a):
+    return _values_not_finite(a, "rotation", [0])
+
+
 def times_wrong_format(a):
     _, _, sampler = _sampler(a)
     if sampler is None:
@@ -515,6 +532,8 @@ MUTATIONS = {
     output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
     cubic_one_key: "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS",
     rotation_not_unit: "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
+    translation_not_finite: "ACCESSOR_INVALID_FLOAT",
+    rotation_not_finite: "ACCESSOR_INVALID_FLOAT",
     duplicate_target: "ANIMATION_DUPLICATE_TARGETS",
     target_matrix: "ANIMATION_CHANNEL_TARGET_NODE_MATRIX",
     weights_without_morphs: "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS",
@@ -628,7 +647,7 @@ def test_every_mutation_hits_its_code(corpus):
                           if m in missed}
     # every Khronos code skellod names appears on some file (mesh data has its own tests)
     seen = set().union(*(_theirs(r) for r in corpus["khronos"].values()))
-    assert SKELETON_CODES - seen == {"ACCESSOR_INVALID_FLOAT", "ACCESSOR_INDEX_OOB"}
+    assert SKELETON_CODES - seen == {"ACCESSOR_INDEX_OOB"}
 
 
 def test_same_codes_and_counts_as_khronos(corpus):

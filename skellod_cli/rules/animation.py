@@ -40,7 +40,8 @@ def rotation_not_unit(q: np.ndarray, cubic: bool) -> np.ndarray | None:
     """(keys,) bool: rotation keys whose length is off 1 by more than QUATERNION_TOLERANCE.
 
     q (n, 4) float (normalized integers mapped to [-1, 1]); for CUBICSPLINE only the values are
-    checked, not the tangents. None when the data has no quaternion shape.
+    checked, not the tangents. None when the data has no quaternion shape. Non-finite keys
+    are left to the non-finite values rule.
     """
     q = np.asarray(q, np.float64)
     if q.ndim != 2 or q.shape[1] != 4:
@@ -50,7 +51,8 @@ def rotation_not_unit(q: np.ndarray, cubic: bool) -> np.ndarray | None:
             return None
         q = q.reshape(-1, 3, 4)[:, 1]
     length = np.sqrt((q * q).sum(axis=1))
-    return ~np.isfinite(length) | (np.abs(length - 1.0) > QUATERNION_TOLERANCE)
+    # NaN or infinite keys are not judged here: they are non-finite values, as the validator says
+    return np.isfinite(length) & (np.abs(length - 1.0) > QUATERNION_TOLERANCE)
 
 
 def strided_sampler_data(gltf: dict) -> list[tuple[int, int, str]]:

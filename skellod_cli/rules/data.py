@@ -62,7 +62,7 @@ def bounds_problems(doc: Document) -> list[Problem]:
     """Accessors whose declared `min`/`max` are not the bounds of their values, or that hold
     values past them, one issue per component as the glTF-Validator counts; float bounds are
     compared as float32, the stored values as they are stored (normalized integers too).
-    Accessors without stored or decodable values are not checked, nor non-finite values."""
+    Accessors without stored or decodable values are not checked."""
     out = []
     for index, acc in enumerate(doc.json.get("accessors", [])):
         declared = {k: acc.get(k) for k in ("min", "max")}
@@ -75,13 +75,16 @@ def bounds_problems(doc: Document) -> list[Problem]:
             continue
         except InputError:  # values the reader refuses for their use still have bounds
             values = decode_accessor(doc.json, doc.buffers, index, doc.name)
-        finite = np.isfinite(values) if values.dtype.kind == "f" else np.ones(values.shape, bool)
-        usable = finite.any(axis=0)
-        if not len(values) or not usable.any():
+        if not len(values):
             continue
         as_float = values.astype(np.float64)
-        actual = {"min": np.where(finite, as_float, np.inf).min(axis=0),
-                  "max": np.where(finite, as_float, -np.inf).max(axis=0)}
+        # As the validator scans: from the first element, a NaN never replaces a bound (so a NaN
+        # first element stays the bound) and is never past one; infinity is a value like others.
+        nan = np.isnan(as_float)
+        lead = nan[0]
+        with np.errstate(invalid="ignore"):
+            actual = {"min": np.where(lead, np.nan, np.where(nan, np.inf, as_float).min(axis=0)),
+                      "max": np.where(lead, np.nan, np.where(nan, -np.inf, as_float).max(axis=0))}
         for code, (bound, kind) in BOUNDS_CODES.items():
             given = declared[bound]
             if not isinstance(given, list) or len(given) != values.shape[1] or not all(
@@ -93,11 +96,11 @@ def bounds_problems(doc: Document) -> list[Problem]:
             elif not (given == np.round(given)).all():
                 continue  # not integers: a schema error of the bound, whose values go unchecked
             if kind == "differs":
-                off = usable & (given != actual[bound])
+                off = given != actual[bound]
             elif bound == "min":
-                off = usable & (np.where(finite, as_float, np.inf) < given).any(axis=0)
+                off = (np.where(nan, np.inf, as_float) < given).any(axis=0)
             else:
-                off = usable & (np.where(finite, as_float, -np.inf) > given).any(axis=0)
+                off = (np.where(nan, -np.inf, as_float) > given).any(axis=0)
             if off.any():
                 c, n = int(np.flatnonzero(off)[0]), int(off.sum())
                 if kind == "differs":

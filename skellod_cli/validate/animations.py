@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from skellod_cli.components import FLOAT
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import stored
 from skellod_cli.rules.names import LISTED, anim_text, node_text, ptr
@@ -14,6 +15,7 @@ def animations(fc) -> None:
     fc.report(animation_rules.layout_problems(gltf))
     fc.report(animation_rules.channel_problems(gltf))
     bad_format = set(animation_rules.times_not_float(gltf))
+    outputs_seen: set[int] = set()
     for a, anim in enumerate(gltf.get("animations", [])):
         drives: dict[int, list[str]] = {}
         rotations: dict[int, int] = {}  # sampler -> rotation channels it drives
@@ -29,6 +31,10 @@ def animations(fc) -> None:
         name = anim_text(gltf, a)
         for s, sampler in enumerate(anim.get("samplers", [])):
             where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
+            if sampler["output"] not in outputs_seen:  # the validator checks each accessor once
+                outputs_seen.add(sampler["output"])
+                output_values(fc, sampler["output"], where, ptr("animations", a, "samplers", s,
+                                                                "output"))
             at = ptr("animations", a, "samplers", s, "input")
             if not stored(gltf, sampler["input"]) or (a, s) in bad_format:
                 continue  # zeros by definition, or not times at all: nothing to check
@@ -51,10 +57,24 @@ def animations(fc) -> None:
                 rotation_keys(fc, a, s, sampler, where, rotations[s])
 
 
+def output_values(fc, index: int, where: str, at: str) -> None:
+    """NaN or infinite values among a sampler's float outputs (one issue per value)."""
+    acc = fc.gltf["accessors"][index]
+    if acc.get("componentType") != FLOAT or not stored(fc.gltf, index):
+        return
+    values = fc.raw_floats(index)
+    if values is None:
+        return
+    bad = int((~np.isfinite(np.asarray(values))).sum())
+    if bad:
+        fc.add("anim-values-not-finite", f"{where}: its values (accessor {index}) hold {bad} NaN "
+               "or infinite number(s)", at, count=bad)
+
+
 def rotation_keys(fc, a: int, s: int, sampler: dict, where: str, channels: int) -> None:
     """Rotation keys that are not unit quaternions; the validator counts them per channel."""
     at = ptr("animations", a, "samplers", s, "output")
-    q = fc.decoded(sampler["output"], "anim-rotation-not-unit", where, at)
+    q = fc.raw_floats(sampler["output"])
     if q is None:
         return
     bad = animation_rules.rotation_not_unit(q, sampler.get("interpolation") == "CUBICSPLINE")

@@ -127,6 +127,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                   "finite)"),
     "anim-rotation-not-unit": (ERROR, "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
                                "an animation rotation key is not a unit quaternion"),
+    "anim-values-not-finite": (ERROR, "ACCESSOR_INVALID_FLOAT", "an animation sampler's values "
+                               "hold NaN or infinity"),
     "anim-duplicate-target": (ERROR, "ANIMATION_DUPLICATE_TARGETS", "two channels of an animation "
                               "target the same node and path"),
     "anim-target-matrix": (ERROR, "ANIMATION_CHANNEL_TARGET_NODE_MATRIX", "a channel animates "
@@ -160,9 +162,9 @@ DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
               "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
-                   "anim-duplicate-target", "anim-target-matrix", "anim-weights-no-morphs",
-                   "anim-target-skinned-node", "anim-output-format", "anim-output-count", "anim-cubic-one-key",
-                   "anim-target-missing")
+                   "anim-values-not-finite", "anim-duplicate-target", "anim-target-matrix",
+                   "anim-weights-no-morphs", "anim-target-skinned-node", "anim-output-format",
+                   "anim-output-count", "anim-cubic-one-key", "anim-target-missing")
 # skellod's own advice on naming and stray joints: glTF allows both and nothing deforms
 # differently, so --strict leaves them warnings (a file the validator passes is not failed
 # for them); --ignore leaves them out.

@@ -17,6 +17,7 @@ from skellod_cli.errors import (
     UsageError,
     did_you_mean,
 )
+from skellod_cli.gltf_io.accessors import decode_accessor, to_float
 from skellod_cli.gltf_io.reader import SUFFIXES
 from skellod_cli.rules import Problem
 from skellod_cli.rules import data as data_rules
@@ -155,6 +156,23 @@ class FileCheck:
         except InputError as exc:
             self.add(code, f"{where}: {exc.message}", pointer)
             return None
+
+
+    def raw_floats(self, index: int) -> np.ndarray | None:
+        """Accessor `index` as floats, non-finite values included (the reader refuses them
+        where they must be finite; a rule counts them); None when there is no data to read."""
+        if not self.doc.has_data(index):
+            self.compressed.add(index)
+            return None
+        try:
+            return self.doc.floats(index)
+        except Unsupported:
+            self.compressed.add(index)
+            return None
+        except InputError:
+            acc = self.gltf["accessors"][index]
+            raw = decode_accessor(self.doc.json, self.doc.buffers, index, self.doc.name)
+            return to_float(raw, acc["componentType"], acc.get("normalized", False))
 
 
 def check_file(fc: FileCheck) -> None:

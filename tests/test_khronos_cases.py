@@ -300,6 +300,26 @@ def valid_cases() -> list[Case]:
     ]
 
 
+def _bounded(values: np.ndarray, ctype: int, low: list, high: list) -> bytes:
+    """One VEC3 accessor of `values` (n, 3) in a data URI, declaring `low` and `high` bounds."""
+    raw = np.asarray(values, {FLOAT: "<f4", UNSIGNED_BYTE: "u1"}[ctype]).tobytes()
+    uri = "data:application/octet-stream;base64," + base64.b64encode(raw).decode()
+    return _doc(accessors=[{"bufferView": 0, "type": "VEC3", "componentType": ctype,
+                            "count": len(values), "min": low, "max": high}],
+                bufferViews=[{"buffer": 0, "byteLength": len(raw)}],
+                buffers=[{"uri": uri, "byteLength": len(raw)}])
+
+
+BOUNDS = {
+    "accessor-float-out-of-bounds": _bounded([[-1, 0.5, 2], [0.25, 0.5, 0.75]], FLOAT,
+                                             [0, 0, 0], [1, 1, 1]),
+    "accessor-uint8-out-of-bounds": _bounded([[1, 3, 5], [4, 4, 4]], UNSIGNED_BYTE, [3, 3, 3],
+                                             [4, 4, 4]),
+    "accessor-nan-first": _bounded([[np.nan, 0, 0], [1, np.inf, 1]], FLOAT, [1, 0, 0],
+                                   [1, 1, 1]),
+}
+
+
 def data_less_cases() -> list[Case]:
     """Valid for the Khronos validator, which loads no buffer of a .gltf without a uri: the
     reports read them, and a build, which needs the data, says which buffer has none."""
@@ -369,6 +389,7 @@ def invalid_cases() -> list[Case]:
             "samplers": [{"input": 0, "output": 1}],
             "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}] * 2}]}),
              words=("no skins",)),
+        *[Case(name, data, words=("no skins",)) for name, data in BOUNDS.items()],
         Case("buffer-empty-uri", _doc(buffers=[{"uri": "", "byteLength": 4}]), inspect=2,
              words=("uri",)),
         Case("asset-version-1", json.dumps({"asset": {"version": "1.0"}}).encode(), inspect=2,
@@ -636,3 +657,20 @@ def test_a_skin_on_a_node_without_mesh_is_left_out_of_outputs(tmp_path: Path, ca
     found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-node-without-mesh"]
     assert code == 1 and [(f["khronos"], f["count"], f["pointer"]) for f in found] == [
         ("UNSATISFIED_DEPENDENCY", 1, "/nodes/0/skin")]
+
+
+def test_declared_bounds_are_checked_as_the_validator_checks_them(tmp_path: Path, capsys):
+    from conftest import validate_files
+
+    codes = ("ACCESSOR_MIN_MISMATCH", "ACCESSOR_MAX_MISMATCH", "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND",
+             "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND")
+    paths = []
+    for name, data in BOUNDS.items():
+        (tmp_path / f"{name}.gltf").write_bytes(data)
+        paths.append(tmp_path / f"{name}.gltf")
+    for report in validate_files(paths):
+        theirs = {c: sum(m["code"] == c for m in report["messages"]) for c in codes}
+        code, stdout, _ = run_cli(capsys, "validate", report["file"], "--json")
+        ours = {c: sum(f["count"] for f in json.loads(stdout)["findings"] if f["khronos"] == c)
+                for c in codes}
+        assert code == 1 and ours == theirs and sum(theirs.values()) >= 2, report["file"]

@@ -36,6 +36,8 @@ ON_SKELETON = {
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
                                        r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
+    "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
+        r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -118,6 +120,13 @@ def joints_duplicate(a):
         return False
     j[two, 1] = j[two, 0]
     a.replace(ja, j)
+
+
+def joints_normalized(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    a.gltf["accessors"][prim["attributes"]["JOINTS_0"]]["normalized"] = True
 
 
 def joints_without_weights(a):
@@ -502,6 +511,7 @@ MUTATIONS = {
     joints_zero_weight: "ACCESSOR_JOINTS_USED_ZERO_WEIGHT",
     joints_duplicate: "ACCESSOR_JOINTS_INDEX_DUPLICATE",
     joints_without_weights: "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH",
+    joints_normalized: "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
     skin_joint_twice: "DUPLICATE_ELEMENTS",
     children_twice: "DUPLICATE_ELEMENTS",
     joint_not_in_scene: "NODE_SKIN_NO_SCENE",

@@ -350,10 +350,15 @@ def test_skin_attributes_invalid(tmp_path):
     rig.gltf["accessors"][attrs["JOINTS_0"]]["componentType"] = R.SHORT  # signed: not allowed
     report = check(tmp_path, rig)
     found = only(report, "skin-attributes-invalid")
-    assert "JOINTS_0 has component type 5122" in found.message
     assert "counts differ: JOINTS_0 10, WEIGHTS_0 8, POSITION 10" in found.message
     assert found.pointer == "/meshes/0/primitives/0/attributes"
-    assert codes(report) == {"skin-attributes-invalid"} and report.exit_code == 1
+    # the format is the validator's MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT, per attribute
+    found = only(report, "skin-attributes-format")
+    assert "JOINTS_0 is VEC4 of component type 5122" in found.message and found.count == 1
+    assert found.pointer == "/meshes/0/primitives/0/attributes/JOINTS_0"
+    assert found.khronos == "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT"
+    assert codes(report) == {"skin-attributes-invalid", "skin-attributes-format"}
+    assert report.exit_code == 1
 
 
 def test_weights_not_normalized_float(tmp_path):

@@ -6,9 +6,46 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
 from skellod_cli.gltf_io.influences import influence_sets
 from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer, stored
 from skellod_cli.rules.names import prim_text, skin_text
+
+# (component type, normalized) that glTF allows for the influence attributes.
+INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)},
+                     "WEIGHTS": {(FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True)}}
+
+
+def format_ok(acc: dict, kind: str) -> bool:
+    """Whether an accessor has a format glTF allows for JOINTS_n or WEIGHTS_n (`kind`)."""
+    return acc.get("type") == "VEC4" and (
+        acc.get("componentType"), bool(acc.get("normalized", False))) in INFLUENCE_FORMATS[kind]
+
+
+def attribute_formats(gltf: dict) -> list[Problem]:
+    """JOINTS_n/WEIGHTS_n attributes of any primitive whose accessor has a format glTF does not
+    allow, one issue per attribute as the validator counts; with or without stored values."""
+    out = []
+    accessors = gltf.get("accessors", [])
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            bad = []
+            for name, a in prim.get("attributes", {}).items():
+                kind, _, n = name.partition("_")
+                if kind in INFLUENCE_FORMATS and n.isdigit() and isinstance(a, int) and \
+                        0 <= a < len(accessors) and not format_ok(accessors[a], kind):
+                    acc = accessors[a]
+                    norm = " normalized" if acc.get("normalized") else ""
+                    bad.append((name, f"{name} is {acc.get('type')} of component type "
+                                      f"{acc.get('componentType')}{norm}"))
+            if bad:
+                out.append(Problem("skin-attributes-format", f"{prim_text(gltf, m, p)}: "
+                                   f"{'; '.join(b for _, b in bad)}, which glTF does not allow "
+                                   "(JOINTS: unsigned byte or short VEC4; WEIGHTS: float, or "
+                                   "normalized unsigned byte or short, VEC4)",
+                                   pointer("meshes", m, "primitives", p, "attributes", bad[0][0]),
+                                   count=len(bad)))
+    return out
 
 
 @dataclass(frozen=True)

@@ -66,9 +66,11 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                      "retargeting by name cannot find them)"),
     "skin-attributes-unpaired": (ERROR, "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", "a primitive "
                                  "has a different number of JOINTS_n and WEIGHTS_n sets"),
-    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n are not VEC4, use a component "
-                                             "type glTF does not allow, or differ in count from "
-                                             "POSITION"),
+    "skin-attributes-format": (ERROR, "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT", "a "
+                               "JOINTS_n/WEIGHTS_n accessor is not VEC4 or has a component type "
+                               "glTF does not allow for it"),
+    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n lack their pair or differ in "
+                                             "count from each other or from POSITION"),
     "joints-out-of-range": (ERROR, "ACCESSOR_JOINTS_INDEX_OOB", "a JOINTS_n index is not smaller "
                                                                 "than the skin's joint count"),
     "weights-negative": (ERROR, "ACCESSOR_WEIGHTS_NEGATIVE", "a vertex has a negative weight (or "
@@ -155,9 +157,10 @@ SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm
                   "no-common-root", "skeleton-not-common-ancestor", "skin-node-without-mesh",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
-                  "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",
-                  "joints-out-of-range", "weights-negative", "weights-not-normalized",
-                  "weights-duplicate-joint", "joints-zero-weight", "joint-unweighted")
+                  "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-format",
+                  "skin-attributes-invalid", "joints-out-of-range", "weights-negative",
+                  "weights-not-normalized", "weights-duplicate-joint", "joints-zero-weight",
+                  "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
               "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",

@@ -14,7 +14,6 @@ from skellod_cli.gltf_io.influences import (
 from skellod_cli.ops.weights import subtree_totals
 from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
-from skellod_cli.validate.reading import INFLUENCE_FORMATS
 
 
 def vertices(fc, sk) -> dict:
@@ -34,6 +33,7 @@ def vertices(fc, sk) -> dict:
                     k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
                 skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
                 reported.add((m, p))
+    fc.report(influence_rules.attribute_formats(gltf))
     readable: set[tuple[int, int]] = set()
     complete = True  # every skinned primitive's weights were read
     for m, p, sets, s in influence_rules.skinned(gltf):
@@ -65,20 +65,20 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
     accessors = fc.gltf["accessors"]
     problems = []
     counts = {}
+    readable = True
     for i in range(sets):
-        for kind, allowed in INFLUENCE_FORMATS.items():
+        for kind in influence_rules.INFLUENCE_FORMATS:
             a = attrs[f"{kind}_{i}"]
             if not is_index(a, len(accessors)):  # only a salvaged read lets this through
                 problems.append(f"{kind}_{i} refers to accessor {a!r}, which does not exist")
                 continue
             acc = accessors[a]
             counts[f"{kind}_{i}"] = acc["count"]
-            if acc["type"] != "VEC4":
-                problems.append(f"{kind}_{i} is {acc['type']}, not VEC4")
-            elif (acc["componentType"], bool(acc.get("normalized", False))) not in allowed:
-                problems.append(f"{kind}_{i} has component type {acc['componentType']}"
-                                f"{' (normalized)' if acc.get('normalized') else ''}, which "
-                                f"glTF does not allow for {kind}")
+            # reported on its own, as skin-attributes-format; joint indices flagged normalized
+            # are still read as the stored integers, as the validator reads them
+            if not influence_rules.format_ok(acc, kind) and not (
+                    kind == "JOINTS" and influence_rules.format_ok(dict(acc, normalized=False), kind)):
+                readable = False
     # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
     names = [a.partition("_")[0] for a in attrs]
     if names.count("JOINTS") != names.count("WEIGHTS") and not reported:
@@ -100,7 +100,7 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
     if problems and not reported:
         fc.add("skin-attributes-invalid", f"{prim_text(fc.gltf, m, p)}: {'; '.join(problems)}; "
                "its weights were not checked", ptr("meshes", m, "primitives", p, "attributes"))
-    return not problems
+    return readable and not problems
 
 def unweighted(fc, sk, totals: np.ndarray) -> None:
     gltf = fc.gltf

@@ -6,12 +6,13 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
+from skellod_cli.components import FLOAT
 from skellod_cli.errors import InputError, SkellodError
 from skellod_cli.gltf_io import Document
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
+from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import anim_text, is_index, node_text, ptr, skin_text
 from skellod_cli.rules.skins import ibm_format_ok
 
@@ -100,11 +101,9 @@ def _patch_for_checks(gltf: dict) -> bool:
 
     def usable(a, kind: str, count) -> bool:
         acc = accessors[a] if is_index(a, len(accessors)) else None
-        if not isinstance(acc, dict) or acc.get("type") != "VEC4":
+        if not isinstance(acc, dict) or (count is not None and acc.get("count") != count):
             return False
-        if count is not None and acc.get("count") != count:
-            return False
-        return (acc.get("componentType"), bool(acc.get("normalized", False))) in INFLUENCE_FORMATS[kind]
+        return influence_rules.format_ok(acc, kind)
 
     for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
         samplers = anim.get("samplers") if isinstance(anim, dict) else None
@@ -172,9 +171,6 @@ def _patch_outputs(anim: dict, accessors: list) -> bool:
     return changed
 
 
-# (component type, normalized) that glTF allows for the influence attributes.
-INFLUENCE_FORMATS = {"JOINTS": {(UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False)},
-                      "WEIGHTS": {(FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True)}}
 
 
 def _patch_references(gltf: dict) -> list[Problem]:

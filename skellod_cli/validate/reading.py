@@ -194,10 +194,9 @@ def _patch_references(gltf: dict) -> list[Problem]:
 
 def _patch_skin_references(gltf: dict) -> list[Problem]:
     """A node's skin past the skin array is removed. A skin's joints past the node array become
-    placeholder nodes under its skeleton, or the
-    root of its first joint (so JOINTS_n indices keep their joints and no false root is
-    found); a missing
-    skeleton or inverse bind matrices accessor is removed (identity matrices)."""
+    placeholder nodes under its skeleton, or under the root of its first joint (so JOINTS_n
+    indices keep their joints and no false root is found); a missing skeleton or inverse bind
+    matrices accessor is removed (identity matrices)."""
     out = []
     skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
     nodes = gltf.get("nodes")

@@ -674,3 +674,13 @@ def test_declared_bounds_are_checked_as_the_validator_checks_them(tmp_path: Path
         ours = {c: sum(f["count"] for f in json.loads(stdout)["findings"] if f["khronos"] == c)
                 for c in codes}
         assert code == 1 and ours == theirs and sum(theirs.values()) >= 2, report["file"]
+
+
+def test_influence_attributes_are_checked_without_skins(tmp_path: Path, capsys):
+    """JOINTS_n without WEIGHTS_n is an error of the mesh, skin or no skin, as the validator says."""
+    case = next(c for c in CASES if c.name == "mesh-unequal-joints")
+    _run(case, "inspect", tmp_path, capsys)
+    code, stdout, _ = run_cli(capsys, "validate", tmp_path / "asset" / "a.gltf", "--json")
+    found = {f["code"]: (f["khronos"], f["count"]) for f in json.loads(stdout)["findings"]}
+    assert code == 1 and found["skin-attributes-unpaired"] == (
+        "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", 1) and "no-skins" in found

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.gltf_io.influences import (
-    influence_sets,
     read_joints,
     read_weights,
     skinned_primitives,
@@ -16,24 +15,32 @@ from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
 
 
-def vertices(fc, sk) -> dict:
-    """Influence checks per primitive; returns per-joint weight totals (J,), influence counts
-    per primitive, and whether every skinned primitive's weights were read."""
+def attributes(fc) -> set[tuple[int, int]]:
+    """The JOINTS_n/WEIGHTS_n attributes of every mesh, skinned or not, as the validator checks
+    them: formats, and sets without their pair; returns the (mesh, primitive) pairs reported
+    unpaired."""
+    reported: set[tuple[int, int]] = set()
+    for m, mesh in enumerate(fc.gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh["primitives"]):
+            attrs = prim.get("attributes", {})
+            names = [a.partition("_")[0] for a in attrs]
+            if names.count("JOINTS") != names.count("WEIGHTS"):
+                skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
+                reported.add((m, p))
+    fc.report(influence_rules.attribute_formats(fc.gltf))
+    return reported
+
+
+def vertices(fc, sk, reported: set[tuple[int, int]]) -> dict:
+    """Influence checks per primitive (`reported`: those already said to be unpaired); returns
+    per-joint weight totals (J,), influence counts per primitive, and whether every skinned
+    primitive's weights were read."""
     gltf, doc = fc.gltf, fc.doc
     position = {int(n): i for i, n in enumerate(sk.nodes)}
     entry_joint = [np.array([position[j] for j in skin["joints"]], np.int64)
                    for skin in gltf["skins"]]
     totals = np.zeros(len(sk))
     influence: list[tuple[int, int, np.ndarray]] = []
-    reported: set[tuple[int, int]] = set()
-    for m, mesh in enumerate(gltf.get("meshes", [])):
-        for p, prim in enumerate(mesh["primitives"]):
-            attrs = prim.get("attributes", {})
-            if influence_sets(attrs) == 0 and any(
-                    k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
-                skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
-                reported.add((m, p))
-    fc.report(influence_rules.attribute_formats(gltf))
     readable: set[tuple[int, int]] = set()
     complete = True  # every skinned primitive's weights were read
     for m, p, sets, s in influence_rules.skinned(gltf):

@@ -203,12 +203,14 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
                          if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
+    fc.mark("skin-attributes-unpaired", "skin-attributes-format")
+    unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):
         fc.mark(*SKELETON_RULES)
         fixed = graph.skins(fc, fixed)
         sk = skeleton_mod.from_gltf(fixed, fc.doc.name)
         graph.names(fc, sk)
-        stats = influences.vertices(fc, sk)
+        stats = influences.vertices(fc, sk, unpaired)
         if stats["complete"]:  # unread weights would make their joints look unweighted
             influences.unweighted(fc, sk, stats["totals"])
         influences.target_checks(fc, sk, stats, targets)

@@ -33,7 +33,11 @@ SKELETON_CODES = {k for _, k, _ in V.RULES.values() if k}
 # pointer is on a skeleton object.
 ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
-    "UNRESOLVED_REFERENCE": re.compile(r"^/animations/\d+/channels/\d+/target/node$"),
+    "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                       r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
+    "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
+        r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -116,6 +120,13 @@ def joints_duplicate(a):
         return False
     j[two, 1] = j[two, 0]
     a.replace(ja, j)
+
+
+def joints_normalized(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    a.gltf["accessors"][prim["attributes"]["JOINTS_0"]]["normalized"] = True
 
 
 def joints_without_weights(a):
@@ -327,6 +338,46 @@ def times_without_bounds(a):
     a.gltf["accessors"][sampler["input"]].pop("max", None)
 
 
+def times_bounds_off(a):
+    _, _, sampler = _sampler(a, keys=3)
+    if sampler is None:
+        return False
+    times = a.floats(sampler["input"]).ravel()
+    a.gltf["accessors"][sampler["input"]].update(min=[float(times[0]) - 1.0],
+                                                 max=[float(times[-1]) / 2])
+
+
+def rotation_bounds_off(a):
+    _, _, sampler = _sampler(a, "rotation")
+    if sampler is None:
+        return False
+    a.gltf["accessors"][sampler["output"]].update(min=[0, 0, 0, 0], max=[1, 1, 1, 1])
+
+
+def ibm_bounds_off(a):
+    ibm, matrices = _ibm(a)
+    if ibm is None:
+        return False
+    a.gltf["accessors"][ibm].update(min=[float(v) + 0.5 for v in matrices.min(axis=0)])
+
+
+def _values_not_finite(a, path: str, rows: list[int]):
+    _, _, sampler = _sampler(a, path, keys=max(rows) + 1)
+    if sampler is None or a.gltf["accessors"][sampler["output"]]["componentType"] != FLOAT:
+        return False
+    values = a.floats(sampler["output"]).copy()
+    values[rows, 0] = [np.nan, np.inf][:len(rows)]
+    a.replace(sampler["output"], values.astype(np.float32))
+
+
+def translation_not_finite(a):
+    return _values_not_finite(a, "translation", [1, 2])
+
+
+def rotation_not_finite(a):
+    return _values_not_finite(a, "rotation", [0])
+
+
 def times_wrong_format(a):
     _, _, sampler = _sampler(a)
     if sampler is None:
@@ -420,6 +471,31 @@ def channel_on_skinned_node(a):
                              "target": {"node": skinned[0], "path": "scale"}})
 
 
+def skin_joint_missing(a):
+    skin = a.gltf["skins"][0]
+    skin["joints"][len(skin["joints"]) // 2] = len(a.gltf["nodes"]) + 2
+
+
+def skin_skeleton_missing(a):
+    a.gltf["skins"][0]["skeleton"] = len(a.gltf["nodes"])
+
+
+def skin_ibm_missing(a):
+    a.gltf["skins"][-1]["inverseBindMatrices"] = len(a.gltf["accessors"]) + 7
+
+
+def node_skin_missing(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    node = next(n for n in a.gltf["nodes"] if n.get("skin") == s)
+    node["skin"] = len(a.gltf["skins"]) + 3
+
+
+def skin_without_mesh(a):
+    a.gltf["nodes"].append({"name": "skinned but meshless", "skin": 0})
+
+
 def target_missing(a):
     _, channel, _ = _sampler(a)
     if channel is None:
@@ -435,6 +511,7 @@ MUTATIONS = {
     joints_zero_weight: "ACCESSOR_JOINTS_USED_ZERO_WEIGHT",
     joints_duplicate: "ACCESSOR_JOINTS_INDEX_DUPLICATE",
     joints_without_weights: "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH",
+    joints_normalized: "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
     skin_joint_twice: "DUPLICATE_ELEMENTS",
     children_twice: "DUPLICATE_ELEMENTS",
     joint_not_in_scene: "NODE_SKIN_NO_SCENE",
@@ -457,16 +534,26 @@ MUTATIONS = {
     times_negative: "ACCESSOR_ANIMATION_INPUT_NEGATIVE",
     times_without_bounds: "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS",
     times_wrong_format: "ANIMATION_SAMPLER_INPUT_ACCESSOR_INVALID_FORMAT",
+    times_bounds_off: "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND",
+    rotation_bounds_off: "ACCESSOR_MIN_MISMATCH",
+    ibm_bounds_off: "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND",
     output_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_too_few: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
     cubic_one_key: "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS",
     rotation_not_unit: "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
+    translation_not_finite: "ACCESSOR_INVALID_FLOAT",
+    rotation_not_finite: "ACCESSOR_INVALID_FLOAT",
     duplicate_target: "ANIMATION_DUPLICATE_TARGETS",
     target_matrix: "ANIMATION_CHANNEL_TARGET_NODE_MATRIX",
     weights_without_morphs: "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS",
     channel_on_skinned_node: "ANIMATION_CHANNEL_TARGET_NODE_SKIN",
     target_missing: "UNRESOLVED_REFERENCE",
+    skin_joint_missing: "UNRESOLVED_REFERENCE",
+    skin_skeleton_missing: "UNRESOLVED_REFERENCE",
+    skin_ibm_missing: "UNRESOLVED_REFERENCE",
+    node_skin_missing: "UNRESOLVED_REFERENCE",
+    skin_without_mesh: "UNSATISFIED_DEPENDENCY",
 }
 
 
@@ -570,7 +657,7 @@ def test_every_mutation_hits_its_code(corpus):
                           if m in missed}
     # every Khronos code skellod names appears on some file (mesh data has its own tests)
     seen = set().union(*(_theirs(r) for r in corpus["khronos"].values()))
-    assert SKELETON_CODES - seen == {"ACCESSOR_INVALID_FLOAT", "ACCESSOR_INDEX_OOB"}
+    assert SKELETON_CODES - seen == {"ACCESSOR_INDEX_OOB"}
 
 
 def test_same_codes_and_counts_as_khronos(corpus):

@@ -28,6 +28,9 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
                                                              "nodes"),
     "child-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a node lists the same child twice"),
+    "skin-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a node's skin, or a skin's joint, "
+                               "skeleton or inverseBindMatrices, names an object that does not "
+                               "exist"),
     "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
                                                      "joints"),
     "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin has fewer inverse bind matrices "
@@ -46,6 +49,7 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                      "node"),
     "skeleton-not-common-ancestor": (ERROR, "SKIN_SKELETON_INVALID", "skin.skeleton is not an "
                                      "ancestor (or self) of every joint of the skin"),
+    "skin-node-without-mesh": (ERROR, "UNSATISFIED_DEPENDENCY", "a node has a skin but no mesh"),
     "skin-mesh-not-skinned": (ERROR, "NODE_SKIN_WITH_NON_SKINNED_MESH", "a node has a skin but "
                               "its mesh has no JOINTS_n"),
     "skin-not-in-scene": (ERROR, "NODE_SKIN_NO_SCENE", "a skinned node is in a scene that does not "
@@ -62,9 +66,11 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                      "retargeting by name cannot find them)"),
     "skin-attributes-unpaired": (ERROR, "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", "a primitive "
                                  "has a different number of JOINTS_n and WEIGHTS_n sets"),
-    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n are not VEC4, use a component "
-                                             "type glTF does not allow, or differ in count from "
-                                             "POSITION"),
+    "skin-attributes-format": (ERROR, "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT", "a "
+                               "JOINTS_n/WEIGHTS_n accessor is not VEC4 or has a component type "
+                               "glTF does not allow for it"),
+    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n lack their pair or differ in "
+                                             "count from each other or from POSITION"),
     "joints-out-of-range": (ERROR, "ACCESSOR_JOINTS_INDEX_OOB", "a JOINTS_n index is not smaller "
                                                                 "than the skin's joint count"),
     "weights-negative": (ERROR, "ACCESSOR_WEIGHTS_NEGATIVE", "a vertex has a negative weight (or "
@@ -81,6 +87,14 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                         "values"),
     "indices-out-of-range": (ERROR, "ACCESSOR_INDEX_OOB", "mesh indices point past the vertices "
                                                           "they index"),
+    "bounds-min-mismatch": (ERROR, "ACCESSOR_MIN_MISMATCH", "an accessor's declared min is not "
+                            "the minimum of its values"),
+    "bounds-max-mismatch": (ERROR, "ACCESSOR_MAX_MISMATCH", "an accessor's declared max is not "
+                            "the maximum of its values"),
+    "bounds-below-min": (ERROR, "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND", "an accessor holds values "
+                         "below its declared min"),
+    "bounds-above-max": (ERROR, "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND", "an accessor holds values "
+                         "above its declared max"),
     "bones-over-target": (ERROR, None, "a skin has more joints than the max_bones target"),
     "influences-over-target": (ERROR, None, "vertices with more influences than the "
                                             "max_influences target"),
@@ -115,6 +129,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                   "finite)"),
     "anim-rotation-not-unit": (ERROR, "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
                                "an animation rotation key is not a unit quaternion"),
+    "anim-values-not-finite": (ERROR, "ACCESSOR_INVALID_FLOAT", "an animation sampler's values "
+                               "hold NaN or infinity"),
     "anim-duplicate-target": (ERROR, "ANIMATION_DUPLICATE_TARGETS", "two channels of an animation "
                               "target the same node and path"),
     "anim-target-matrix": (ERROR, "ANIMATION_CHANNEL_TARGET_NODE_MATRIX", "a channel animates "
@@ -136,24 +152,31 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
-SKELETON_RULES = ("joint-duplicate", "ibm-count", "ibm-format", "ibm-strided", "ibm-not-affine",
-                  "ibm-not-finite", "ibm-not-invertible", "no-common-root", "skeleton-not-common-ancestor",
+SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format",
+                  "ibm-strided", "ibm-not-affine", "ibm-not-finite", "ibm-not-invertible",
+                  "no-common-root", "skeleton-not-common-ancestor", "skin-node-without-mesh",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
-                  "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-invalid",
-                  "joints-out-of-range", "weights-negative", "weights-not-normalized",
-                  "weights-duplicate-joint", "joints-zero-weight", "joint-unweighted")
-DATA_RULES = ("data-not-finite", "indices-out-of-range")
+                  "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-format",
+                  "skin-attributes-invalid", "joints-out-of-range", "weights-negative",
+                  "weights-not-normalized", "weights-duplicate-joint", "joints-zero-weight",
+                  "joint-unweighted")
+DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
+              "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
-                   "anim-duplicate-target", "anim-target-matrix", "anim-weights-no-morphs",
-                   "anim-target-skinned-node", "anim-output-format", "anim-output-count", "anim-cubic-one-key",
-                   "anim-target-missing")
+                   "anim-values-not-finite", "anim-duplicate-target", "anim-target-matrix",
+                   "anim-weights-no-morphs", "anim-target-skinned-node", "anim-output-format",
+                   "anim-output-count", "anim-cubic-one-key", "anim-target-missing")
+# skellod's own advice on naming and stray joints: glTF allows both and nothing deforms
+# differently, so --strict leaves them warnings (a file the validator passes is not failed
+# for them); --ignore leaves them out.
+STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",
-            "weights-not-normalized", "weights-duplicate-joint", "anim-data-strided",
-            "anim-times-no-bounds")
+               "skin-node-without-mesh", "weights-not-normalized", "weights-duplicate-joint",
+               "anim-data-strided", "anim-times-no-bounds")
 
 
 def severity(code: str) -> str:

@@ -727,14 +727,17 @@ TOTAL, BONES, MESH = 1, 2, 4  # the measures a group of rows counts in (`_Linear
 class _Columns:
     """The table of matrices that rows are written over: one column per (motion, node, inverse
     bind matrix), so the same joint of two skins is one column when its matrices are the same.
-    Motion 0 is the input's world matrices, motion i + 1 those of LOD i when it moves apart."""
+    Motion 0 is the input's world matrices, motion i + 1 those of LOD i when it moves apart.
+    Rows are then folded (`fold`) onto one column per (motion, node), its world matrix: the
+    inverse bind matrices move into the rows, so each chunk of frames only gathers matrices."""
 
     def __init__(self):
         self.index: dict[tuple, int] = {}
-        self.motion: list[int] = []
-        self.node: list[int] = []
         self.ibm: list[np.ndarray] = []
-        self.by_motion: list | None = None  # the columns as arrays, per motion
+        self.ibms = np.zeros((0, 4, 4))        # `ibm` as one array, once rows are folded
+        self.world: list[int] = []             # the (motion, node) column of each column
+        self.worlds: dict[tuple, int] = {}     # (motion, node) -> its column
+        self.by_motion: np.ndarray | None = None  # (C, 2) int64: (motion, node) per column
 
     def add(self, motion: int, nodes, ibms: np.ndarray) -> np.ndarray:
         """(n,) int64 columns of nodes (n,) with inverse bind matrices (n, 4, 4)."""
@@ -743,29 +746,53 @@ class _Columns:
         for k, (node, ibm) in enumerate(zip(nodes, np.asarray(ibms, np.float64))):
             key = (motion, int(node), ibm.tobytes())
             if key not in self.index:
-                self.index[key] = len(self.node)
-                self.motion.append(motion)
-                self.node.append(int(node))
+                self.index[key] = len(self.ibm)
                 self.ibm.append(ibm)
+                self.world.append(self.worlds.setdefault((motion, int(node)), len(self.worlds)))
             out[k] = self.index[key]
         return out
 
-    def matrices(self, worlds: list[np.ndarray]) -> np.ndarray:
-        """(T, C, 3, 4) float64 top rows of world @ inverse bind per column; worlds[k]
-        (T, N, 4, 4) are motion k's world matrices."""
-        if self.by_motion is None:
-            motion, node = np.array(self.motion, np.int64), np.array(self.node, np.int64)
-            ibm = np.array(self.ibm).reshape(-1, 4, 4)
-            self.by_motion = [(int(k), cols, node[cols], ibm[cols]) for k, cols in
-                              ((k, np.flatnonzero(motion == k)) for k in np.unique(motion))]
-        # einsum, not a batched matmul: numpy multiplies many 3x4 @ 4x4 one by one
-        if len(self.by_motion) == 1:
-            k, _, node, ibm = self.by_motion[0]
-            return np.einsum("tcij,cjk->tcik", worlds[k][:, node, :3, :], ibm)
-        out = np.zeros((len(worlds[0]), len(self.node), 3, 4))
-        for k, cols, node, ibm in self.by_motion:
-            out[:, cols] = np.einsum("tcij,cjk->tcik", worlds[k][:, node, :3, :], ibm)
-        return out
+    def fold(self, rows: skinning.Rows, center: np.ndarray) -> skinning.Rows:
+        """Rows over these columns (values relative to center (3,)) as rows over the world
+        matrices that `matrices` gathers, with absolute values."""
+        if len(self.ibms) != len(self.ibm):
+            self.ibms = np.array(self.ibm).reshape(-1, 4, 4)
+        return skinning.folded(rows, self.ibms, np.array(self.world, np.int64), center)
+
+    def stacked(self, worlds: list[np.ndarray], origin: np.ndarray, used: np.ndarray
+                ) -> np.ndarray:
+        """`skinning.stack`'s M (4C, 3T) float32 of the (motion, node) columns `used` (C,),
+        posed relative to origin (T, 3); worlds[k] (T, N, 4, 4) are motion k's world
+        matrices."""
+        motion, node = self._keys(used)
+        kinds = np.unique(motion)
+        if len(kinds) == 1:
+            return skinning.stack_nodes(worlds[int(kinds[0])], node, origin)
+        frames = len(worlds[0])
+        out = np.empty((len(used), 12 * frames), np.float32)
+        for k in kinds:
+            cols = np.flatnonzero(motion == k)
+            out[cols] = skinning.stack_nodes(worlds[int(k)], node[cols], origin).reshape(
+                len(cols), -1)
+        return out.reshape(-1, 3 * frames)
+
+    def at(self, worlds: list[np.ndarray], frame: int, columns: np.ndarray) -> np.ndarray:
+        """(E, 4, 3) float64: the world matrices (transposed top rows) of (motion, node)
+        columns (E,) at one frame."""
+        motion, node = self._keys(columns)
+        out = np.empty((len(columns), 3, 4))
+        for k in np.unique(motion):
+            mine = motion == k
+            out[mine] = worlds[int(k)][frame, node[mine], :3, :]
+        return out.transpose(0, 2, 1)
+
+    def _keys(self, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(motion, node) (C,) int64 of world columns (C,)."""
+        if self.by_motion is None or len(self.by_motion) != len(self.worlds):
+            keys = sorted(self.worlds.items(), key=lambda item: item[1])
+            self.by_motion = np.array([k for k, _ in keys], np.int64).reshape(-1, 2)
+        chosen = self.by_motion[np.asarray(columns, np.int64)]
+        return chosen[:, 0], chosen[:, 1]
 
 
 class _Linear:
@@ -781,7 +808,7 @@ class _Linear:
     def __init__(self, nodes: list[int], posers: dict, pairs: list, same_motion: list[bool]):
         self.columns = _Columns()
         self.lods = len(pairs)
-        self.groups: list[tuple[int, int]] = []  # (LOD, measures) of each group
+        self.groups: list[tuple] = []  # per group, the (LOD, measures) its rows count in
         if not nodes:
             self.layout = None
             return
@@ -791,7 +818,8 @@ class _Linear:
         center = (points.min(axis=0) + points.max(axis=0)) / 2 if len(points) else np.zeros(3)
         self.center = center
         self.sides = {n: posers[n].side(self.columns, 0) for n in nodes}
-        parts = []  # (group, node, PairRows)
+        parts = []  # [(LOD, measures) counted, node, PairRows]
+        alike: dict[tuple, list] = {}  # parts by node and size, to find repeated ones
         for i, (lod_pairs, same) in enumerate(zip(pairs, same_motion)):
             for pair in lod_pairs:
                 if pair.node not in self.sides:
@@ -800,9 +828,14 @@ class _Linear:
                 corr, alone = pair.correspondence, pair.mesh_alone
 
                 def add(measures, rows, node=pair.node, lod=i):
-                    if (lod, measures) not in self.groups:
-                        self.groups.append((lod, measures))
-                    parts.append((self.groups.index((lod, measures)), node, rows))
+                    # rows that repeat (two LODs with the same mesh alone) are measured once
+                    key = (node, rows.rows.count, len(rows.rows.row))
+                    for part in alike.get(key, []):
+                        if _same_rows(part[2], rows):
+                            part[0].append((lod, measures))
+                            return
+                    parts.append([[(lod, measures)], node, rows])
+                    alike.setdefault(key, []).append(parts[-1])
 
                 own = None if pair.lod is None else pair.lod.side(self.columns,
                                                                   0 if same else i + 1)
@@ -824,20 +857,26 @@ class _Linear:
                             np.concatenate([corr.kept, corr.dropped]), mine, moved, center))
                         add(TOTAL, deviation.pair_rows(corr, mine, own, center))
                 add(MESH, deviation.pair_rows(alone, mine, mine, center))
+        self.groups = sorted({tuple(sorted(set(counted))) for counted, _, _ in parts})
         counts = np.array([rows.rows.count for _, _, rows in parts], np.int64)
         first = np.concatenate([[0], np.cumsum(counts)])
         rows = skinning.Rows(
             row=np.concatenate([r.rows.row + first[k] for k, (_, _, r) in enumerate(parts)]),
-            col=np.concatenate([r.rows.col for _, _, r in parts]),
+            col=np.concatenate([r.rows.col for _, _, r in parts]).astype(np.int64),
             value=np.concatenate([r.rows.value for _, _, r in parts]).reshape(-1, 4),
             count=int(first[-1]))
+        rows = self.columns.fold(rows, center)
+        # only the world matrices some row uses are gathered at every chunk
+        self.used, col = np.unique(rows.col, return_inverse=True)
+        rows = skinning.Rows(row=rows.row, col=col.reshape(-1), value=rows.value,
+                             count=rows.count)
         self.node = np.repeat([n for _, n, _ in parts], counts).astype(np.int64)
         self.vertex = np.concatenate([r.vertex for _, _, r in parts]).astype(np.int64)
         self.corners = np.concatenate([r.corners for _, _, r in parts]).reshape(-1, 3)
         self.weights = np.concatenate([r.weights for _, _, r in parts]).reshape(-1, 3)
-        group = np.repeat([g for g, _, _ in parts], counts).astype(np.int64)
-        self.layout, self.block_group = skinning.prepare_rows(rows, group, center=center,
-                                                              near=self.node)
+        group = np.repeat([self.groups.index(tuple(sorted(set(counted))))
+                           for counted, _, _ in parts], counts).astype(np.int64)
+        self.layout, self.block_group = skinning.prepare_rows(rows, group, near=self.node)
 
     def measure(self, world: np.ndarray, lod_worlds: list[np.ndarray], origin: np.ndarray
                 ) -> list[tuple]:
@@ -850,30 +889,38 @@ class _Linear:
         if self.layout is None or not self.layout.blocks:
             return [(zero, zero, zero, None) for _ in range(self.lods)]
         worlds = [world] + list(lod_worlds)
-        m = skinning.stack(self.columns.matrices(worlds), self.center, origin)
+        m = self.columns.stacked(worlds, origin, self.used)
         dist, block = deviation.maxima(self.layout, self.block_group, len(self.groups), m)
         out = []
         for i in range(self.lods):
-            parts = {k: [g for g, (lod, measures) in enumerate(self.groups)
-                         if lod == i and measures & k] for k in (TOTAL, BONES, MESH)}
+            parts = {k: [g for g, counted in enumerate(self.groups)
+                         if any(lod == i and measures & k for lod, measures in counted)]
+                     for k in (TOTAL, BONES, MESH)}
             total, bones, mesh = (dist[parts[k]].max(axis=0) if parts[k] else zero
                                   for k in (TOTAL, BONES, MESH))
-            out.append((total, bones, mesh, self._where(parts[TOTAL], dist, block, m, origin)))
+            out.append((total, bones, mesh, self._where(parts[TOTAL], dist, block, m, worlds)))
         return out
 
     def _where(self, groups: list[int], dist: np.ndarray, block: np.ndarray, m: np.ndarray,
-               origin: np.ndarray):
+               worlds: list[np.ndarray]):
         def at(f: int) -> tuple:
             g = groups[int(np.argmax(dist[groups, f]))]
             row, _ = deviation.worst_row(self.layout, int(block[g, f]), m, f)
             node = int(self.node[row])
-            blend = skinning.point_rows(self.sides[node], self.corners[row:row + 1],
-                                        self.weights[row:row + 1], self.center)
-            frames = m.shape[1] // 3
-            here = m.reshape(-1, 4, 3, frames)[blend.col, :, :, f].astype(np.float64)
-            point = np.einsum("ec,ecr->r", blend.value, here) + origin[f]
+            blend = self.columns.fold(skinning.point_rows(
+                self.sides[node], self.corners[row:row + 1], self.weights[row:row + 1],
+                self.center), self.center)
+            point = np.einsum("ec,ecr->r", blend.value, self.columns.at(worlds, f, blend.col))
             return node, int(self.vertex[row]), point
         return at
+
+
+def _same_rows(a: deviation.PairRows, b: deviation.PairRows) -> bool:
+    """Whether two parts are the same pairs (the same rows, at the same points)."""
+    return all(np.array_equal(x, y) for x, y in (
+        (a.rows.row, b.rows.row), (a.rows.col, b.rows.col), (a.rows.value, b.rows.value),
+        (a.kind, b.kind), (a.vertex, b.vertex), (a.corners, b.corners),
+        (a.weights, b.weights)))
 
 
 class _one_blas_thread:

@@ -33,6 +33,7 @@ from skellod_cli.ops import skinning, surface
 NAME = "deviation"
 CHUNK_VALUES = 1_000_000  # posed coordinates gathered at once (points x 3 x frames): cache-sized
 FRAMES = 64               # frames per product of `maxima`: a block's result stays in cache
+BATCH_VALUES = 262_144    # products reduced at once by `maxima` (rows x 3 x frames): 1 MB
 KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Deviation.kind`
 
 
@@ -441,31 +442,61 @@ def maxima(layout: skinning.Prepared, block_group: np.ndarray, groups: int, m: n
 
     layout and block_group (B,) from `skinning.prepare_rows`; m (4C, 3T) from `skinning.stack`.
     Returns distances (groups, T) float64 (NaN counts as infinite) and blocks (groups, T) int64
-    (-1 where no row is larger than 0). Frames are measured FRAMES at a time so that each
-    block's product stays in cache; nothing of the size of rows x frames is kept.
+    (-1 where no row is larger than 0). Frames are measured FRAMES at a time, and the products
+    of consecutive blocks (BATCH_VALUES at most) are reduced together, so they stay in cache
+    and nothing of the size of rows x frames is kept.
     """
     frames = m.shape[1] // 3
+    top = block_maxima(layout, m)
     best = np.zeros((groups, frames), np.float32)
     block = np.full((groups, frames), -1, np.int64)
+    every = np.arange(frames)
+    for g in range(groups):
+        mine = np.flatnonzero(np.asarray(block_group) == g)
+        if not len(mine):
+            continue
+        tops = top[mine]
+        k = np.argmax(tops, axis=0)  # the first of equal blocks
+        best[g] = tops[k, every]
+        block[g] = np.where(best[g] > 0, mine[k], -1)
+    return np.sqrt(best.astype(np.float64)), block
+
+
+def block_maxima(layout: skinning.Prepared, m: np.ndarray) -> np.ndarray:
+    """(B, T) float32: per block of `layout` and frame, the largest squared norm of a row times
+    M (4C, 3T) (NaN as infinite).
+
+    Blocks padded to the same rows are multiplied into one buffer (BATCH_VALUES at most) and
+    reduced together, so the cost per block is one product.
+    """
+    frames = m.shape[1] // 3
+    blocks = layout.blocks
+    top = np.zeros((len(blocks), frames), np.float32)
+    if not blocks:
+        return top
+    size = np.array([len(b[3]) for b in blocks], np.int64)
+    by_size = np.argsort(size, kind="stable")
+    runs = np.flatnonzero(np.diff(size[by_size])) + 1
     planes = m.reshape(len(m), 3, frames)
+    buffer = np.empty(max(BATCH_VALUES, int(size.max()) * 3 * min(frames, FRAMES)), np.float32)
     for start in range(0, frames, FRAMES):
         t = slice(start, min(frames, start + FRAMES))
         n = t.stop - t.start
         sub = np.ascontiguousarray(planes[:, :, t]).reshape(len(m), 3 * n)
-        for b, ((_, _, rows, x), g) in enumerate(zip(layout.blocks, block_group)):
-            p = x @ sub[rows]
-            np.square(p, out=p)
-            d2 = p[:, :n]
-            d2 += p[:, n:2 * n]
-            d2 += p[:, 2 * n:]
-            top = d2.max(axis=0)
-            if np.isnan(top).any():
-                top = np.where(np.isnan(top), np.inf, top)
-            better = top > best[g, t]
-            if better.any():
-                best[g, t] = np.where(better, top, best[g, t])
-                block[g, t] = np.where(better, b, block[g, t])
-    return np.sqrt(best.astype(np.float64)), block
+        for same in np.split(by_size, runs):
+            rows = int(size[same[0]])
+            step = max(1, BATCH_VALUES // (rows * 3 * n))
+            for first in range(0, len(same), step):
+                batch = same[first:first + step]
+                p = buffer[:len(batch) * rows * 3 * n].reshape(len(batch), rows, 3 * n)
+                for into, b in zip(p, batch):
+                    _, _, columns, x = blocks[b]
+                    np.matmul(x, sub[columns], out=into)
+                np.square(p, out=p)
+                d2 = p[:, :, :n] + p[:, :, n:2 * n]
+                d2 += p[:, :, 2 * n:]
+                top[batch, t] = d2.max(axis=1)
+    return np.where(np.isnan(top), np.float32(np.inf), top)
 
 
 def worst_row(layout: skinning.Prepared, block: int, m: np.ndarray, frame: int
@@ -474,7 +505,7 @@ def worst_row(layout: skinning.Prepared, block: int, m: np.ndarray, frame: int
     difference (3,) float64 there; m (4C, 3T) from `skinning.stack`."""
     start, stop, rows, x = layout.blocks[block]
     frames = m.shape[1] // 3
-    diff = (x.astype(np.float64) @ m[rows][:, frame::frames].astype(np.float64))
+    diff = (x[:stop - start].astype(np.float64) @ m[rows][:, frame::frames].astype(np.float64))
     d2 = np.einsum("ij,ij->i", diff, diff)
     w = int(np.argmax(np.where(np.isnan(d2), np.inf, d2)))
     return int(layout.order[start + w]), diff[w]

@@ -21,6 +21,7 @@ import numpy as np
 NAME = "skinning"
 BLOCK = 512  # vertices per product: large enough for BLAS, small enough to share few joints
 BLOCK_COLUMNS = 16  # matrices one block of `prepare_rows` multiplies at most
+BLOCK_COST = 100  # what one more product costs, as rows times matrices multiplied (`prepare_rows`)
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,8 @@ class Prepared:
     """Bind-pose points and influences laid out for `skin`.
 
     order  (V,) int64: vertex of each row of the blocks (vertices sorted by their joints)
-    blocks: per block (start, stop, rows (4U,) int64 into M's rows, X (stop - start, 4U))
+    blocks: per block (start, stop, rows (4U,) int64 into M's rows, X (S, 4U)), S >= stop -
+            start: `prepare_rows` pads X with zero rows to one of a few sizes (`padded`)
     center (3,) float64: the points are stored relative to it
     count: V
     """
@@ -93,11 +95,26 @@ def stack(matrices: np.ndarray, center: np.ndarray, origin: np.ndarray | None = 
     to origin (T, 3)."""
     frames = matrices.shape[0]
     shifted = np.array(matrices, np.float64)
-    # the points are relative to the centre: move it into each joint's translation
-    shifted[..., 3] += shifted[..., :3] @ center
+    if np.any(center):  # the points are relative to the centre: move it into each translation
+        shifted[..., 3] += shifted[..., :3] @ np.asarray(center, np.float64)
     if origin is not None:
         shifted[..., 3] -= np.asarray(origin, np.float64)[:, None]
     return np.ascontiguousarray(np.transpose(shifted, (1, 3, 2, 0)), dtype).reshape(-1, 3 * frames)
+
+
+def stack_nodes(world: np.ndarray, nodes: np.ndarray, origin: np.ndarray | None = None,
+                dtype=np.float32) -> np.ndarray:
+    """`stack`'s M (4C, 3T) of the world matrices world (T, N, 4, 4) of nodes (C,) int64 (the
+    top rows), for absolute points posed relative to origin (T, 3)."""
+    frames = len(world)
+    chosen = np.take(world, np.asarray(nodes, np.int64), axis=1)
+    planar = np.empty((chosen.shape[1], 4, 3, frames), dtype)
+    planar[:, :3] = chosen[:, :, :3, :3].transpose(1, 3, 2, 0)
+    moved = chosen[:, :, :3, 3]
+    if origin is not None:
+        moved = moved - np.asarray(origin, np.float64)[:, None]
+    planar[:, 3] = moved.transpose(1, 2, 0)
+    return planar.reshape(-1, 3 * frames)
 
 
 @dataclass(frozen=True)
@@ -166,6 +183,20 @@ def _merged(row: np.ndarray, col: np.ndarray, value: np.ndarray, count: int) -> 
     return Rows(row=keys // width, col=keys % width, value=merged[live], count=count)
 
 
+def folded(rows: Rows, matrices: np.ndarray, into: np.ndarray, center: np.ndarray) -> Rows:
+    """The same points over fewer columns: column c of `rows` stands for the matrix of column
+    into[c] (into (C,) int64) times matrices[c] (C, 4, 4) float64, as a joint's matrix is its
+    node's world matrix times its inverse bind matrix. Values relative to center (3,) come
+    back absolute, and entries that land in one column are summed."""
+    if not len(rows.col):
+        return Rows(row=rows.row, col=rows.col, value=rows.value, count=rows.count)
+    value = np.array(rows.value, np.float64)
+    value[:, :3] += value[:, 3:] * np.asarray(center, np.float64)
+    # (W A)[:3] v = W[:3] (A v): the product moves into the values
+    value = np.einsum("eij,ej->ei", np.asarray(matrices, np.float64)[rows.col], value)
+    return _merged(rows.row, np.asarray(into, np.int64)[rows.col], value, rows.count)
+
+
 def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
                  near: np.ndarray | None = None) -> tuple[Prepared, np.ndarray]:
     """Lay out rows for products with `stack`'s M, as `prepare` does vertices; rows without an
@@ -195,8 +226,9 @@ def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
     rank[order] = np.arange(len(order))
     by_rank = np.argsort(rank[row], kind="stable")
     row, col, value = rank[row][by_rank], col[by_rank], value[by_rank]
-    # (2) Cut blocks of at most BLOCK rows and BLOCK_COLUMNS matrices, never across groups:
-    # rows of many small skins would otherwise multiply mostly zeros.
+    # (2) Cut blocks of at most BLOCK rows and BLOCK_COLUMNS matrices, never across groups,
+    # each as long as makes its cost per row least: a product of L rows by U matrices costs
+    # about BLOCK_COST + L U, and rows of many small skins would otherwise multiply mostly zeros.
     g = group[order]
     ends = np.concatenate([np.flatnonzero(g[1:] != g[:-1]) + 1, [len(order)]])
     cuts = [0]
@@ -206,7 +238,9 @@ def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
         e = slice(*np.searchsorted(row, [start, stop]))
         _, first = np.unique(col[e], return_index=True)
         distinct = np.cumsum(np.bincount(row[e][first] - start, minlength=stop - start))
-        cuts.append(start + max(1, int(np.searchsorted(distinct, BLOCK_COLUMNS, "right"))))
+        longest = max(1, int(np.searchsorted(distinct, BLOCK_COLUMNS, "right")))
+        per_row = BLOCK_COST / np.arange(1, longest + 1) + distinct[:longest]
+        cuts.append(start + longest - int(np.argmin(per_row[::-1])))  # the longest of equals
     cuts = np.asarray(cuts, np.int64)
     bounds = np.searchsorted(row, cuts)
     blocks = []
@@ -214,9 +248,17 @@ def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
         start, stop = int(cuts[b]), int(cuts[b + 1])
         e = slice(int(bounds[b]), int(bounds[b + 1]))
         used, local = np.unique(col[e], return_inverse=True)
-        x = np.zeros((stop - start, len(used), 4))
+        size = padded(stop - start)
+        x = np.zeros((size, len(used), 4))
         x[row[e] - start, local.reshape(-1)] = value[e]
         m_rows = (4 * used[:, None] + np.arange(4)).ravel()
-        blocks.append((start, stop, m_rows, x.reshape(stop - start, -1).astype(dtype)))
+        blocks.append((start, stop, m_rows, x.reshape(size, -1).astype(dtype)))
     return (Prepared(order=order, blocks=tuple(blocks), center=center, count=rows.count),
             g[cuts[:-1]])
+
+
+def padded(rows: int) -> int:
+    """The rows a block of `rows` is padded to: a multiple of 8, and of an eighth of the next
+    power of two, so blocks of nearly equal sizes are reduced together (at most 1/8 more)."""
+    step = max(8, (1 << max(0, rows - 1).bit_length()) // 8)
+    return -(-rows // step) * step

@@ -54,6 +54,7 @@ def bench_verify(tmp: Path) -> list[dict]:
 
 def print_verify(rows: list[dict]) -> None:
     from run import Column, heading, num, print_notes, table
+    from verify_probe import RUNS
 
     heading("verify (every clip at 30 fps, LOD0 plus LODs "
             + ", ".join(f"{b} bones/{t} triangles" for b, t in LODS)
@@ -78,7 +79,9 @@ def print_verify(rows: list[dict]) -> None:
           "on one core for skinning plus deviation), in millions; seconds include matching\n"
           "  every LOD to the input (its bind-pose correspondences), which 'playing' leaves out;"
           " 'measuring' is skinning plus\n  deviation alone (the products over joint matrices, "
-          "and posing morphing meshes), without reading files or sampling clips.")
+          "and posing morphing meshes), without reading files or sampling clips;\n"
+          f"  each time is the best of {RUNS} runs of verify (measuring takes tens of ms on "
+          "these samples).")
     print_notes(rows)
 
 

@@ -8,6 +8,8 @@ share of the surface correspondences followed. Peak RSS growth is measured as in
 build_probe.py. The CPU time of matching each LOD to the input (the bind-pose correspondences)
 is reported apart from that of playing, and so is that of skinning and measuring each chunk
 of frames (what the speed goal is about), without reading, matching and sampling clips.
+Measuring takes tens of milliseconds on the small samples, so verify runs RUNS times and each
+time is the best of the runs (memory is that of all of them).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import build_probe
 
 from skellod_cli import anim, verify
 from skellod_cli.gltf_io import read
+
+RUNS = 3
 
 
 def timed_matching() -> list[float]:
@@ -73,20 +77,27 @@ def main(argv: list[str]) -> None:
     before = build_probe.status_mb("VmRSS")
     exact = before is not None and build_probe.reset_peak()
     base = before if exact else build_probe.ru_maxrss_mb()
-    start, cpu = time.perf_counter(), time.process_time()
-    report = verify.run(source, manifest)
-    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    best = {}
+    for _ in range(RUNS):
+        matching[0] = measuring[0] = 0.0
+        start, cpu = time.perf_counter(), time.process_time()
+        report = verify.run(source, manifest)
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+        for key, value in (("seconds", seconds), ("cpu", cpu), ("matching", matching[0]),
+                           ("playing", cpu - matching[0]), ("measuring", measuring[0])):
+            best[key] = min(best.get(key, value), value)
     peak = build_probe.status_mb("VmHWM") if exact else build_probe.ru_maxrss_mb()
     frames = sum(c["frames"] for c in report["lods"][0]["clips"])
     work = vertices * frames * len(report["lods"])
-    play_cpu = max(cpu - matching[0], 1e-9)
     print(json.dumps({
-        "vertices": vertices, "frames": frames, "lods": len(report["lods"]),
-        "seconds": seconds, "cpu_seconds": cpu,
-        "matching_cpu_seconds": matching[0], "vertex_frames_per_s": work / seconds,
-        "vertex_frames_per_cpu_s": work / cpu, "play_vertex_frames_per_cpu_s": work / play_cpu,
-        "measure_cpu_seconds": measuring[0],
-        "measure_vertex_frames_per_cpu_s": work / max(measuring[0], 1e-9),
+        "vertices": vertices, "frames": frames, "lods": len(report["lods"]), "runs": RUNS,
+        "seconds": best["seconds"], "cpu_seconds": best["cpu"],
+        "matching_cpu_seconds": best["matching"],
+        "vertex_frames_per_s": work / best["seconds"],
+        "vertex_frames_per_cpu_s": work / best["cpu"],
+        "play_vertex_frames_per_cpu_s": work / max(best["playing"], 1e-9),
+        "measure_cpu_seconds": best["measuring"],
+        "measure_vertex_frames_per_cpu_s": work / max(best["measuring"], 1e-9),
         "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss",
         "errors_rel": [lod["error_rel"] for lod in report["lods"]],
     }))

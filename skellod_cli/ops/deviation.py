@@ -479,6 +479,7 @@ def block_maxima(layout: skinning.Prepared, m: np.ndarray) -> np.ndarray:
     runs = np.flatnonzero(np.diff(size[by_size])) + 1
     planes = m.reshape(len(m), 3, frames)
     buffer = np.empty(max(BATCH_VALUES, int(size.max()) * 3 * min(frames, FRAMES)), np.float32)
+    norms = np.empty(len(buffer) // 3, np.float32)
     for start in range(0, frames, FRAMES):
         t = slice(start, min(frames, start + FRAMES))
         n = t.stop - t.start
@@ -491,9 +492,10 @@ def block_maxima(layout: skinning.Prepared, m: np.ndarray) -> np.ndarray:
                 p = buffer[:len(batch) * rows * 3 * n].reshape(len(batch), rows, 3 * n)
                 for into, b in zip(p, batch):
                     _, _, columns, x = blocks[b]
-                    np.matmul(x, sub[columns], out=into)
+                    np.dot(x, sub.take(columns, axis=0), out=into)  # the calls cheapest per block
                 np.square(p, out=p)
-                d2 = p[:, :, :n] + p[:, :, n:2 * n]
+                d2 = norms[:len(batch) * rows * n].reshape(len(batch), rows, n)
+                np.add(p[:, :, :n], p[:, :, n:2 * n], out=d2)
                 d2 += p[:, :, 2 * n:]
                 top[batch, t] = d2.max(axis=1)
     return np.where(np.isnan(top), np.float32(np.inf), top)

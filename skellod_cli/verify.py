@@ -765,16 +765,17 @@ class _Columns:
         posed relative to origin (T, 3); worlds[k] (T, N, 4, 4) are motion k's world
         matrices."""
         motion, node = self._keys(used)
-        kinds = np.unique(motion)
-        if len(kinds) == 1:
-            return skinning.stack_nodes(worlds[int(kinds[0])], node, origin)
         frames = len(worlds[0])
-        out = np.empty((len(used), 12 * frames), np.float32)
-        for k in kinds:
+        out = np.empty((4 * len(used), 3 * frames), np.float32)
+        for k in np.unique(motion):
             cols = np.flatnonzero(motion == k)
-            out[cols] = skinning.stack_nodes(worlds[int(k)], node[cols], origin).reshape(
-                len(cols), -1)
-        return out.reshape(-1, 3 * frames)
+            if cols[-1] - cols[0] + 1 == len(cols):  # a run (`used` sorted by motion)
+                skinning.stack_nodes(worlds[int(k)], node[cols], origin,
+                                     out=out[4 * cols[0]:4 * cols[-1] + 4])
+            else:
+                out.reshape(len(used), -1)[cols] = skinning.stack_nodes(
+                    worlds[int(k)], node[cols], origin).reshape(len(cols), -1)
+        return out
 
     def at(self, worlds: list[np.ndarray], frame: int, columns: np.ndarray) -> np.ndarray:
         """(E, 4, 3) float64: the world matrices (transposed top rows) of (motion, node)
@@ -866,9 +867,13 @@ class _Linear:
             value=np.concatenate([r.rows.value for _, _, r in parts]).reshape(-1, 4),
             count=int(first[-1]))
         rows = self.columns.fold(rows, center)
-        # only the world matrices some row uses are gathered at every chunk
-        self.used, col = np.unique(rows.col, return_inverse=True)
-        rows = skinning.Rows(row=rows.row, col=col.reshape(-1), value=rows.value,
+        # only the world matrices some row uses are gathered at every chunk, motion by motion
+        used = np.unique(rows.col)
+        motion, node = self.columns._keys(used)
+        self.used = used[np.lexsort((node, motion))]
+        rank = np.empty(int(used.max(initial=-1)) + 1, np.int64)
+        rank[self.used] = np.arange(len(self.used))
+        rows = skinning.Rows(row=rows.row, col=rank[rows.col], value=rows.value,
                              count=rows.count)
         self.node = np.repeat([n for _, n, _ in parts], counts).astype(np.int64)
         self.vertex = np.concatenate([r.vertex for _, _, r in parts]).astype(np.int64)

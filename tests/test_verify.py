@@ -410,7 +410,9 @@ def test_a_simplified_lod_error_bounds_the_exact_distance_and_grows_as_triangles
                                     3 * lod["error"]).max()
             assert to_lod <= lod["error"] * (1 + 1e-6) + 1e-9, (lod["level"], f)
             exact = max(exact, to_lod, to_src)
-        assert exact <= lod["error"] <= 3 * exact, (lod["level"], lod["error"] / exact)
+        # float32 products: the error may round below an exact distance it equals
+        assert exact * (1 - 1e-6) <= lod["error"] <= 3 * exact, (lod["level"],
+                                                                 lod["error"] / exact)
     # never shrinks with the triangles; it may stay when the feature that deviates most
     # already went at the finer rung (a prefix LOD keeps every collapse of the one before)
     assert 0 < lods[2]["error"] <= lods[4]["error"]

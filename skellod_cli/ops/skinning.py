@@ -103,12 +103,14 @@ def stack(matrices: np.ndarray, center: np.ndarray, origin: np.ndarray | None = 
 
 
 def stack_nodes(world: np.ndarray, nodes: np.ndarray, origin: np.ndarray | None = None,
-                dtype=np.float32) -> np.ndarray:
+                dtype=np.float32, out: np.ndarray | None = None) -> np.ndarray:
     """`stack`'s M (4C, 3T) of the world matrices world (T, N, 4, 4) of nodes (C,) int64 (the
-    top rows), for absolute points posed relative to origin (T, 3)."""
+    top rows), for absolute points posed relative to origin (T, 3); written into `out`
+    (4C, 3T) when given."""
     frames = len(world)
     chosen = np.take(world, np.asarray(nodes, np.int64), axis=1)
-    planar = np.empty((chosen.shape[1], 4, 3, frames), dtype)
+    planar = (np.empty((chosen.shape[1], 4, 3, frames), dtype) if out is None
+              else out.reshape(chosen.shape[1], 4, 3, frames))
     planar[:, :3] = chosen[:, :, :3, :3].transpose(1, 3, 2, 0)
     moved = chosen[:, :, :3, 3]
     if origin is not None:

@@ -243,3 +243,115 @@ def test_a_lod_that_moves_apart_is_measured_with_its_own_motion(tmp_path, monkey
                  _gathered(monkeypatch, input_path, manifest, options))
     assert fast["lods"][0]["error"] == 0.0
     assert fast["lods"][1]["error"] >= 0.1 - 1e-6
+
+
+def test_folding_inverse_binds_into_rows_poses_the_same_points():
+    points, tris, joints, weights = _strip()
+    rng = np.random.default_rng(7)
+    # columns 0-2 are joints 0-2; column 3 is joint 1 again with another inverse bind matrix
+    ibms = np.tile(np.eye(4), (4, 1, 1))
+    ibms[:, :3, 3] = rng.normal(0, 0.5, (4, 3))
+    ibms[:, :3, :3] += rng.normal(0, 0.1, (4, 3, 3))
+    into = np.array([0, 1, 2, 1])
+    columns = np.where(np.arange(len(points))[:, None] % 2, np.where(joints == 1, 3, joints),
+                       joints)
+    side = skinning.Side(points=points, columns=columns, weights=weights)
+    center = np.array([1.5, 0.5, 0.0])
+    corners = np.array([[0, 1, 8], [3, 4, 11], [5, 5, 5]])
+    blend = np.array([[0.2, 0.3, 0.5], [1 / 3, 1 / 3, 1 / 3], [1.0, 0.0, 0.0]])
+    rows = skinning.point_rows(side, corners, blend, center)
+    folded = skinning.folded(rows, ibms, into, center)
+    # entries of one point on joint 1 through both columns are one entry now
+    assert len(np.unique(folded.row * 3 + folded.col)) == len(folded.row)
+    assert folded.col.max() == 2 and len(folded.row) < len(rows.row)
+    world = _matrices(5, 3, 2)
+    full = np.zeros((5, 3, 4, 4))
+    full[:, :, :3], full[:, :, 3, 3] = world, 1.0
+    skin = np.einsum("tcij,cjk->tcik", full[:, into], ibms)[:, :, :3]   # joint matrices (T, 4, 3, 4)
+    origin = rng.normal(0, 1, (5, 3))
+    want = np.zeros((3, 3, 5))
+    got = np.zeros((3, 3, 5))
+    np.add.at(want, rows.row, (skinning.stack(skin, center, origin).reshape(-1, 4, 3, 5)
+                               [rows.col] * rows.value[:, :, None, None]).sum(axis=1))
+    np.add.at(got, folded.row, (skinning.stack_nodes(full, np.arange(3), origin)
+                                .reshape(-1, 4, 3, 5)[folded.col]
+                                * folded.value[:, :, None, None]).sum(axis=1))
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def _reference_maxima(layout, block_group, groups, m):
+    """Per group and frame the largest row norm, one row at a time in float64."""
+    frames = m.shape[1] // 3
+    best = np.zeros((groups, frames))
+    for b, (start, stop, rows, x) in enumerate(layout.blocks):
+        p = x[:stop - start].astype(np.float64) @ m[rows].astype(np.float64)
+        d = np.sqrt((p.reshape(len(p), 3, frames) ** 2).sum(axis=1)).max(axis=0)
+        best[block_group[b]] = np.maximum(best[block_group[b]], d)
+    return best
+
+
+def test_maxima_of_many_small_blocks_equal_a_row_by_row_reference():
+    # rows over 40 matrices, each on 1 to 4 of them: blocks of many sizes, padded and batched
+    rng = np.random.default_rng(11)
+    count, columns, frames = 900, 40, deviation.FRAMES + 9
+    width = rng.integers(1, 5, count)
+    row = np.repeat(np.arange(count), width)
+    col = (np.repeat(rng.integers(0, columns - 4, count), width)
+           + np.concatenate([np.arange(w) for w in width]))
+    rows = skinning.Rows(row=row, col=col, value=rng.normal(0, 1, (len(row), 4)), count=count)
+    group = rng.integers(0, 3, count)
+    layout, block_group = skinning.prepare_rows(rows, group)
+    sizes = [stop - start for start, stop, _, _ in layout.blocks]
+    assert len(set(sizes)) > 3 and len(layout.blocks) > 20
+    for start, stop, _, x in layout.blocks:  # padding rows are zeros
+        assert len(x) == skinning.padded(stop - start) and not x[stop - start:].any()
+    m = rng.normal(0, 1, (4 * columns, 3 * frames)).astype(np.float32)
+    got, block = deviation.maxima(layout, block_group, 3, m)
+    want = _reference_maxima(layout, block_group, 3, m)
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    for g in range(3):
+        for f in (0, frames - 1):
+            row, diff = deviation.worst_row(layout, int(block[g, f]), m, f)
+            assert group[row] == g and np.isclose(np.linalg.norm(diff), want[g, f], rtol=1e-5)
+    # a row that is not a number counts as infinitely far
+    m[0, 5] = np.nan
+    got, _ = deviation.maxima(layout, block_group, 3, m)
+    touched = {int(block_group[b]) for b, (_, _, r, _) in enumerate(layout.blocks) if 0 in r}
+    assert all(np.isinf(got[g, 5]) for g in touched)
+
+
+def test_padded_sizes_waste_at_most_an_eighth():
+    sizes = np.array([skinning.padded(n) for n in range(1, 2000)])
+    assert (sizes >= np.arange(1, 2000)).all() and (sizes % 8 == 0).all()
+    assert (sizes[63:] <= np.arange(64, 2000) * 9 / 8).all()
+    assert len(np.unique(sizes[:skinning.BLOCK])) < 40
+
+
+def test_a_lod_listed_twice_is_measured_once(built):
+    asset = SAMPLES / "Khronos_CesiumMan_glb" / "CesiumMan.glb"
+    manifest = built(asset)
+    doc = read(asset)
+    # a LOD that moves as the input does (one that moves apart has columns of its own)
+    lods = [read(manifest.parent / e["file"]) for e in verify.read_manifest(manifest)["lods"]]
+    lod = next(d for d in lods[1:] if verify.same_motion_as(doc, d))
+    nodes = verify.anim.skinned_nodes(doc)
+    from skellod_cli import skeleton
+    sk = skeleton.from_gltf(doc.json, doc.name)
+    same = True
+    pairs = [verify.pair_node(doc, lod, n, sk, 2, "lod", same) for n in nodes]
+    posers = {n: verify.NodePoser(doc, n) for n in nodes}
+    once = verify._Linear(nodes, posers, [pairs], [same])
+    twice = verify._Linear(nodes, posers, [pairs, pairs], [same, same])
+    assert len(twice.layout.order) == len(once.layout.order)
+    assert len(twice.groups) == len(once.groups)
+    times = np.linspace(0.1, 1.0, 7)
+    world = verify.anim.world_matrices(doc, verify.anim.sample_locals(doc, 0, times))
+    origin = world[:, :, :3, 3].mean(axis=1)
+    [a] = once.measure(world, [world], origin)
+    b, c = twice.measure(world, [world, world], origin)
+    for x, y, z in zip(a[:3], b[:3], c[:3]):
+        np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(x, z)
+    assert a[0].max() > 0
+    f = int(np.argmax(a[0]))
+    assert a[3](f)[:2] == b[3](f)[:2] == c[3](f)[:2]

@@ -260,7 +260,8 @@ def prepare_rows(rows: Rows, group: np.ndarray, dtype=np.float32, center=None,
 
 
 def padded(rows: int) -> int:
-    """The rows a block of `rows` is padded to: a multiple of 8, and of an eighth of the next
-    power of two, so blocks of nearly equal sizes are reduced together (at most 1/8 more)."""
-    step = max(8, (1 << max(0, rows - 1).bit_length()) // 8)
+    """The rows a block of `rows` is padded to: a multiple of 8, and of an eighth of the largest
+    power of two not above it, so blocks of nearly equal sizes are reduced together (beyond 64
+    rows, at most 1/8 more)."""
+    step = max(8, (1 << max(1, rows).bit_length() - 1) // 8)
     return -(-rows // step) * step

@@ -77,7 +77,7 @@ def main(argv: list[str]) -> None:
     before = build_probe.status_mb("VmRSS")
     exact = before is not None and build_probe.reset_peak()
     base = before if exact else build_probe.ru_maxrss_mb()
-    best = {}
+    best, runs = {}, []
     for _ in range(RUNS):
         matching[0] = measuring[0] = 0.0
         start, cpu = time.perf_counter(), time.process_time()
@@ -86,6 +86,7 @@ def main(argv: list[str]) -> None:
         for key, value in (("seconds", seconds), ("cpu", cpu), ("matching", matching[0]),
                            ("playing", cpu - matching[0]), ("measuring", measuring[0])):
             best[key] = min(best.get(key, value), value)
+        runs.append(measuring[0])
     peak = build_probe.status_mb("VmHWM") if exact else build_probe.ru_maxrss_mb()
     frames = sum(c["frames"] for c in report["lods"][0]["clips"])
     work = vertices * frames * len(report["lods"])
@@ -96,7 +97,7 @@ def main(argv: list[str]) -> None:
         "vertex_frames_per_s": work / best["seconds"],
         "vertex_frames_per_cpu_s": work / best["cpu"],
         "play_vertex_frames_per_cpu_s": work / max(best["playing"], 1e-9),
-        "measure_cpu_seconds": best["measuring"],
+        "measure_cpu_seconds": best["measuring"], "measure_cpu_seconds_per_run": runs,
         "measure_vertex_frames_per_cpu_s": work / max(best["measuring"], 1e-9),
         "peak_rss_growth_mb": peak - base, "rss_method": "VmHWM" if exact else "ru_maxrss",
         "errors_rel": [lod["error_rel"] for lod in report["lods"]],

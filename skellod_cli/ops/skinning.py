@@ -21,6 +21,7 @@ import numpy as np
 NAME = "skinning"
 BLOCK = 512  # vertices per product: large enough for BLAS, small enough to share few joints
 BLOCK_COLUMNS = 16  # matrices one block of `prepare_rows` multiplies at most
+STACK_VALUES = 131_072  # world matrix values `stack_nodes` gathers at once (1 MB)
 BLOCK_COST = 100  # what one more product costs, as rows times matrices multiplied (`prepare_rows`)
 
 
@@ -108,14 +109,19 @@ def stack_nodes(world: np.ndarray, nodes: np.ndarray, origin: np.ndarray | None 
     top rows), for absolute points posed relative to origin (T, 3); written into `out`
     (4C, 3T) when given."""
     frames = len(world)
-    chosen = np.take(world, np.asarray(nodes, np.int64), axis=1)
-    planar = (np.empty((chosen.shape[1], 4, 3, frames), dtype) if out is None
-              else out.reshape(chosen.shape[1], 4, 3, frames))
-    planar[:, :3] = chosen[:, :, :3, :3].transpose(1, 3, 2, 0)
-    moved = chosen[:, :, :3, 3]
-    if origin is not None:
-        moved = moved - np.asarray(origin, np.float64)[:, None]
-    planar[:, 3] = moved.transpose(1, 2, 0)
+    nodes = np.asarray(nodes, np.int64)
+    planar = (np.empty((len(nodes), 4, 3, frames), dtype) if out is None
+              else out.reshape(len(nodes), 4, 3, frames))
+    # a few frames at a time: the gathered matrices stay small (new memory is slow to touch)
+    step = max(1, STACK_VALUES // max(1, 16 * len(nodes)))
+    for start in range(0, frames, step):
+        t = slice(start, min(frames, start + step))
+        chosen = np.take(world[t], nodes, axis=1)
+        planar[:, :3, :, t] = chosen[:, :, :3, :3].transpose(1, 3, 2, 0)
+        moved = chosen[:, :, :3, 3]
+        if origin is not None:
+            moved = moved - np.asarray(origin, np.float64)[t, None]
+        planar[:, 3, :, t] = moved.transpose(1, 2, 0)
     return planar.reshape(-1, 3 * frames)
 
 

@@ -147,6 +147,15 @@ def _floats_everywhere(gltf: dict) -> None:
 POINTER = {"KHR_animation_pointer": {"pointer": "/nodes/2/rotation"}}
 
 
+def _empty_arrays(gltf: dict) -> None:
+    """Every optional array an exporter may leave empty, at the top and inside objects."""
+    for key in ("cameras", "materials", "textures", "images", "samplers", "extensionsUsed"):
+        gltf[key] = []
+    gltf["nodes"][3]["children"] = []
+    gltf["scenes"].append({"nodes": []})
+    gltf["extras"] = {"kept": []}
+
+
 def skinned_cases() -> list[Case]:
     """A real skinned character with the suite's unusual but valid details: each builds."""
     def channel(target: dict):
@@ -178,6 +187,9 @@ def skinned_cases() -> list[Case]:
              build=0, valid=True),
         Case("rig-integers-written-as-floats", _rig_with(_floats_everywhere), ".glb", build=0,
              valid=True),
+        Case("rig-unused-accessor-of-unknown-type", _rig_with(lambda g: g["accessors"].append(
+            dict(g["accessors"][0], type="NotaVEC3"))), ".glb", build=0, valid=True),
+        Case("rig-empty-arrays", _rig_with(_empty_arrays), ".glb", build=0),
         Case("rig-custom-properties", _rig_with(lambda g: [o.update(customProperty=[1, {"a": 2}])
                                                           for o in (g, g["skins"][0], g["nodes"][1],
                                                                     g["animations"][0])]),
@@ -267,6 +279,10 @@ def valid_cases() -> list[Case]:
         Case("buffer-external-and-data-uri", external, valid=True, words=("no skins",),
              extra={"valid.bin": bytes(16)}),
         Case("asset-only", _doc(), valid=True, words=("no skins",)),
+        Case("accessor-unknown-type", _doc(accessors=[{"componentType": FLOAT, "count": 24,
+                                                       "type": "NotaVEC3", "min": [-1, -1, -1],
+                                                       "max": [1, 1, 1]}]),
+             valid=True, words=("no skins",)),
         Case("accessor-integer-written-as-float", _doc(accessors=[
             {"type": "SCALAR", "componentType": 5125.0, "count": 1.0, "min": [1.0]}]),
              valid=True, words=("no skins",)),
@@ -282,6 +298,26 @@ def valid_cases() -> list[Case]:
              words=("no skins",)),
         Case("glb-extra-data", _glb(minimal) + bytes(8), ".glb", valid=True, words=("no skins",)),
     ]
+
+
+def _bounded(values: np.ndarray, ctype: int, low: list, high: list) -> bytes:
+    """One VEC3 accessor of `values` (n, 3) in a data URI, declaring `low` and `high` bounds."""
+    raw = np.asarray(values, {FLOAT: "<f4", UNSIGNED_BYTE: "u1"}[ctype]).tobytes()
+    uri = "data:application/octet-stream;base64," + base64.b64encode(raw).decode()
+    return _doc(accessors=[{"bufferView": 0, "type": "VEC3", "componentType": ctype,
+                            "count": len(values), "min": low, "max": high}],
+                bufferViews=[{"buffer": 0, "byteLength": len(raw)}],
+                buffers=[{"uri": uri, "byteLength": len(raw)}])
+
+
+BOUNDS = {
+    "accessor-float-out-of-bounds": _bounded([[-1, 0.5, 2], [0.25, 0.5, 0.75]], FLOAT,
+                                             [0, 0, 0], [1, 1, 1]),
+    "accessor-uint8-out-of-bounds": _bounded([[1, 3, 5], [4, 4, 4]], UNSIGNED_BYTE, [3, 3, 3],
+                                             [4, 4, 4]),
+    "accessor-nan-first": _bounded([[np.nan, 0, 0], [1, np.inf, 1]], FLOAT, [1, 0, 0],
+                                   [1, 1, 1]),
+}
 
 
 def data_less_cases() -> list[Case]:
@@ -322,6 +358,14 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        Case("mesh-positions-of-unknown-type", _rig_with(lambda g: g["accessors"][0].update(
+            type="NotaVEC3")), ".glb", inspect=2, words=("'NotaVEC3' is not a glTF accessor type",)),
+        Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
+             build=0),
+        Case("skin-unresolved-on-node", _doc(nodes=[{"skin": 0}]), inspect=2, words=("skin 0",)),
+        Case("skin-unresolved-everything", _doc(skins=[{"inverseBindMatrices": 0, "joints": [0],
+                                                        "skeleton": 0}]),
+             inspect=2, words=("node 0",)),
         Case("skin-ibm-too-few", _doc(nodes=[{}, {}, {}, {"children": [0, 1, 2]}],
                                       skins=[{"inverseBindMatrices": 0, "joints": [0, 1, 2]}],
                                       accessors=[{"type": "MAT4", "count": 2,
@@ -345,6 +389,7 @@ def invalid_cases() -> list[Case]:
             "samplers": [{"input": 0, "output": 1}],
             "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}] * 2}]}),
              words=("no skins",)),
+        *[Case(name, data, words=("no skins",)) for name, data in BOUNDS.items()],
         Case("buffer-empty-uri", _doc(buffers=[{"uri": "", "byteLength": 4}]), inspect=2,
              words=("uri",)),
         Case("asset-version-1", json.dumps({"asset": {"version": "1.0"}}).encode(), inspect=2,
@@ -512,7 +557,8 @@ def test_cases_marked_valid_are_valid_for_the_khronos_validator(tmp_path: Path):
     assert len(reports) == len(paths) and not errors, errors
 
 
-@pytest.mark.parametrize("name", ["data-less-inverse-bind-matrices", "data-less-mesh"])
+@pytest.mark.parametrize("name", ["data-less-inverse-bind-matrices", "data-less-mesh",
+                                  "data-less-key-times"])
 def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name):
     """Bytes a .gltf does not carry are not checked, as by the glTF-Validator: no error."""
     case = next(c for c in CASES if c.name == name)
@@ -521,3 +567,120 @@ def test_validate_passes_what_has_no_data_to_check(tmp_path: Path, capsys, name)
     findings = json.loads(stdout)["findings"]
     assert code == 0, stderr
     assert not [f for f in findings if f["severity"] == "error"], findings
+
+
+UNRESOLVED = ("skin-unresolved-ibm", "skin-unresolved-joint", "skin-unresolved-skeleton",
+              "skin-unresolved-everything", "skin-unresolved-on-node")
+
+
+def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path: Path, capsys):
+    """A skin naming a node or accessor that does not exist is a finding of validate, under
+    the validator's code and with its count; build refuses it (the cases' own test)."""
+    from conftest import validate_files
+
+    paths = []
+    for name in UNRESOLVED:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "a.gltf").write_bytes(next(c for c in CASES if c.name == name).data)
+        paths.append(folder / "a.gltf")
+    theirs = {Path(r["file"]).parent.name: sum(m["code"] == "UNRESOLVED_REFERENCE" for m in
+                                               r["messages"]) for r in validate_files(paths)}
+    for path in paths:
+        code, stdout, stderr = run_cli(capsys, "validate", path, "--json")
+        assert code == 1, stderr
+        found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-reference-missing"]
+        assert all(f["khronos"] == "UNRESOLVED_REFERENCE" and f["severity"] == "error" and
+                   f["pointer"].startswith(("/skins/0/", "/nodes/0/skin")) for f in found)
+        assert sum(f["count"] for f in found) == theirs[path.parent.name] > 0, path.parent.name
+    assert theirs["skin-unresolved-everything"] == 3
+
+
+def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):
+    case = next(c for c in CASES if c.name == "rig-empty-arrays")
+    _, _, _, out = _run(case, "build", tmp_path, capsys)
+    from conftest import validate_files
+
+    outputs = sorted(out.glob("*.glb"))
+    reports = validate_files(outputs)
+    assert outputs and all(r["errors"] == 0 for r in reports), reports
+    for path in outputs:
+        gltf = read(path).json
+        assert "cameras" not in gltf and "extensionsUsed" not in gltf
+        assert "children" not in gltf["nodes"][3] and "nodes" not in gltf["scenes"][1]
+        assert gltf["extras"] == {"kept": []}  # user data is not glTF's to prune
+
+
+def test_init_refuses_what_build_refuses(tmp_path: Path, capsys):
+    """A file whose geometry needs a decoder skellod lacks: no sidecar for a build that
+    cannot happen, the same line as build's."""
+    gltf, binary = hc.rig()
+    gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["EXT_meshopt_compression"]
+    case = Case("rig-meshopt-required", hc.glb(gltf, binary), ".glb")
+    lines = {}
+    for command in ("build", "init"):
+        folder = tmp_path / command
+        folder.mkdir()
+        code, _, stderr, _ = _run(case, command, folder, capsys)
+        assert code == 2, stderr
+        lines[command] = stderr.splitlines()[0]
+    assert lines["init"] == lines["build"] and "EXT_meshopt_compression" in lines["init"]
+    code, stdout, _ = run_cli(capsys, "inspect", tmp_path / "init" / "asset" / "a.glb")
+    assert code == 0 and "EXT_meshopt_compression" in stdout
+
+
+def test_strict_passes_valid_files_whatever_their_joint_names(tmp_path: Path, capsys):
+    """Unnamed and unweighted joints are advice: --strict fails none of the valid cases for
+    them. Only zero inverse bind matrices (valid glTF, but every vertex collapses) fail it."""
+    failed = {}
+    for case in CASES:
+        if case.valid:
+            folder = tmp_path / case.name
+            folder.mkdir()
+            code, _, _, _ = _run(case, "validate --strict", folder, capsys)
+            if code:
+                failed[case.name] = code
+    assert failed == {"skin-ibm-without-data": 1}
+
+
+def test_a_skin_on_a_node_without_mesh_is_left_out_of_outputs(tmp_path: Path, capsys):
+    """glTF forbids it and it moves nothing: validate says so as the validator does, build
+    says what it did and writes valid outputs."""
+    from conftest import validate_files
+
+    case = next(c for c in CASES if c.name == "skin-on-node-without-mesh")
+    code, _, stderr, out = _run(case, "build", tmp_path, capsys)
+    assert code == 0 and "have a skin but no mesh" in stderr
+    assert all(r["errors"] == 0 for r in validate_files(sorted(out.glob("*.glb"))))
+    assert "skin" not in read(out / "a.lod0.glb").json["nodes"][0]
+    code, stdout, _ = run_cli(capsys, "validate", tmp_path / "asset" / "a.gltf", "--json")
+    found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-node-without-mesh"]
+    assert code == 1 and [(f["khronos"], f["count"], f["pointer"]) for f in found] == [
+        ("UNSATISFIED_DEPENDENCY", 1, "/nodes/0/skin")]
+
+
+def test_declared_bounds_are_checked_as_the_validator_checks_them(tmp_path: Path, capsys):
+    from conftest import validate_files
+
+    codes = ("ACCESSOR_MIN_MISMATCH", "ACCESSOR_MAX_MISMATCH", "ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND",
+             "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND")
+    paths = []
+    for name, data in BOUNDS.items():
+        (tmp_path / f"{name}.gltf").write_bytes(data)
+        paths.append(tmp_path / f"{name}.gltf")
+    for report in validate_files(paths):
+        theirs = {c: sum(m["code"] == c for m in report["messages"]) for c in codes}
+        code, stdout, _ = run_cli(capsys, "validate", report["file"], "--json")
+        ours = {c: sum(f["count"] for f in json.loads(stdout)["findings"] if f["khronos"] == c)
+                for c in codes}
+        assert code == 1 and ours == theirs and sum(theirs.values()) >= 2, report["file"]
+
+
+def test_influence_attributes_are_checked_without_skins(tmp_path: Path, capsys):
+    """JOINTS_n without WEIGHTS_n is an error of the mesh, skin or no skin, as the validator says."""
+    case = next(c for c in CASES if c.name == "mesh-unequal-joints")
+    _run(case, "inspect", tmp_path, capsys)
+    code, stdout, _ = run_cli(capsys, "validate", tmp_path / "asset" / "a.gltf", "--json")
+    found = {f["code"]: (f["khronos"], f["count"]) for f in json.loads(stdout)["findings"]}
+    assert code == 1 and found["skin-attributes-unpaired"] == (
+        "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", 1) and "no-skins" in found

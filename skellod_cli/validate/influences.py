@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.gltf_io.influences import (
-    influence_sets,
     read_joints,
     read_weights,
     skinned_primitives,
@@ -14,26 +13,34 @@ from skellod_cli.gltf_io.influences import (
 from skellod_cli.ops.weights import subtree_totals
 from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
-from skellod_cli.validate.reading import INFLUENCE_FORMATS
 
 
-def vertices(fc, sk) -> dict:
-    """Influence checks per primitive; returns per-joint weight totals (J,), influence counts
-    per primitive, and whether every skinned primitive's weights were read."""
+def attributes(fc) -> set[tuple[int, int]]:
+    """The JOINTS_n/WEIGHTS_n attributes of every mesh, skinned or not, as the validator checks
+    them: formats, and sets without their pair; returns the (mesh, primitive) pairs reported
+    unpaired."""
+    reported: set[tuple[int, int]] = set()
+    for m, mesh in enumerate(fc.gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh["primitives"]):
+            attrs = prim.get("attributes", {})
+            names = [a.partition("_")[0] for a in attrs]
+            if names.count("JOINTS") != names.count("WEIGHTS"):
+                skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
+                reported.add((m, p))
+    fc.report(influence_rules.attribute_formats(fc.gltf))
+    return reported
+
+
+def vertices(fc, sk, reported: set[tuple[int, int]]) -> dict:
+    """Influence checks per primitive (`reported`: those already said to be unpaired); returns
+    per-joint weight totals (J,), influence counts per primitive, and whether every skinned
+    primitive's weights were read."""
     gltf, doc = fc.gltf, fc.doc
     position = {int(n): i for i, n in enumerate(sk.nodes)}
     entry_joint = [np.array([position[j] for j in skin["joints"]], np.int64)
                    for skin in gltf["skins"]]
     totals = np.zeros(len(sk))
     influence: list[tuple[int, int, np.ndarray]] = []
-    reported: set[tuple[int, int]] = set()
-    for m, mesh in enumerate(gltf.get("meshes", [])):
-        for p, prim in enumerate(mesh["primitives"]):
-            attrs = prim.get("attributes", {})
-            if influence_sets(attrs) == 0 and any(
-                    k.startswith(("JOINTS_", "WEIGHTS_")) for k in attrs):
-                skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
-                reported.add((m, p))
     readable: set[tuple[int, int]] = set()
     complete = True  # every skinned primitive's weights were read
     for m, p, sets, s in influence_rules.skinned(gltf):
@@ -65,20 +72,20 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
     accessors = fc.gltf["accessors"]
     problems = []
     counts = {}
+    readable = True
     for i in range(sets):
-        for kind, allowed in INFLUENCE_FORMATS.items():
+        for kind in influence_rules.INFLUENCE_FORMATS:
             a = attrs[f"{kind}_{i}"]
             if not is_index(a, len(accessors)):  # only a salvaged read lets this through
                 problems.append(f"{kind}_{i} refers to accessor {a!r}, which does not exist")
                 continue
             acc = accessors[a]
             counts[f"{kind}_{i}"] = acc["count"]
-            if acc["type"] != "VEC4":
-                problems.append(f"{kind}_{i} is {acc['type']}, not VEC4")
-            elif (acc["componentType"], bool(acc.get("normalized", False))) not in allowed:
-                problems.append(f"{kind}_{i} has component type {acc['componentType']}"
-                                f"{' (normalized)' if acc.get('normalized') else ''}, which "
-                                f"glTF does not allow for {kind}")
+            # reported on its own, as skin-attributes-format; joint indices flagged normalized
+            # are still read as the stored integers, as the validator reads them
+            if not influence_rules.format_ok(acc, kind) and not (
+                    kind == "JOINTS" and influence_rules.format_ok(dict(acc, normalized=False), kind)):
+                readable = False
     # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
     names = [a.partition("_")[0] for a in attrs]
     if names.count("JOINTS") != names.count("WEIGHTS") and not reported:
@@ -100,7 +107,7 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
     if problems and not reported:
         fc.add("skin-attributes-invalid", f"{prim_text(fc.gltf, m, p)}: {'; '.join(problems)}; "
                "its weights were not checked", ptr("meshes", m, "primitives", p, "attributes"))
-    return not problems
+    return readable and not problems
 
 def unweighted(fc, sk, totals: np.ndarray) -> None:
     gltf = fc.gltf

@@ -60,7 +60,7 @@ class Meshes:
         self.doc, self.options, self.deformation = doc, options, deformation
         self.nodes = anim.skinned_nodes(doc)
         self.meshes = {n: verify.node_mesh(doc, n) for n in self.nodes}
-        self.probes = verify.probe_poses(doc, self.nodes)  # as verify settles its matches
+        self.probes: dict | None = None  # the poses verify settles its matches in, when needed
         self.plans: dict[tuple[float, ...], mesh_lods.MeshPlan] = {}
         self.lods: dict[tuple[tuple[float, ...], int], dict[int, NodeLod]] = {}
         self.simplified = 0   # lists of fractions simplified so far
@@ -110,6 +110,8 @@ class Meshes:
                 base += len(source[-1])
             source = np.concatenate(source) if source else np.zeros(0, np.int64)
             tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
+            if self.probes is None:
+                self.probes = verify.probe_poses(self.doc, self.nodes)
             corr = deviation.correspond(nm.positions, nm.triangles, nm.positions[source], tris,
                                         source, self.probes[n])
             out[n] = NodeLod(source, corr, deviation.on_source(corr, source))

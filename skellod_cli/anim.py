@@ -20,7 +20,12 @@ import numpy as np
 
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document
-from skellod_cli.gltf_io.influences import influence_sets, read_joints, read_weights
+from skellod_cli.gltf_io.influences import (
+    influence_sets,
+    mesh_has_joints,
+    read_joints,
+    read_weights,
+)
 from skellod_cli.skeleton import Skeleton, node_parents
 from skellod_cli.transform import (
     IDENTITY,
@@ -458,5 +463,8 @@ def skinned_positions(doc: Document, node: int, pose: Pose,
 
 
 def skinned_nodes(doc: Document) -> list[int]:
-    """Indices of the nodes that have both a mesh and a skin."""
-    return [n for n, node in enumerate(doc.json.get("nodes", [])) if "mesh" in node and "skin" in node]
+    """Indices of the nodes that have both a skin and a mesh with JOINTS_n (a skin on a mesh
+    without them moves nothing, and build leaves it out)."""
+    meshes = doc.json.get("meshes", [])
+    return [n for n, node in enumerate(doc.json.get("nodes", []))
+            if "mesh" in node and "skin" in node and mesh_has_joints(meshes[node["mesh"]])]

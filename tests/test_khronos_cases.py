@@ -659,6 +659,36 @@ def test_a_skin_on_a_node_without_mesh_is_left_out_of_outputs(tmp_path: Path, ca
         ("UNSATISFIED_DEPENDENCY", 1, "/nodes/0/skin")]
 
 
+def test_a_skin_on_a_mesh_without_joints_is_left_out_and_the_rest_verifies(tmp_path: Path,
+                                                                           capsys):
+    """A real export with one more node drawing a mesh without JOINTS_n with the skin: glTF
+    forbids it and it moves nothing, so build warns, leaves that skin out, writes valid files,
+    and verify plays the rest."""
+    import glb
+    from conftest import sample, validate_files
+
+    gltf, binary = glb.unpack(sample("RiggedSimple.glb").read_bytes())
+    prim = gltf["meshes"][0]["primitives"][0]
+    gltf["meshes"].append({"primitives": [{"attributes": {
+        "POSITION": prim["attributes"]["POSITION"]}}]})
+    gltf["nodes"].append({"name": "Rigid", "mesh": len(gltf["meshes"]) - 1, "skin": 0})
+    gltf["scenes"][gltf.get("scene", 0)]["nodes"].append(len(gltf["nodes"]) - 1)
+    asset = tmp_path / "rigid.glb"
+    asset.write_bytes(glb.pack(json.dumps(gltf).encode(), binary))
+    code, stdout, _ = run_cli(capsys, "validate", asset, "--json")
+    found = [f for f in json.loads(stdout)["findings"] if f["code"] == "skin-mesh-not-skinned"]
+    assert code == 1 and [(f["khronos"], f["count"]) for f in found] == [
+        ("NODE_SKIN_WITH_NON_SKINNED_MESH", 1)]
+    out = tmp_path / "out"
+    code, _, stderr = run_cli(capsys, "build", asset, "-o", out, "--verify")
+    assert code == 0 and "mesh without JOINTS_n" in stderr and "left out" in stderr
+    assert all(r["errors"] == 0 for r in validate_files(sorted(out.glob("*.glb"))))
+    nodes = read(out / "rigid.lod0.glb").json["nodes"]
+    assert "skin" not in nodes[-1] and "skin" in nodes[2]
+    code, stdout, _ = run_cli(capsys, "verify", asset, out / "rigid.skellod.json", "--json")
+    assert code == 0 and json.loads(stdout)["lods"][0]["error"] == 0.0
+
+
 def test_declared_bounds_are_checked_as_the_validator_checks_them(tmp_path: Path, capsys):
     from conftest import validate_files
 

@@ -15,6 +15,17 @@ def influence_sets(attrs: dict) -> int:
     return n
 
 
+def has_joints(prim: dict) -> bool:
+    """Whether a primitive has influences: JOINTS_n and WEIGHTS_n sets, as many of each."""
+    names = [a.partition("_")[0] for a in prim.get("attributes", {})]
+    return 0 < names.count("JOINTS") == names.count("WEIGHTS")
+
+
+def mesh_has_joints(mesh: dict) -> bool:
+    """Whether any primitive of a mesh has influences, as the mesh of a skinned node must."""
+    return any(has_joints(prim) for prim in mesh.get("primitives", []))
+
+
 def skinned_primitives(gltf: dict):
     """(mesh, primitive index, skin, number of influence sets) of each skinned primitive, once per
     distinct (mesh, skin) pair."""

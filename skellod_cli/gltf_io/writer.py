@@ -17,6 +17,7 @@ import numpy as np
 from skellod_cli.components import COMPONENT_TYPES, DTYPES, FLOAT
 from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import TYPE_OF_WIDTH, layout
+from skellod_cli.gltf_io.influences import mesh_has_joints
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document, guess_mime
 from skellod_cli.gltf_io.structure import accessor_refs
 
@@ -230,9 +231,11 @@ def _pack(out: Output, image_uris: dict[int, str] | None = None) -> tuple[dict, 
 
 
 def _drop_idle_skins(gltf: dict) -> None:
-    """Leave out the skin of a node without a mesh: it moves nothing, and glTF forbids it."""
+    """Leave out the skin of a node without a mesh, or whose mesh has no JOINTS_n: it moves
+    nothing, and glTF forbids it."""
+    meshes = gltf.get("meshes", [])
     for node in gltf.get("nodes", []):
-        if "skin" in node and "mesh" not in node:
+        if "skin" in node and ("mesh" not in node or not mesh_has_joints(meshes[node["mesh"]])):
             del node["skin"]
 
 

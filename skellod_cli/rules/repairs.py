@@ -21,6 +21,7 @@ REPAIRS = {
     "ibm-not-affine": "their last row is set to 0 0 0 1",
     "no-common-root": "carried into the output unchanged",
     "skin-node-without-mesh": "their skin, which moves nothing, is left out of the outputs",
+    "skin-mesh-not-skinned": "their skin, which moves nothing, is left out of the outputs",
     "weights-not-normalized": "renormalized",
     "weights-duplicate-joint": "the slots are merged",
     "anim-data-strided": "rewritten tightly packed",

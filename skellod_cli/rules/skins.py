@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.components import FLOAT
+from skellod_cli.gltf_io.influences import mesh_has_joints
 from skellod_cli.rules import Problem, pointer, stored
 from skellod_cli.rules import matrices as matrices_rules
 from skellod_cli.rules.animation import strided_ibm
@@ -106,17 +107,11 @@ def roots(gltf: dict, s: int, joints: list[int], parents: np.ndarray) -> list[Pr
     return out
 
 
-def has_joints(prim: dict) -> bool:
-    """Whether a primitive has influences: JOINTS_n and WEIGHTS_n sets, as many of each."""
-    names = [a.partition("_")[0] for a in prim.get("attributes", {})]
-    return 0 < names.count("JOINTS") == names.count("WEIGHTS")
-
-
 def meshes_without_joints(gltf: dict) -> list[Problem]:
     """Nodes with a skin but no mesh, or whose mesh has no influences in any primitive: the skin
     moves nothing; and nodes whose mesh has influences but that have no skin."""
     def skinned(node: dict) -> bool:
-        return any(has_joints(p) for p in gltf["meshes"][node["mesh"]]["primitives"])
+        return mesh_has_joints(gltf["meshes"][node["mesh"]])
 
     nodes = gltf.get("nodes", [])
     meshless = [n for n, node in enumerate(nodes) if "skin" in node and "mesh" not in node]

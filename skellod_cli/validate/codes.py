@@ -175,7 +175,7 @@ STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",
-               "skin-node-without-mesh", "weights-not-normalized", "weights-duplicate-joint",
+               "skin-node-without-mesh", "skin-mesh-not-skinned", "weights-not-normalized", "weights-duplicate-joint",
                "anim-data-strided", "anim-times-no-bounds")
 
 

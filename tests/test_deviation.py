@@ -129,6 +129,24 @@ def _touching_parts():
     return src, src_tris, source, np.stack([src, moved])
 
 
+def test_near_triangles_are_every_triangle_within_the_margin_nearest_first():
+    from skellod_cli.ops import surface
+
+    rng = np.random.default_rng(5)
+    corners = rng.normal(size=(300, 3, 3)) * [1.0, 1.0, 0.05] + rng.normal(size=(300, 1, 3)) * 3
+    points = np.concatenate([rng.normal(size=(200, 3)) * 3, [[60.0, 0, 0]]])  # one far away
+    nearest, _ = surface.nearest_triangles(points, corners)
+    owner, tri, dist = surface.near_triangles(points, corners, nearest, 0.4, 5)
+    every = np.stack([surface.point_triangle_distance(
+        points, *(np.repeat(corners[t:t + 1, k], len(points), 0) for k in range(3)))
+        for t in range(len(corners))], axis=1)
+    for i in range(len(points)):
+        mine = owner == i
+        expected = np.sort(every[i][every[i] <= nearest[i] + 0.4])[:5]
+        assert np.allclose(dist[mine], expected) and np.all(np.diff(dist[mine]) >= 0)
+        assert np.allclose(every[i, tri[mine]], dist[mine])
+
+
 def test_a_near_tie_goes_to_the_triangle_that_stays_close_in_the_poses():
     src, src_tris, source, poses = _touching_parts()
     lod_tris = np.array([[0, 1, 2], [3, 4, 5]])

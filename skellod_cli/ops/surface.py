@@ -172,12 +172,16 @@ def near_triangles(points: np.ndarray, corners: np.ndarray, nearest: np.ndarray,
         while reach < extent and _registrations(corners, reach) > MAX_CELL_ENTRIES:
             reach *= GRID_GROWTH
         here = todo if reach >= extent else todo[wanted[todo] <= reach]
-        if len(here):
-            if reach >= extent:  # every triangle is a candidate of every point left
-                tri, counts = np.tile(np.arange(len(corners)), len(here)), np.full(
-                    len(here), len(corners))
-            else:
-                tri, counts = _cell_lists(points[here], corners, lo, reach)
+        if len(here) and reach >= extent:
+            # every triangle is a candidate of every point left, a block of points at a time
+            block = max(1, PAIR_CHUNK // len(corners))
+            for s in range(0, len(here), block):
+                part = here[s:s + block]
+                found.append(_within(points, corners, part, np.tile(np.arange(len(corners)),
+                                                                    len(part)),
+                                     np.full(len(part), len(corners)), wanted, most))
+        elif len(here):
+            tri, counts = _cell_lists(points[here], corners, lo, reach)
             found.append(_within(points, corners, here, tri, counts, wanted, most))
         todo = todo[wanted[todo] > reach] if reach < extent else todo[:0]
         reach *= GRID_GROWTH

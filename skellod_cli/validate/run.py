@@ -145,34 +145,34 @@ class FileCheck:
         """Accessor `index` as floats, or None after reporting under `code` the values the
         reader refuses to decode (NaN or infinity where they must be finite). Values in a
         buffer declared without data are not checked, as by the glTF-Validator."""
-        if not self.doc.has_data(index):
-            self.compressed.add(index)
-            return None
-        try:
-            return self.doc.floats(index)
-        except Unsupported:
-            self.compressed.add(index)
-            return None
-        except InputError as exc:
-            self.add(code, f"{where}: {exc.message}", pointer)
-            return None
-
+        values, refused = self._floats(index)
+        if refused is not None:
+            self.add(code, f"{where}: {refused.message}", pointer)
+        return values
 
     def raw_floats(self, index: int) -> np.ndarray | None:
         """Accessor `index` as floats, non-finite values included (the reader refuses them
         where they must be finite; a rule counts them); None when there is no data to read."""
+        values, refused = self._floats(index)
+        if refused is None:
+            return values
+        acc = self.gltf["accessors"][index]
+        raw = decode_accessor(self.doc.json, self.doc.buffers, index, self.doc.name)
+        return to_float(raw, acc["componentType"], acc.get("normalized", False))
+
+    def _floats(self, index: int) -> tuple[np.ndarray | None, InputError | None]:
+        """Accessor `index` as the reader gives it, or None with the reader's refusal (None
+        too, and no refusal, when there is no data to read)."""
         if not self.doc.has_data(index):
             self.compressed.add(index)
-            return None
+            return None, None
         try:
-            return self.doc.floats(index)
+            return self.doc.floats(index), None
         except Unsupported:
             self.compressed.add(index)
-            return None
-        except InputError:
-            acc = self.gltf["accessors"][index]
-            raw = decode_accessor(self.doc.json, self.doc.buffers, index, self.doc.name)
-            return to_float(raw, acc["componentType"], acc.get("normalized", False))
+            return None, None
+        except InputError as exc:
+            return None, exc
 
 
 def check_file(fc: FileCheck) -> None:

@@ -462,6 +462,15 @@ def skinned_positions(doc: Document, node: int, pose: Pose,
     return out
 
 
+def spread_times(doc: Document, count: int, least: int = 1) -> list[tuple[int, np.ndarray]]:
+    """About `count` times spread over the clips that last, as (clip, times (n,)): at most
+    `count` clips, each with at least `least` times at odd multiples of duration / (2 n)."""
+    clips = [c for c in range(len(doc.json.get("animations", [])))
+             if clip_duration(doc, c) > 0][:count]
+    per = max(least, count // len(clips)) if clips else 0
+    return [(c, clip_duration(doc, c) * (np.arange(per) + 0.5) / per) for c in clips]
+
+
 def skinned_nodes(doc: Document) -> list[int]:
     """Indices of the nodes that have both a skin and a mesh with JOINTS_n (a skin on a mesh
     without them moves nothing, and build leaves it out)."""

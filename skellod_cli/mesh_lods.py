@@ -297,12 +297,7 @@ class _ExtraPoses:
         self.owner: dict[int, int] = {}
         for n in anim.skinned_nodes(doc):
             self.owner.setdefault(doc.json["nodes"][n]["mesh"], n)
-        clips = [c for c in range(len(doc.json.get("animations", [])))
-                 if anim.clip_duration(doc, c) > 0][:EXTRA_POSES]
-        self.times = []
-        for c in clips:
-            count = max(2, EXTRA_POSES // len(clips))
-            self.times.append((c, anim.clip_duration(doc, c) * (np.arange(count) + 0.5) / count))
+        self.times = anim.spread_times(doc, EXTRA_POSES, least=2)
 
     def frames(self, mesh: int, prim: int, n: int) -> list[np.ndarray] | None:
         from skellod_cli import anim

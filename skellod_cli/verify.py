@@ -325,15 +325,9 @@ def probe_poses(doc: Document, nodes: list[int]) -> dict[int, np.ndarray]:
     multiples of duration / (2 count): the poses a correspondence is settled in."""
     if not nodes:
         return {}
-    clips = [c for c in range(len(doc.json.get("animations", [])))
-             if anim.clip_duration(doc, c) > 0][:PROBE_POSES]
     vertices = sum(int(node_mesh_offsets(doc, n)[-1]) for n in nodes)
     poses = int(np.clip(PROBE_VALUES // max(1, 3 * vertices) - 1, 0, PROBE_POSES))
-    samples = [(None, np.zeros(1))]
-    if clips and poses:
-        count = max(1, poses // len(clips))
-        for c in clips[:poses]:
-            samples.append((c, anim.clip_duration(doc, c) * (np.arange(count) + 0.5) / count))
+    samples = [(None, np.zeros(1))] + (anim.spread_times(doc, poses) if poses else [])
     out: dict[int, list] = {n: [] for n in nodes}
     for clip, times in samples:
         posed = positions(doc, nodes, anim.sample_locals(doc, clip, times))

@@ -15,13 +15,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from paths import SAMPLES
 
 from skellod_cli import analyze, character, init, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.gltf_io import read
 from skellod_cli.ops import mirror, removal
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_assets"
 CHARACTERS = [
     "humanoid/humanoid.glb",
     "ThreeJS_RobotExpressive/RobotExpressive.glb",
@@ -35,8 +35,8 @@ SCALED_FRAMES = 1_500
 QUALITY_CHARACTERS = CHARACTERS[:4] + ["Kenney_MiniCharacter_FemaleA/character-female-a.glb"]
 CUTS = (("50%", 4), ("25%", 4))
 GOAL_RATIO = 0.7  # analyze's deviation at most this times init's, at every cut
-# The characters whose cuts are also searched for the best sub-skeleton (a minute or so each).
-BOUND_CHARACTERS = CHARACTERS[:1] + CHARACTERS[2:4]
+# The characters whose cuts are also searched for the best sub-skeleton (up to a minute each).
+BOUND_CHARACTERS = QUALITY_CHARACTERS
 BEAM_WIDTH = 6
 
 

@@ -7,14 +7,13 @@ skinning every mesh of a character, batched over all frames at once.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
+from paths import SAMPLES
 
 from skellod_cli import anim
 from skellod_cli.gltf_io import read
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_assets"
 CHARACTERS = [
     "SharpGLTF_InfiniteSkinnedTentacle/InfiniteSkinnedTentacle.glb",  # 924 nodes, 84 skins
     "ThreeJS_RobotExpressive/RobotExpressive.glb",                    # 19 primitives, morphs

@@ -10,9 +10,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from paths import SAMPLES
+
 from skellod_cli import budgets, pipeline
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_assets"
 CHARACTERS = [
     "Khronos_Fox_glb/Fox.glb",
     "Khronos_CesiumMan_glb/CesiumMan.glb",

@@ -43,14 +43,12 @@ import budgets_bench
 import numpy as np
 import surface
 import verify_bench
+from paths import BENCH, REPO, SAMPLES
 
 from skellod_cli import anim, pipeline, verify
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.gltf_io import Document, read
 
-BENCH = Path(__file__).resolve().parent
-REPO = BENCH.parent
-SAMPLES = REPO / "sample_assets"
 GLTFPACK = REPO / "node_modules" / ".bin" / "gltfpack"
 
 # Section 2: the LODs every character is built with (bones, triangle fraction, influences).

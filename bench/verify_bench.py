@@ -12,10 +12,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from paths import BENCH, SAMPLES
+
 from skellod_cli import pipeline
 
-BENCH = Path(__file__).resolve().parent
-SAMPLES = BENCH.parent / "sample_assets"
 CHARACTERS = (
     SAMPLES / "Khronos_CesiumMan_glb" / "CesiumMan.glb",
     SAMPLES / "ThreeJS_RobotExpressive" / "RobotExpressive.glb",

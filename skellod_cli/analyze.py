@@ -34,7 +34,6 @@ from skellod_cli.ops import weights as weights_mod
 from skellod_cli.progress import SILENT, Progress
 from skellod_cli.skeleton import NO_PARENT, Skeleton
 
-NAME = "analyze"
 UNITS = 10_000            # importance is written in units of 0.0001 % of the size
 CHUNK_FRAMES = 64         # frames posed at once while sampling
 

@@ -38,7 +38,6 @@ from skellod_cli.ops import order as order_mod
 from skellod_cli.ops import reduce as reduce_mod
 from skellod_cli.progress import SILENT, Progress
 
-NAME = "verify"
 MANIFEST_VERSION = 1
 LOD0_TOLERANCE = 1e-5      # LOD0 is the input reordered: float32 rounding only, as a size fraction
 SOURCE_ATTRIBUTE = "_SKELLOD_SOURCE"  # input vertex of each LOD vertex, in files of earlier versions

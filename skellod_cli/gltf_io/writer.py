@@ -129,13 +129,6 @@ def to_glb(out: Output, image_uris: dict[int, str] | None = None) -> bytes:
     return b"".join(glb_chunks(out, image_uris))
 
 
-def to_gltf(out: Output, bin_name: str, image_uris: dict[int, str] | None = None
-            ) -> tuple[bytes, bytes]:
-    """The output as (.gltf JSON bytes, .bin bytes); the JSON refers to the .bin as `bin_name`."""
-    text, pieces = gltf_chunks(out, bin_name, image_uris)
-    return text, b"".join(pieces)
-
-
 def _dump(gltf: dict, indent: bool = False) -> bytes:
     text = json.dumps(gltf, ensure_ascii=False, allow_nan=False,
                       indent=1 if indent else None, separators=None if indent else (",", ":"))

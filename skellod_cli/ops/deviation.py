@@ -30,7 +30,6 @@ import numpy as np
 
 from skellod_cli.ops import skinning, surface
 
-NAME = "deviation"
 CHUNK_VALUES = 1_000_000  # posed coordinates gathered at once (points x 3 x frames): cache-sized
 FRAMES = 64               # frames per product of `maxima`: a block's result stays in cache
 BATCH_VALUES = 262_144    # products reduced at once by `maxima` (rows x 3 x frames): 1 MB

@@ -66,13 +66,6 @@ class Removal:
     steps: list[np.ndarray]
     error: np.ndarray
 
-    def step_of(self, n: int) -> np.ndarray:
-        """(n,) int64 step at which each joint is removed, -1 for joints never removed."""
-        out = np.full(n, -1, np.int64)
-        for s, joints in enumerate(self.steps):
-            out[joints] = s
-        return out
-
 
 def max_motion(skin: np.ndarray, rows: np.ndarray, joints: np.ndarray, weights: np.ndarray,
                points: np.ndarray, n_rows: int) -> np.ndarray:

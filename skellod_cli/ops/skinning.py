@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-NAME = "skinning"
 BLOCK = 512  # vertices per product: large enough for BLAS, small enough to share few joints
 BLOCK_COLUMNS = 16  # matrices one block of `prepare_rows` multiplies at most
 STACK_VALUES = 131_072  # world matrix values `stack_nodes` gathers at once (1 MB)

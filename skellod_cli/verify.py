@@ -29,6 +29,7 @@ import numpy as np
 from skellod_cli import anim
 from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.character import Character
+from skellod_cli.components import FLOAT
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import Document, read, resources
 from skellod_cli.gltf_io.atomic import write_files
@@ -454,7 +455,7 @@ def lod_skin_on_input(doc: Document, lod: Document, node: int, skeleton: skeleto
             continue
         joints, weights = anim.influences(doc, prim, len(in_joints), f"node {node} primitive {p}")
         stored = lod_prims[p]["attributes"].get("WEIGHTS_0") if p < len(lod_prims) else None
-        ctype = lod.json["accessors"][stored]["componentType"] if stored is not None else 5126
+        ctype = lod.json["accessors"][stored]["componentType"] if stored is not None else FLOAT
         units = reduce_mod.UNITS.get(ctype, reduce_mod.FLOAT_UNITS)
         limit = joints.shape[1] if max_influences is None else min(max_influences, joints.shape[1])
         cleaned = reduce_mod.clean(remap[joints], weights, limit, units)

@@ -87,6 +87,7 @@ class Meshes:
     def _match(self, fractions: tuple[float, ...], level: int) -> dict[int, NodeLod]:
         plan = self.plan(list(fractions)) if fractions[level] < 1.0 else None
         out = {}
+        matches: dict[int, tuple[np.ndarray, deviation.Match]] = {}  # nodes drawing one mesh
         for n in self.nodes:
             nm = self.meshes[n]
             if plan is None:  # every triangle: each input vertex is kept as itself
@@ -95,6 +96,13 @@ class Meshes:
                 out[n] = NodeLod(every, corr, deviation.on_source(corr, every))
                 continue
             m = self.doc.json["nodes"][n]["mesh"]
+            if self.probes is None:
+                self.probes = verify.probe_poses(self.doc, self.nodes)
+            if m in matches:
+                source, bind = matches[m]
+                corr = deviation.settle(bind, self.probes[n])
+                out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
+                continue
             source, tris, base = [], [], 0
             for p in range(len(nm.offsets) - 1):
                 entry = plan.primitives.get((m, p))
@@ -110,10 +118,9 @@ class Meshes:
                 base += len(source[-1])
             source = np.concatenate(source) if source else np.zeros(0, np.int64)
             tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
-            if self.probes is None:
-                self.probes = verify.probe_poses(self.doc, self.nodes)
-            corr = deviation.correspond(nm.positions, nm.triangles, nm.positions[source], tris,
-                                        source, self.probes[n])
+            bind = deviation.match(nm.positions, nm.triangles, nm.positions[source], tris, source)
+            matches[m] = (source, bind)
+            corr = deviation.settle(bind, self.probes[n])
             out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
         return out
 

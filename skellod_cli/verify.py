@@ -340,29 +340,26 @@ def probe_poses(doc: Document, nodes: list[int]) -> dict[int, np.ndarray]:
 
 def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Skeleton,
               max_influences: int | None, lod_name: str, same_motion: bool = False,
-              poses: np.ndarray | None = None) -> NodePair:
+              poses: np.ndarray | None = None, matches: dict | None = None) -> NodePair:
     """Match node `node` of the LOD with the input's: vertices, surfaces and skins.
 
     same_motion: the LOD's nodes and animations are the input's (see `same_motion_as`);
-    poses: the node's vertices in a few poses (`probe_poses`), which settle near ties.
+    poses: the node's vertices in a few poses (`probe_poses`), which settle near ties;
+    matches: the bind-pose matches of this LOD found so far, by (input mesh, LOD mesh): nodes
+    that draw one mesh share its match and settle it in their own poses.
     """
-    in_prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
-    lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
-    mine, theirs = node_mesh(doc, node), node_mesh(lod, node)
-    source = []
-    for p, (a, b) in enumerate(zip(in_prims, lod_prims)):
-        if _vertex_count(lod, b):
-            if not _vertex_count(doc, a):
-                raise InputError(f"node {node} primitive {p} has vertices the input's has not",
-                                 lod_name)
-            source.append(source_vertices(doc, a, lod, b, f"node {node} primitive {p}")
-                          + mine.offsets[p])
-    source = np.concatenate(source) if source else np.zeros(0, np.int64)
+    key = (doc.json["nodes"][node]["mesh"], lod.json["nodes"][node]["mesh"])
+    found = matches.get(key) if matches is not None else None
+    if found is None:
+        found = _match_meshes(doc, lod, node, lod_name)
+        if matches is not None:
+            matches[key] = found
+    mine, theirs, source, bind = found
     try:
-        corr = deviation.correspond(mine.positions, mine.triangles, theirs.positions,
-                                    theirs.triangles, source, poses)
+        corr = deviation.settle(bind, poses)
     except ValueError as exc:
         raise InputError(f"node {node}: {exc}", lod_name) from None
+    lod_prims = lod.json["meshes"][key[1]]["primitives"]
     bones = lod_skin_on_input(doc, lod, node, skeleton, max_influences, lod_name)
     # A LOD built from this input holds, at each vertex, the influences the bones alone give its
     # source vertex: with the input's motion its posed vertices are those, and need no skinning
@@ -376,6 +373,30 @@ def pair_node(doc: Document, lod: Document, node: int, skeleton: skeleton_mod.Sk
                     lod=None if same and same_motion else NodePoser(lod, node),
                     bones=None if _skin_unchanged(doc, lod, node, bones)
                     else NodePoser(doc, node, bones, skin_doc=lod))
+
+
+def _match_meshes(doc: Document, lod: Document, node: int, lod_name: str
+                  ) -> tuple[NodeMesh, NodeMesh, np.ndarray, deviation.Match]:
+    """Node `node`'s mesh in the input and in the LOD, the input vertex of each LOD vertex and
+    the bind-pose match of the two surfaces."""
+    in_prims = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"]
+    lod_prims = lod.json["meshes"][lod.json["nodes"][node]["mesh"]]["primitives"]
+    mine, theirs = node_mesh(doc, node), node_mesh(lod, node)
+    source = []
+    for p, (a, b) in enumerate(zip(in_prims, lod_prims)):
+        if _vertex_count(lod, b):
+            if not _vertex_count(doc, a):
+                raise InputError(f"node {node} primitive {p} has vertices the input's has not",
+                                 lod_name)
+            source.append(source_vertices(doc, a, lod, b, f"node {node} primitive {p}")
+                          + mine.offsets[p])
+    source = np.concatenate(source) if source else np.zeros(0, np.int64)
+    try:
+        bind = deviation.match(mine.positions, mine.triangles, theirs.positions,
+                               theirs.triangles, source)
+    except ValueError as exc:
+        raise InputError(f"node {node}: {exc}", lod_name) from None
+    return mine, theirs, source, bind
 
 
 def _skin_unchanged(doc: Document, lod: Document, node: int, bones: list) -> bool:
@@ -628,8 +649,9 @@ def run(input_path: Path, manifest_path: Path, options: VerifyOptions = VERIFY_D
     for entry, lod, path, same in zip(manifest["lods"], lods, paths, same_motion):
         limit = entry.get("max_influences")
         limit = limit if _is_int(limit) and limit > 0 else None
-        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name, same, probes[n])
-                      for n in nodes])
+        matches: dict = {}
+        pairs.append([pair_node(doc, lod, n, skeleton, limit, path.name, same, probes[n],
+                                matches) for n in nodes])
         progress.advance(1, path.name)
     diagonal = bind_diagonal(doc, nodes)
     # (3) Play each clip once per document, chunk by chunk, and measure every LOD.

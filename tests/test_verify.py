@@ -15,6 +15,7 @@ from gltf_builder import Builder
 
 from skellod_cli import anim, pipeline, verify
 from skellod_cli import progress as progress_mod
+from skellod_cli import skeleton as skeleton_mod
 from skellod_cli.errors import InputError, UsageError
 from skellod_cli.gltf_io import read
 
@@ -432,6 +433,35 @@ def test_the_two_causes_are_measured_apart(simplified, name):
     # the same bones and the same triangles as those two LODs: the same two parts
     assert both["error_bones_rel"] == pytest.approx(bones_only["error_rel"], abs=1e-6)
     assert both["error_mesh_rel"] == pytest.approx(mesh_only["error_mesh_rel"], abs=1e-6)
+
+
+def test_nodes_drawing_one_mesh_share_its_match_and_settle_it_in_their_own_poses(tmp_path):
+    # the tentacle's 84 skinned nodes draw one mesh, each with a skin of its own
+    asset = sample("InfiniteSkinnedTentacle.glb")
+    side = tmp_path / "t.skellod.yaml"
+    side.write_text('skellod: 1\ndefault_importance: 1\nlods:\n  - bones: "100%"\n'
+                    "    triangles: 0.25\n")
+    result = pipeline.build(asset, pipeline.BuildOptions(out_dir=tmp_path / "out", importance=side))
+    last = json.loads(result.files[-1].read_text())["lods"][-1]["file"]
+    doc, lod = read(asset), read(tmp_path / "out" / last)
+    nodes = anim.skinned_nodes(doc)[:12]
+    assert len({doc.json["nodes"][n]["mesh"] for n in nodes}) == 1
+    skeleton = skeleton_mod.from_gltf(doc.json, doc.name)
+    probes = verify.probe_poses(doc, nodes)
+    shared: dict = {}
+    fields = ("dropped_corners", "dropped_weights", "sample_src", "sample_src_weights")
+    settled = []
+    for n in nodes:
+        alone = verify.pair_node(doc, lod, n, skeleton, None, "lod", poses=probes[n])
+        pair = verify.pair_node(doc, lod, n, skeleton, None, "lod", poses=probes[n],
+                                matches=shared)
+        for f in fields:
+            assert np.array_equal(getattr(pair.correspondence, f),
+                                  getattr(alone.correspondence, f)), (n, f)
+        settled.append(pair.correspondence.dropped_corners)
+    assert len(shared) == 1
+    # the poses differ from node to node, and so do some of the settled matches
+    assert any(not np.array_equal(s, settled[0]) for s in settled[1:])
 
 
 class Recorder(progress_mod.Progress):

@@ -39,7 +39,7 @@ KEPT, DROPPED, SAMPLE = 0, 1, 2  # kinds of measured point, as reported in `Devi
 # parts touch, the closest triangle of the bind pose can belong to a part that moves away.
 STEADY_MARGIN = 0.5
 STEADY_CANDIDATES = 8
-STEADY_CHUNK = 262_144  # candidate pairs posed at once
+STEADY_CHUNK = 262_144  # candidate points posed at once (candidates x poses)
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,41 @@ class Deviation:
     direction: np.ndarray
 
 
+@dataclass
+class Match:
+    """What a correspondence takes from the bind pose alone: its points, their closest points
+    and, looked up on first use, the triangles nearly as close (`near`). Skinned nodes that draw
+    one mesh share it; `settle` gives each its correspondence in its own poses."""
+
+    src: np.ndarray            # (V, 3) float64 original positions
+    src_tris: np.ndarray       # (F, 3) int64
+    lod: np.ndarray            # (W, 3) float64 LOD positions
+    lod_tris: np.ndarray       # (G, 3) int64
+    source: np.ndarray | None  # (W,) int64 original vertex of each LOD vertex, or None
+    kept: np.ndarray
+    kept_lod: np.ndarray
+    dropped: np.ndarray
+    d_closest: tuple           # corners (D, 3), weights (D, 3), distance (D,) on the LOD
+    s_lod: np.ndarray
+    s_lod_w: np.ndarray
+    s_points: np.ndarray       # (S, 3) the LOD samples in the bind pose
+    s_closest: tuple           # corners (S, 3), weights (S, 3), distance (S,) on the original
+    kept_error: float
+    near: dict | None = None   # "dropped" / "samples" -> `_near` of those points
+
+    def nearly_closest(self, which: str) -> tuple:
+        if self.near is None:
+            self.near = {}
+        if which not in self.near:
+            if which == "dropped":
+                self.near[which] = _near(self.src[self.dropped], self.d_closest[2], self.lod,
+                                         self.lod_tris)
+            else:
+                self.near[which] = _near(self.s_points, self.s_closest[2], self.src,
+                                         self.src_tris)
+        return self.near[which]
+
+
 def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positions: np.ndarray,
                lod_triangles: np.ndarray, lod_source: np.ndarray | None = None,
                poses: np.ndarray | None = None) -> Correspondence:
@@ -105,7 +140,15 @@ def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positio
     sources). With them, a point whose closest point is nearly tied between triangles (within
     STEADY_MARGIN triangle sizes) takes the one that stays nearest through those poses: a
     triangle that only passes close in the bind pose would over-estimate every other pose.
+    `match` and `settle` are the two halves, for meshes drawn by several nodes.
     """
+    return settle(match(src_positions, src_triangles, lod_positions, lod_triangles, lod_source),
+                  poses)
+
+
+def match(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positions: np.ndarray,
+          lod_triangles: np.ndarray, lod_source: np.ndarray | None = None) -> Match:
+    """The bind-pose half of `correspond` (same arguments but the poses)."""
     src = np.asarray(src_positions, np.float64).reshape(-1, 3)
     lod = np.asarray(lod_positions, np.float64).reshape(-1, 3)
     src_tris = np.asarray(src_triangles, np.int64).reshape(-1, 3)
@@ -130,32 +173,42 @@ def correspond(src_positions: np.ndarray, src_triangles: np.ndarray, lod_positio
     # (2) Dropped vertices: the closest point of the LOD surface.
     if len(dropped) and not len(lod_tris):
         raise ValueError("the LOD has no triangles for the original vertices it dropped")
-    d_corners, d_weights, d_dist = _closest(src[dropped], lod, lod_tris)
+    d_closest = _closest(src[dropped], lod, lod_tris)
     # (3) LOD samples that are not on an original triangle or edge: the closest original point.
     s_lod, s_lod_w = _samples(lod_tris, source, src_tris)
     s_points = np.einsum("sk,skj->sj", s_lod_w, lod[s_lod]) if len(s_lod) else np.zeros((0, 3))
     if len(s_lod) and not len(src_tris):
         raise ValueError("the original has no triangles to match the LOD's triangles on")
-    s_src, s_src_w, s_dist = _closest(s_points, src, src_tris)
+    s_closest = _closest(s_points, src, src_tris)
+    kept_error = float(np.linalg.norm(src[kept] - lod[as_lod[kept]], axis=1).max(initial=0.0))
+    return Match(src=src, src_tris=src_tris, lod=lod, lod_tris=lod_tris, source=source,
+                 kept=kept, kept_lod=as_lod[kept], dropped=dropped, d_closest=d_closest,
+                 s_lod=s_lod, s_lod_w=s_lod_w, s_points=s_points, s_closest=s_closest,
+                 kept_error=kept_error)
+
+
+def settle(m: Match, poses: np.ndarray | None = None) -> Correspondence:
+    """The correspondence of `m` with its near ties settled in `poses` (see `correspond`)."""
+    d_corners, d_weights, d_dist = m.d_closest
+    s_src, s_src_w, s_dist = m.s_closest
     # (4) Near ties: the triangle that stays nearest in the given poses.
-    if poses is not None and source is not None and len(poses):
+    if poses is not None and m.source is not None and len(poses):
         posed = np.asarray(poses)
-        if posed.shape[1:] != (len(src), 3):
-            raise ValueError(f"poses hold {posed.shape[1:]} positions for {len(src)} vertices")
-        on_lod = posed[:, source]
+        if posed.shape[1:] != (len(m.src), 3):
+            raise ValueError(f"poses hold {posed.shape[1:]} positions for {len(m.src)} vertices")
+        on_lod = posed[:, m.source]
         d_corners, d_weights, d_dist = _steadiest(
-            src[dropped], d_dist, lod, lod_tris, posed[:, dropped], on_lod,
+            m.nearly_closest("dropped"), d_dist, m.lod_tris, posed[:, m.dropped], on_lod,
             (d_corners, d_weights))
-        s_posed = (np.einsum("sk,pskj->psj", s_lod_w, on_lod[:, s_lod]) if len(s_lod)
+        s_posed = (np.einsum("sk,pskj->psj", m.s_lod_w, on_lod[:, m.s_lod]) if len(m.s_lod)
                    else np.zeros((len(posed), 0, 3)))
-        s_src, s_src_w, s_dist = _steadiest(s_points, s_dist, src, src_tris, s_posed, posed,
-                                            (s_src, s_src_w))
+        s_src, s_src_w, s_dist = _steadiest(m.nearly_closest("samples"), s_dist, m.src_tris,
+                                            s_posed, posed, (s_src, s_src_w))
     bind = max(float(d_dist.max(initial=0.0)), float(s_dist.max(initial=0.0)))
-    kept_dist = np.linalg.norm(src[kept] - lod[as_lod[kept]], axis=1).max(initial=0.0)
     return Correspondence(
-        kept=kept, kept_lod=as_lod[kept], dropped=dropped, dropped_corners=d_corners,
-        dropped_weights=d_weights, sample_lod=s_lod, sample_lod_weights=s_lod_w,
-        sample_src=s_src, sample_src_weights=s_src_w, bind_error=max(bind, float(kept_dist)))
+        kept=m.kept, kept_lod=m.kept_lod, dropped=m.dropped, dropped_corners=d_corners,
+        dropped_weights=d_weights, sample_lod=m.s_lod, sample_lod_weights=m.s_lod_w,
+        sample_src=s_src, sample_src_weights=s_src_w, bind_error=max(bind, m.kept_error))
 
 
 def _check_indices(index: np.ndarray, count: int, what: str) -> None:
@@ -176,40 +229,54 @@ def _closest(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray
     return triangles[which], weights, dist
 
 
-def _steadiest(points: np.ndarray, nearest: np.ndarray, positions: np.ndarray,
-               triangles: np.ndarray, posed_points: np.ndarray, posed_positions: np.ndarray,
-               closest: tuple[np.ndarray, np.ndarray]
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Among the triangles within STEADY_MARGIN triangle sizes of each point's closest one (at
-    most STEADY_CANDIDATES), the one whose closest point (fixed in the bind pose) stays nearest
-    to the point on average over the poses: corners (m, 3) int64, weights (m, 3) float64 and
-    bind distance (m,) float64, as `_closest` gives them. points (m, 3) and nearest (m,) the
-    bind pose; posed_points (P, m, 3) and posed_positions (P, n, 3) the poses; `closest` the
-    corners and weights of the closest points, kept where nothing is steadier."""
-    corners_at, weights_at = closest
+def _near(points: np.ndarray, nearest: np.ndarray, positions: np.ndarray, triangles: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The triangles within STEADY_MARGIN triangle sizes of each point's closest one (at most
+    STEADY_CANDIDATES), points (m, 3) and nearest (m,) in the bind pose: (E,) point, (E,)
+    triangle, (E,) distance and (E, 3) weights of the closest point on it, sorted by point and
+    distance; None where there is nothing to settle."""
     if not len(points) or not len(triangles):
-        return corners_at, weights_at, nearest
+        return None
     corners = positions[triangles]
     sides = corners.max(axis=1) - corners.min(axis=1)
     margin = STEADY_MARGIN * float(np.median(sides.max(axis=1)))
     owner, tri, dist = surface.near_triangles(points, corners, nearest, margin,
                                               STEADY_CANDIDATES)
     if not len(owner):
-        return corners_at, weights_at, nearest
+        return None
     c = corners[tri]
-    weights = surface.closest_barycentric(points[owner], c[:, 0], c[:, 1], c[:, 2])
+    return owner, tri, dist, surface.closest_barycentric(points[owner], c[:, 0], c[:, 1], c[:, 2])
+
+
+def _steadiest(near: tuple | None, nearest: np.ndarray, triangles: np.ndarray,
+               posed_points: np.ndarray, posed_positions: np.ndarray,
+               closest: tuple[np.ndarray, np.ndarray]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Among the bind pose's near triangles of each point (`_near`), the one whose closest point
+    (fixed in the bind pose) stays nearest to the point on average over the poses: corners
+    (m, 3) int64, weights (m, 3) float64 and bind distance (m,) float64, as `_closest` gives
+    them. nearest (m,) the bind distances; posed_points (P, m, 3) and posed_positions (P, n, 3)
+    the poses; `closest` the corners and weights of the closest points, kept where nothing is
+    steadier."""
+    corners_at, weights_at = closest
+    if near is None:
+        return corners_at, weights_at, nearest
+    owner, tri, dist, weights = near
     starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
     sizes = np.diff(np.append(starts, len(owner)))
     # the mean distance over the poses, not the largest: a triangle that is a little off in
     # every pose would raise the floor of every frame
     mean = np.zeros(len(owner))
-    for s in range(0, len(owner), STEADY_CHUNK):
-        e = slice(s, s + STEADY_CHUNK)
+    poses = len(posed_points)
+    step = max(1, STEADY_CHUNK // max(1, poses))
+    for s in range(0, len(owner), step):
+        e = slice(s, s + step)
         at, w, q = triangles[tri[e]], weights[e], owner[e]
-        for f in range(len(posed_points)):
-            here = np.einsum("ek,ekj->ej", w, posed_positions[f][at].astype(np.float64))
-            d = np.linalg.norm(posed_points[f][q].astype(np.float64) - here, axis=1)
-            mean[e] += np.where(np.isnan(d), np.inf, d) / len(posed_points)
+        corner = posed_positions[:, at].astype(np.float64)  # (P, e, 3, 3)
+        here = (w[None, :, 0, None] * corner[:, :, 0] + w[None, :, 1, None] * corner[:, :, 1]
+                + w[None, :, 2, None] * corner[:, :, 2])
+        d = np.linalg.norm(posed_points[:, q].astype(np.float64) - here, axis=2)
+        mean[e] = (np.where(np.isnan(d), np.inf, d) / poses).sum(axis=0)
     low = np.minimum.reduceat(mean, starts)
     pick = np.minimum.reduceat(np.where(mean == np.repeat(low, sizes), np.arange(len(owner)),
                                         len(owner)), starts)

@@ -517,8 +517,13 @@ class _Slabs:
                 continue
             c3 = self.corners[t]
             dist = surface.point_triangle_distance(p, c3[:, 0], c3[:, 1], c3[:, 2])
-            order = np.lexsort((dist, q))  # per probe, its nearest pair first
-            heads = order[np.r_[True, q[order][1:] != q[order][:-1]]]
+            # per probe (q ascending), its nearest pair: the first holding the run's minimum
+            starts = np.flatnonzero(np.r_[True, q[1:] != q[:-1]])
+            low = np.fmin.reduceat(dist, starts)  # NaN only where a run holds nothing else
+            at = np.where(dist == np.repeat(low, np.diff(np.r_[starts, len(q)])),
+                          np.arange(len(q)), len(q))
+            heads = np.minimum.reduceat(at, starts)
+            heads = heads[heads < len(q)]
             better = dist[heads] <= d[w[q[heads]]]
             d[w[q[heads]][better]] = dist[heads][better]
             near[w[q[heads]][better]] = self.keys[t[heads][better]]

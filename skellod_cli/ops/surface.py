@@ -12,7 +12,8 @@ import numpy as np
 
 PAIR_CHUNK = 2_000_000   # point-triangle pairs evaluated at once (a few hundred MB of temporaries)
 MAX_CELL_ENTRIES = 20_000_000  # (triangle, cell) registrations one grid may hold
-REACH = 1.0              # first search radius (and grid cell), in typical triangle sizes
+REACH = 0.5              # first search radius (and grid cell), in typical triangle sizes:
+                         # most points are nearer their surface, and a small cell lists few
 GRID_GROWTH = 4.0        # search radius factor between passes
 
 
@@ -68,32 +69,23 @@ def closest_barycentric(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
     d3, d4 = np.einsum("ij,ij->i", ab, bq), np.einsum("ij,ij->i", ac, bq)
     d5, d6 = np.einsum("ij,ij->i", ab, cq), np.einsum("ij,ij->i", ac, cq)
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    out = np.empty((len(q), 3), d1.dtype)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         inv = 1.0 / (va + vb + vc)
-        face = np.stack([1.0 - (vb + vc) * inv, vb * inv, vc * inv], axis=1)
-    one, zero = np.ones_like(d1), np.zeros_like(d1)
-    out = np.select(
-        [
-            ((d1 <= 0) & (d2 <= 0))[:, None],
-            ((d3 >= 0) & (d4 <= d3))[:, None],
-            ((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None],
-            ((d6 >= 0) & (d5 <= d6))[:, None],
-            ((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None],
-            ((va <= 0) & (d4 >= d3) & (d5 >= d6))[:, None],
-        ],
-        [
-            np.stack([one, zero, zero], axis=1),
-            np.stack([zero, one, zero], axis=1),
-            np.stack([1.0 - t_ab, t_ab, zero], axis=1),
-            np.stack([zero, zero, one], axis=1),
-            np.stack([1.0 - t_ac, zero, t_ac], axis=1),
-            np.stack([zero, 1.0 - t_bc, t_bc], axis=1),
-        ],
-        face,
-    )
+        out[:, 0], out[:, 1], out[:, 2] = 1.0 - (vb + vc) * inv, vb * inv, vc * inv  # the face
+        # the other regions in reverse order of precedence: the first that holds is written last
+        m = (va <= 0) & (d4 >= d3) & (d5 >= d6)  # edge bc
+        t = (d4[m] - d3[m]) / ((d4[m] - d3[m]) + (d5[m] - d6[m]))
+        out[m, 0], out[m, 1], out[m, 2] = 0.0, 1.0 - t, t
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)  # edge ac
+        t = d2[m] / (d2[m] - d6[m])
+        out[m, 0], out[m, 1], out[m, 2] = 1.0 - t, 0.0, t
+        out[(d6 >= 0) & (d5 <= d6)] = (0.0, 0.0, 1.0)  # corner c
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)  # edge ab
+        t = d1[m] / (d1[m] - d3[m])
+        out[m, 0], out[m, 1], out[m, 2] = 1.0 - t, t, 0.0
+        out[(d3 >= 0) & (d4 <= d3)] = (0.0, 1.0, 0.0)  # corner b
+        out[(d1 <= 0) & (d2 <= 0)] = (1.0, 0.0, 0.0)  # corner a
     bad = ~np.all(np.isfinite(out), axis=1)
     if bad.any():
         corner = np.argmin(np.stack([np.einsum("ij,ij->i", d, d) for d in (aq, bq, cq)], 1)[bad],
@@ -103,7 +95,7 @@ def closest_barycentric(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
 
 
 def _start_reach(corners: np.ndarray, extent: float) -> float:
-    """First search radius: the typical triangle size, which most vertex errors are below."""
+    """First search radius: REACH typical triangle sizes, which most vertex errors are below."""
     sides = corners.max(axis=1) - corners.min(axis=1)
     return max(REACH * float(np.median(sides.max(axis=1))), extent * 1e-4)
 
@@ -134,16 +126,23 @@ def _cell_lists(points: np.ndarray, corners: np.ndarray, lo: np.ndarray, reach: 
     home = np.floor((points - lo) / reach).astype(np.int64) + 1
     dims = np.maximum(cmax.max(axis=0), home.max(axis=0)) + 2
     span = cmax - cmin + 1
-    per_tri = span.prod(axis=1)
-    tri = np.repeat(np.arange(len(corners)), per_tri)
-    # position of each entry inside its triangle's box of cells, unravelled to (dx, dy, dz)
-    local = np.arange(len(tri)) - np.repeat(np.cumsum(per_tri) - per_tri, per_tri)
-    sy, sz = span[tri, 1], span[tri, 2]
-    ijk = cmin[tri] + np.stack([local // (sy * sz), (local // sz) % sy, local % sz], axis=1)
-    keys = _key(ijk, dims)
+    # every cell of each triangle's box, triangle by triangle and x, y, z within: planes of
+    # fixed x, then rows of fixed (x, y), then their cells (no division per entry)
+    owner, x = _runs(span[:, 0])
+    plane = _key(cmin, dims)[owner] + x * (dims[1] * dims[2])
+    row_of, y = _runs(span[owner, 1])
+    row = plane[row_of] + y * dims[2]
+    owner = owner[row_of]
+    cell_of, z = _runs(span[owner, 2])
+    keys = row[cell_of] + z
+    tri = owner[cell_of]
+    # only the cells some point is in are looked up: sort just their entries
+    wanted = _key(home, dims)
+    cells = np.unique(wanted)
+    hit = cells[np.searchsorted(cells, keys).clip(max=len(cells) - 1)] == keys
+    keys, tri = keys[hit], tri[hit]
     order = np.argsort(keys, kind="stable")
     keys, tri = keys[order], tri[order]
-    wanted = _key(home, dims)
     start = np.searchsorted(keys, wanted, "left")
     counts = np.searchsorted(keys, wanted, "right") - start
     first = np.repeat(start - (np.cumsum(counts) - counts), counts)
@@ -216,6 +215,13 @@ def _within(points: np.ndarray, corners: np.ndarray, here: np.ndarray, tri: np.n
     rank = np.arange(len(owner)) - np.repeat(starts, np.diff(np.append(starts, len(owner))))
     keep = rank < most
     return owner[keep], tri[keep], dist[keep]
+
+
+def _runs(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For runs of the given lengths laid end to end: each element's run (E,) int64 and its
+    position in it (E,) int64."""
+    run = np.repeat(np.arange(len(lengths)), lengths)
+    return run, np.arange(len(run)) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
 def _key(ijk: np.ndarray, dims: np.ndarray) -> np.ndarray:

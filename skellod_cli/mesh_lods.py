@@ -136,7 +136,8 @@ def plan(doc: Document, fractions: list[float], options: MeshOptions = MESH_DEFA
         layout = _best_layout(doc, prim, positions, indices, list(budget),
                               deformation(m, p) if deformation and m in skinned else None,
                               options, sim, identical,
-                              extra_poses.frames(m, p, len(positions)) if m in skinned else None)
+                              extra_poses.frames(m, p, len(positions)) if m in skinned else None,
+                              scales.get(m, 1.0))
         status = "simplified" if m in skinned else "unskinned"
         result.primitives[(m, p)] = PrimitiveLayout(m, p, status, layout)
     result.primitives = dict(sorted(result.primitives.items()))
@@ -193,19 +194,22 @@ def _best_layout(doc: Document, prim: dict, positions: np.ndarray, indices: np.n
                  fractions: list[float], posed: np.ndarray | None, options: MeshOptions,
                  sim: simplify.SimplifyOptions,
                  identical: np.ndarray | None = None,
-                 more_frames: list[np.ndarray] | None = None) -> simplify.VipmLayout:
+                 more_frames: list[np.ndarray] | None = None,
+                 scale: float = 1.0) -> simplify.VipmLayout:
     """Simplify with each weighting of `CANDIDATES`, keep the layout that deviates least, then
     keep in it the vertices that deviate most while that helps (KEEP_ROUNDS).
 
-    The deviation is measured posed, as it will be seen: in the rest pose, in the sampled
-    poses and in `more_frames` ((n, 3) float64 positions each), the largest distance of an
+    The deviation is measured posed, as it will be seen: in the rest pose (`positions` times
+    `scale`, in world units as the poses are), in the sampled poses and in `more_frames`
+    ((n, 3) float64 world positions each), the largest distance of an
     input vertex from each LOD's surface, summed over LODs. Weighing normals and poses helps a
     bending limb and can cost a small feature elsewhere, so measuring beats trusting one
     weighting everywhere.
     """
     # a big primitive keeps the default weighting: measuring it would cost more than it gains
     others = CANDIDATES if len(indices) // 3 <= MAX_SCORED_TRIANGLES else ()
-    frames = [positions.astype(np.float64)] if others else []
+    # the rest pose in world units, as the posed frames are (`scale`: see mesh_scales)
+    frames = [positions.astype(np.float64) * scale] if others else []
     if others and posed is not None and len(posed) == len(positions):
         frames += [posed[:, 3 * i:3 * i + 3].astype(np.float64) for i in range(posed.shape[1] // 3)]
     frames = frames[:SCORED_FRAMES] + (list(more_frames or []) if others else [])

@@ -111,3 +111,22 @@ def test_each_distinct_layout_is_measured_once(monkeypatch):
     distinct = {mesh_lods._digest(layout) for layout in made}
     assert len(measured) == len(set(measured)) == len(distinct)
     assert len(made) > len(distinct)  # some settings gave one layout again
+
+
+def test_the_rest_pose_is_measured_in_the_units_of_the_poses(monkeypatch):
+    # RobotExpressive's meshes are in units a hundredth of the world's: its skins scale them
+    doc = read(sample("RobotExpressive.glb"))
+    assert max(mesh_lods.mesh_scales(doc).values()) > 50
+    seen = []
+    measure = mesh_lods._posed_deviation
+
+    def spy(layout, frames, *args, **kwargs):
+        seen.append([float(np.ptp(f, axis=0).max()) for f in frames])
+        return measure(layout, frames, *args, **kwargs)
+
+    monkeypatch.setattr(mesh_lods, "_posed_deviation", spy)
+    mesh_lods.plan(doc, FRACTIONS)
+    posed = [extents for extents in seen if len(extents) > 1]  # skinned primitives
+    assert posed
+    for extents in posed:  # the rest pose, then the posed frames: one size, give or take a pose
+        assert max(extents) < 2 * min(extents), extents

@@ -104,7 +104,7 @@ class Match:
     lod: np.ndarray            # (W, 3) float64 LOD positions
     lod_tris: np.ndarray       # (G, 3) int64
     source: np.ndarray | None  # (W,) int64 original vertex of each LOD vertex, or None
-    kept: np.ndarray
+    kept: np.ndarray           # kept, kept_lod, dropped, s_lod, s_lod_w: as in Correspondence
     kept_lod: np.ndarray
     dropped: np.ndarray
     d_closest: tuple           # corners (D, 3), weights (D, 3), distance (D,) on the LOD
@@ -115,7 +115,8 @@ class Match:
     kept_error: float
     near: dict | None = None   # "dropped" / "samples" -> `_near` of those points
 
-    def nearly_closest(self, which: str) -> tuple:
+    def nearly_closest(self, which: str) -> tuple | None:
+        """`_near` of the dropped vertices ("dropped") or of the samples ("samples")."""
         if self.near is None:
             self.near = {}
         if which not in self.near:

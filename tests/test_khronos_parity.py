@@ -38,6 +38,8 @@ ON_SKELETON = {
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
+    "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT": re.compile(
+        r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -134,6 +136,16 @@ def joints_without_weights(a):
     if prim is None or "JOINTS_1" in prim["attributes"]:
         return False
     prim["attributes"]["JOINTS_1"] = prim["attributes"]["JOINTS_0"]
+
+
+def weights_count(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    meta = dict(a.gltf["accessors"][prim["attributes"]["WEIGHTS_0"]])
+    meta["count"] -= 1
+    a.gltf["accessors"].append(meta)  # one vertex fewer than the others, in the same data
+    prim["attributes"]["WEIGHTS_0"] = len(a.gltf["accessors"]) - 1
 
 
 def skin_joint_twice(a):
@@ -512,6 +524,7 @@ MUTATIONS = {
     joints_duplicate: "ACCESSOR_JOINTS_INDEX_DUPLICATE",
     joints_without_weights: "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH",
     joints_normalized: "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
+    weights_count: "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT",
     skin_joint_twice: "DUPLICATE_ELEMENTS",
     children_twice: "DUPLICATE_ELEMENTS",
     joint_not_in_scene: "NODE_SKIN_NO_SCENE",

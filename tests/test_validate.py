@@ -349,16 +349,28 @@ def test_skin_attributes_invalid(tmp_path):
     rig.gltf["accessors"][attrs["WEIGHTS_0"]]["count"] = V_COUNT - 2
     rig.gltf["accessors"][attrs["JOINTS_0"]]["componentType"] = R.SHORT  # signed: not allowed
     report = check(tmp_path, rig)
-    found = only(report, "skin-attributes-invalid")
-    assert "counts differ: JOINTS_0 10, WEIGHTS_0 8, POSITION 10" in found.message
-    assert found.pointer == "/meshes/0/primitives/0/attributes"
+    # the validator compares each attribute's count with the first one's, and names the one
+    found = only(report, "skin-attributes-count")
+    assert "WEIGHTS_0 8 vertices against 10 in POSITION" in found.message and found.count == 1
+    assert found.pointer == "/meshes/0/primitives/0/attributes/WEIGHTS_0"
+    assert found.khronos == "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT"
     # the format is the validator's MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT, per attribute
     found = only(report, "skin-attributes-format")
     assert "JOINTS_0 is VEC4 of component type 5122" in found.message and found.count == 1
     assert found.pointer == "/meshes/0/primitives/0/attributes/JOINTS_0"
     assert found.khronos == "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT"
-    assert codes(report) == {"skin-attributes-invalid", "skin-attributes-format"}
+    assert codes(report) == {"skin-attributes-count", "skin-attributes-format"}
     assert report.exit_code == 1
+    # listed before POSITION, the influences are what the validator compares POSITION with
+    prim = rig.gltf["meshes"][0]["primitives"][0]
+    prim["attributes"] = {k: prim["attributes"][k] for k in ("JOINTS_0", "WEIGHTS_0", "POSITION")}
+    rig.gltf["accessors"][attrs["JOINTS_0"]]["componentType"] = R.UNSIGNED_SHORT
+    rig.gltf["accessors"][attrs["WEIGHTS_0"]]["count"] = V_COUNT
+    rig.gltf["accessors"][attrs["POSITION"]]["count"] = V_COUNT - 2
+    report = check(tmp_path, rig)
+    assert not [f for f in report.findings if f.code == "skin-attributes-count"]
+    found = only(report, "skin-attributes-invalid")
+    assert "counts differ: JOINTS_0 10, WEIGHTS_0 10, POSITION 8" in found.message
 
 
 def test_weights_not_normalized_float(tmp_path):

@@ -48,6 +48,39 @@ def attribute_formats(gltf: dict) -> list[Problem]:
     return out
 
 
+def attribute_counts(gltf: dict) -> list[Problem]:
+    """JOINTS_n/WEIGHTS_n attributes of any primitive whose accessor holds another count than
+    the primitive's first attribute, one issue per attribute, as the validator counts them."""
+    out = []
+    accessors = gltf.get("accessors", [])
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            first, bad = unequal_counts(prim.get("attributes", {}), accessors)
+            if bad:
+                out.append(Problem("skin-attributes-count", f"{prim_text(gltf, m, p)}: "
+                                   + ", ".join(f"{name} {count}" for name, count in bad)
+                                   + f" vertices against {first[1]} in {first[0]}; its weights "
+                                   "are not checked",
+                                   pointer("meshes", m, "primitives", p, "attributes", bad[0][0]),
+                                   count=len(bad)))
+    return out
+
+
+def unequal_counts(attrs: dict, accessors: list) -> tuple[tuple | None, list[tuple]]:
+    """(first attribute, its count) and the (name, count) of each JOINTS_n/WEIGHTS_n after it
+    with another count: the validator compares every attribute with the first."""
+    first, bad = None, []
+    for name, a in attrs.items():
+        if not (isinstance(a, int) and 0 <= a < len(accessors)):
+            continue
+        count = accessors[a].get("count")
+        if first is None:
+            first = (name, count)
+        elif count != first[1] and name.partition("_")[0] in INFLUENCE_FORMATS:
+            bad.append((name, count))
+    return first, bad
+
+
 @dataclass(frozen=True)
 class InfluenceCheck:
     """What the rules find in one primitive's influences; masks are (v,) bool.

@@ -69,8 +69,11 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "skin-attributes-format": (ERROR, "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT", "a "
                                "JOINTS_n/WEIGHTS_n accessor is not VEC4 or has a component type "
                                "glTF does not allow for it"),
-    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n lack their pair or differ in "
-                                             "count from each other or from POSITION"),
+    "skin-attributes-invalid": (ERROR, None, "JOINTS_n/WEIGHTS_n lack their pair, refer to no "
+                                             "accessor, or differ in count from a POSITION "
+                                             "listed after them"),
+    "skin-attributes-count": (ERROR, "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT", "a JOINTS_n/WEIGHTS_n "
+                              "accessor holds another count than the primitive's first attribute"),
     "joints-out-of-range": (ERROR, "ACCESSOR_JOINTS_INDEX_OOB", "a JOINTS_n index is not smaller "
                                                                 "than the skin's joint count"),
     "weights-negative": (ERROR, "ACCESSOR_WEIGHTS_NEGATIVE", "a vertex has a negative weight (or "
@@ -158,7 +161,7 @@ SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
                   "skinned-node-not-root", "skinned-node-transform", "joint-name-duplicate",
                   "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-format",
-                  "skin-attributes-invalid", "joints-out-of-range", "weights-negative",
+                  "skin-attributes-count", "skin-attributes-invalid", "joints-out-of-range", "weights-negative",
                   "weights-not-normalized", "weights-duplicate-joint", "joints-zero-weight",
                   "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",

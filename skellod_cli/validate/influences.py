@@ -28,6 +28,7 @@ def attributes(fc) -> set[tuple[int, int]]:
                 skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
                 reported.add((m, p))
     fc.report(influence_rules.attribute_formats(fc.gltf))
+    fc.report(influence_rules.attribute_counts(fc.gltf))
     return reported
 
 
@@ -103,7 +104,9 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
     if "POSITION" in attrs:
         counts["POSITION"] = accessors[attrs["POSITION"]]["count"]
     if len(set(counts.values())) > 1:
-        problems.append("counts differ: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        readable = False
+        if not influence_rules.unequal_counts(attrs, accessors)[1]:  # else skin-attributes-count
+            problems.append("counts differ: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     if problems and not reported:
         fc.add("skin-attributes-invalid", f"{prim_text(fc.gltf, m, p)}: {'; '.join(problems)}; "
                "its weights were not checked", ptr("meshes", m, "primitives", p, "attributes"))

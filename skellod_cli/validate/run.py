@@ -203,7 +203,7 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
                          if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
-    fc.mark("skin-attributes-unpaired", "skin-attributes-format")
+    fc.mark("skin-attributes-unpaired", "skin-attributes-format", "skin-attributes-count")
     unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):
         fc.mark(*SKELETON_RULES)

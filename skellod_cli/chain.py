@@ -8,6 +8,7 @@ from skellod_cli import mesh_lods
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
+from skellod_cli.rules import nodes as node_rules
 from skellod_cli.skins import SkinResult, rebind_skins
 
 
@@ -18,6 +19,7 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
     node per coarser LOD (linked with MSFT_lod), whose primitives read prefixes of LOD0's
     vertex buffers and use that LOD's reduced skin."""
     chain = Output(ch.doc)
+    node_rules.repaired(chain.json)  # as every LOD file's
     skinned = rebind_skins(chain, ch, plans[0], [])
     mesh_lods.apply(chain, mesh_plan, 0, skinned.mesh_source, mesh_options)
     gltf = chain.json

@@ -30,6 +30,7 @@ from skellod_cli.gltf_io.writer import Output, glb_chunks, gltf_chunks, image_da
 from skellod_cli.ops import simplify
 from skellod_cli.progress import SILENT, Progress
 from skellod_cli.rules import Problem, repairs
+from skellod_cli.rules import nodes as node_rules
 from skellod_cli.skins import rebind_skins
 
 
@@ -161,6 +162,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         progress.task("building LODs", len(plans))
         for plan in plans:
             out = Output(ch.doc)
+            node_rules.repaired(out.json)  # what REPAIRS says of node transforms
             with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
                 skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
             meshed = mesh_lods.MeshResult()

@@ -38,6 +38,7 @@ ON_SKELETON = {
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
+    "VALUE_NOT_IN_RANGE": re.compile(r"^/nodes/\d+/rotation/\d+$"),
     "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
@@ -146,6 +147,27 @@ def weights_count(a):
     meta["count"] -= 1
     a.gltf["accessors"].append(meta)  # one vertex fewer than the others, in the same data
     prim["attributes"]["WEIGHTS_0"] = len(a.gltf["accessors"]) - 1
+
+
+def _joint_node(a) -> dict:
+    return a.gltf["nodes"][a.gltf["skins"][0]["joints"][-1]]
+
+
+def node_rotation_not_unit(a):
+    _joint_node(a)["rotation"] = [0.0, 0.0, 0.0, 0.99]
+
+
+def node_rotation_out_of_range(a):
+    _joint_node(a)["rotation"] = [0.0, 0.0, 1.25, -1.25]
+
+
+def node_matrix_and_trs(a):
+    node = _joint_node(a)
+    if "matrix" in node:
+        node["translation"] = [0.0, 0.0, 0.0]
+    else:
+        node["matrix"] = [1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0]
+        node.setdefault("scale", [1.0, 1.0, 1.0])
 
 
 def skin_joint_twice(a):
@@ -525,6 +547,9 @@ MUTATIONS = {
     joints_without_weights: "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH",
     joints_normalized: "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
     weights_count: "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT",
+    node_rotation_not_unit: "ROTATION_NON_UNIT",
+    node_rotation_out_of_range: "VALUE_NOT_IN_RANGE",
+    node_matrix_and_trs: "NODE_MATRIX_TRS",
     skin_joint_twice: "DUPLICATE_ELEMENTS",
     children_twice: "DUPLICATE_ELEMENTS",
     joint_not_in_scene: "NODE_SKIN_NO_SCENE",

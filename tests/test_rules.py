@@ -10,10 +10,10 @@ from pathlib import Path
 import hostile_corpus as hc
 import numpy as np
 import pytest
-from conftest import SAMPLE_FILES, SAMPLES, sample, validate_files
+from conftest import SAMPLE_FILES, SAMPLES, error_codes, sample, validate_files
 
 from skellod_cli import config as config_mod
-from skellod_cli import pipeline
+from skellod_cli import pipeline, verify
 from skellod_cli import validate as V
 from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig, Unsupported
 from skellod_cli.gltf_io import read
@@ -102,6 +102,31 @@ def test_build_warns_once_per_problem(tmp_path):
         assert result.problems == repairs.input_problems(read(path)) and result.problems
         for problem in result.problems:
             assert result.warnings.count(repairs.warning(problem)) == 1
+
+
+def test_build_repairs_node_transforms_as_it_plays_them(tmp_path):
+    gltf, blob = _load(sample("CesiumMan.glb"))
+    joints = gltf["skins"][0]["joints"]
+    with_rotation = [j for j in joints if "rotation" in gltf["nodes"][j]]
+    gltf["nodes"][with_rotation[0]]["rotation"] = [v * 0.98 for v in
+                                                   gltf["nodes"][with_rotation[0]]["rotation"]]
+    gltf["nodes"][with_rotation[1]]["rotation"] = [v * 1.5 for v in
+                                                   gltf["nodes"][with_rotation[1]]["rotation"]]
+    leaf = next(j for j in joints if not gltf["nodes"][j].get("children"))
+    gltf["nodes"][leaf]["matrix"] = list(np.eye(4).reshape(-1))
+    path = _save(gltf, blob, tmp_path / "broken.glb")
+    codes = {code for code, _, _ in _build_warnings(path)}
+    assert {"node-rotation-not-unit", "node-matrix-and-trs"} <= codes
+    assert _build_warnings(path) == _validate_findings(path)
+    result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out", chain=True))
+    written = [f for f in result.files if f.suffix == ".glb"]
+    reports = validate_files(written)
+    for r in reports:
+        assert {"ROTATION_NON_UNIT", "NODE_MATRIX_TRS", "VALUE_NOT_IN_RANGE"}.isdisjoint(
+            error_codes(r)), r["file"]
+    # played as before: the LODs verify, LOD0 exactly
+    report = verify.run(path, next(f for f in result.files if f.suffix == ".json"))
+    assert report["lods"][0]["error_rel"] <= verify.LOD0_TOLERANCE
 
 
 BAD_SIDECARS = {

@@ -373,6 +373,25 @@ def test_skin_attributes_invalid(tmp_path):
     assert "counts differ: JOINTS_0 10, WEIGHTS_0 10, POSITION 8" in found.message
 
 
+def test_node_transforms_follow_the_validator(tmp_path):
+    rig, nodes = base()
+    gltf = rig.gltf
+    gltf["nodes"][nodes["Spine"]]["rotation"] = [0.0, 0.0, 0.0, 0.99]  # off unit length
+    gltf["nodes"][nodes["Tail"]]["rotation"] = [0.0, 0.0, 0.0, 0.995]  # within the tolerance
+    gltf["nodes"][nodes["Head"]]["rotation"] = [0.0, 0.0, 1.5, -1.5]  # two components past 1
+    gltf["nodes"][nodes["Root"]].update(matrix=list(np.eye(4).reshape(-1)), scale=[1, 1, 1])
+    report = check(tmp_path, rig)
+    found = only(report, "node-rotation-not-unit")
+    assert found.khronos == "ROTATION_NON_UNIT" and found.count == 1
+    assert found.pointer == f"/nodes/{nodes['Spine']}/rotation"
+    found = only(report, "node-rotation-out-of-range")  # not also called not unit
+    assert found.khronos == "VALUE_NOT_IN_RANGE" and found.count == 2
+    assert found.pointer == f"/nodes/{nodes['Head']}/rotation/2"
+    found = only(report, "node-matrix-and-trs")
+    assert found.khronos == "NODE_MATRIX_TRS" and found.pointer == f"/nodes/{nodes['Root']}/matrix"
+    assert report.exit_code == 1
+
+
 def test_weights_not_normalized_float(tmp_path):
     j, w = influences()
     w[:3] *= 0.9

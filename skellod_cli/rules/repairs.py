@@ -11,6 +11,7 @@ from skellod_cli.gltf_io.influences import read_joints, read_weights
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
+from skellod_cli.rules import nodes as node_rules
 from skellod_cli.rules import skins as skin_rules
 from skellod_cli.skeleton import node_parents
 
@@ -26,6 +27,9 @@ REPAIRS = {
     "weights-duplicate-joint": "the slots are merged",
     "anim-data-strided": "rewritten tightly packed",
     "anim-times-no-bounds": "min and max are written",
+    "node-rotation-out-of-range": "normalized",
+    "node-rotation-not-unit": "normalized",
+    "node-matrix-and-trs": "the matrix is kept, as skellod plays it",
 }
 
 
@@ -48,6 +52,7 @@ def input_problems(doc: Document) -> list[Problem]:
                                       len(gltf["skins"][s]["joints"]))
         out += influence_rules.problems(gltf, m, p, s, found)
     out += animation_rules.layout_problems(gltf)
+    out += node_rules.problems(gltf)
     return [p for p in out if p.code in REPAIRS]
 
 

@@ -60,6 +60,12 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                               "whose transform does not move the mesh"),
     "skinned-node-transform": (INFO, "NODE_SKINNED_MESH_LOCAL_TRANSFORMS", "a skinned node has a "
                                "transform of its own, which does not move the mesh"),
+    "node-rotation-out-of-range": (ERROR, "VALUE_NOT_IN_RANGE", "a node's rotation has a "
+                                   "component outside [-1, 1] (build normalizes it)"),
+    "node-rotation-not-unit": (ERROR, "ROTATION_NON_UNIT", "a node's rotation is not a unit "
+                               "quaternion (build normalizes it)"),
+    "node-matrix-and-trs": (ERROR, "NODE_MATRIX_TRS", "a node has both a matrix and "
+                            "translation, rotation or scale (build keeps the matrix)"),
     "joint-name-duplicate": (ERROR, None, "two joints have the same name, which breaks "
                                           "retargeting and sidecar rules by name"),
     "joint-unnamed": (WARNING, None, "joints without a name (sidecars must use `#<node>`; "
@@ -155,6 +161,7 @@ RULES: dict[str, tuple[str, str | None, str]] = {
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
+NODE_RULES = ("node-rotation-out-of-range", "node-rotation-not-unit", "node-matrix-and-trs")
 SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format",
                   "ibm-strided", "ibm-not-affine", "ibm-not-finite", "ibm-not-invertible",
                   "no-common-root", "skeleton-not-common-ancestor", "skin-node-without-mesh",
@@ -177,7 +184,7 @@ ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-form
 STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
 # which only a new node hierarchy could repair and which it carries over.
-BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root",
+BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root", *NODE_RULES,
                "skin-node-without-mesh", "skin-mesh-not-skinned", "weights-not-normalized", "weights-duplicate-joint",
                "anim-data-strided", "anim-times-no-bounds")
 

@@ -21,6 +21,7 @@ from skellod_cli.gltf_io.accessors import decode_accessor, to_float
 from skellod_cli.gltf_io.reader import SUFFIXES
 from skellod_cli.rules import Problem
 from skellod_cli.rules import data as data_rules
+from skellod_cli.rules import nodes as node_rules
 from skellod_cli.rules import sidecar as sidecar_rules
 from skellod_cli.sidecar import load_config
 from skellod_cli.validate import animations, graph, influences, reading, sidecar
@@ -29,6 +30,7 @@ from skellod_cli.validate.codes import (
     DATA_RULES,
     ERROR,
     HIERARCHY_RULES,
+    NODE_RULES,
     PROFILES,
     RULES,
     SKELETON_RULES,
@@ -203,6 +205,8 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
                          if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
+    fc.mark(*NODE_RULES)
+    fc.report(node_rules.problems(fc.gltf))
     fc.mark("skin-attributes-unpaired", "skin-attributes-format", "skin-attributes-count")
     unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):

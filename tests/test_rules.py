@@ -112,17 +112,21 @@ def test_build_repairs_node_transforms_as_it_plays_them(tmp_path):
                                                    gltf["nodes"][with_rotation[0]]["rotation"]]
     gltf["nodes"][with_rotation[1]]["rotation"] = [v * 1.5 for v in
                                                    gltf["nodes"][with_rotation[1]]["rotation"]]
-    leaf = next(j for j in joints if not gltf["nodes"][j].get("children"))
-    gltf["nodes"][leaf]["matrix"] = list(np.eye(4).reshape(-1))
+    # an animated joint given a matrix too: played over the matrix's TRS
+    animated = {c["target"]["node"] for a in gltf["animations"] for c in a["channels"]}
+    target = next(j for j in joints if j in animated and j not in with_rotation[:2])
+    gltf["nodes"][target]["matrix"] = list(np.eye(4).reshape(-1))
     path = _save(gltf, blob, tmp_path / "broken.glb")
     codes = {code for code, _, _ in _build_warnings(path)}
-    assert {"node-rotation-not-unit", "node-matrix-and-trs"} <= codes
+    assert {"node-rotation-not-unit", "node-rotation-out-of-range", "node-matrix-and-trs",
+            "anim-target-matrix"} <= codes
     assert _build_warnings(path) == _validate_findings(path)
     result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out", chain=True))
     written = [f for f in result.files if f.suffix == ".glb"]
     reports = validate_files(written)
     for r in reports:
-        assert {"ROTATION_NON_UNIT", "NODE_MATRIX_TRS", "VALUE_NOT_IN_RANGE"}.isdisjoint(
+        assert {"ROTATION_NON_UNIT", "NODE_MATRIX_TRS", "VALUE_NOT_IN_RANGE",
+                "ANIMATION_CHANNEL_TARGET_NODE_MATRIX"}.isdisjoint(
             error_codes(r)), r["file"]
     # played as before: the LODs verify, LOD0 exactly
     report = verify.run(path, next(f for f in result.files if f.suffix == ".json"))

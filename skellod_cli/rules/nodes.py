@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from skellod_cli.rules import QUATERNION_TOLERANCE, Problem, pointer
+from skellod_cli.transform import column_major, decompose
 
 TRS = ("translation", "rotation", "scale")
 
@@ -44,6 +45,21 @@ def matrix_and_trs(gltf: dict) -> list[int]:
             if "matrix" in node and any(k in node for k in TRS)]
 
 
+def animated_matrices(gltf: dict) -> list[int]:
+    """Nodes given by a `matrix` whose translation, rotation or scale a channel animates (which
+    glTF forbids: skellod plays those paths over the matrix's own TRS)."""
+    nodes = gltf.get("nodes", [])
+    out = set()
+    for anim in gltf.get("animations", []):
+        for channel in anim.get("channels", []):
+            target = channel.get("target", {})
+            n = target.get("node")
+            if isinstance(n, int) and 0 <= n < len(nodes) and "matrix" in nodes[n] \
+                    and target.get("path") in TRS:
+                out.add(n)
+    return sorted(out)
+
+
 def problems(gltf: dict) -> list[Problem]:
     """The node transform problems, counted as the validator counts them."""
     out = []
@@ -71,9 +87,15 @@ def problems(gltf: dict) -> list[Problem]:
 
 
 def repaired(gltf: dict) -> None:
-    """Make every node's transform valid in place, as skellod plays it: rotations normalized
-    (skellod normalizes them when it poses), TRS left out beside a matrix (the matrix wins)."""
+    """Make every node's transform valid in place, as skellod plays it: an animated matrix
+    written as its TRS, rotations normalized (skellod normalizes them when it poses), TRS left
+    out beside a matrix (the matrix wins)."""
     nodes = gltf.get("nodes", [])
+    for n in animated_matrices(gltf):
+        node = nodes[n]
+        t, r, s = (a[0] for a in decompose(column_major([node.pop("matrix")])))
+        node.update(translation=[float(v) for v in t], rotation=[float(v) for v in r],
+                    scale=[float(v) for v in s])
     for n in list(rotation_out_of_range(gltf)) + rotation_not_unit(gltf):
         r = nodes[n]["rotation"]
         length = math.sqrt(sum(v * v for v in r))

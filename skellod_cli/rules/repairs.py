@@ -29,7 +29,10 @@ REPAIRS = {
     "anim-times-no-bounds": "min and max are written",
     "node-rotation-out-of-range": "normalized",
     "node-rotation-not-unit": "normalized",
-    "node-matrix-and-trs": "the matrix is kept, as skellod plays it",
+    "node-matrix-and-trs": "the translation, rotation and scale beside it are left out: skellod "
+                           "plays the matrix",
+    "anim-target-matrix": "the node is written with the translation, rotation and scale of its "
+                          "matrix, which skellod plays the channels over",
 }
 
 
@@ -53,6 +56,7 @@ def input_problems(doc: Document) -> list[Problem]:
         out += influence_rules.problems(gltf, m, p, s, found)
     out += animation_rules.layout_problems(gltf)
     out += node_rules.problems(gltf)
+    out += animation_rules.channel_problems(gltf)
     return [p for p in out if p.code in REPAIRS]
 
 

@@ -186,7 +186,7 @@ STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # which only a new node hierarchy could repair and which it carries over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root", *NODE_RULES,
                "skin-node-without-mesh", "skin-mesh-not-skinned", "weights-not-normalized", "weights-duplicate-joint",
-               "anim-data-strided", "anim-times-no-bounds")
+               "anim-data-strided", "anim-times-no-bounds", "anim-target-matrix")
 
 
 def severity(code: str) -> str:

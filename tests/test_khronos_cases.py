@@ -344,6 +344,38 @@ def data_less_cases() -> list[Case]:
     ]
 
 
+def _set(*path_and_value):
+    """A change of the rig setting the value at a path of keys and indices."""
+    *path, key, value = path_and_value
+
+    def change(gltf: dict) -> None:
+        target = gltf
+        for step in path:
+            target = target[step]
+        target[key] = value
+    return change
+
+
+# References that are no index at all: negative, fractional, of another JSON type. The
+# validator's code depends on the place: INVALID_INDEX for any such joint and for a negative
+# skin, skeleton, inverseBindMatrices or target node; TYPE_MISMATCH for a non-integer one.
+NOT_INDICES = {
+    "skin-negative-joint": _set("skins", 0, "joints", 1, -1),
+    "skin-fractional-joint": _set("skins", 0, "joints", 1, 0.5),
+    "skin-string-joint": _set("skins", 0, "joints", 0, "Hips"),
+    "skin-no-joint-is-a-node": _set("skins", 0, "joints", [-1, 0.5, 40]),
+    "skin-negative-skeleton": _set("skins", 0, "skeleton", -1),
+    "skin-fractional-skeleton": _set("skins", 0, "skeleton", 1.5),
+    "skin-negative-ibm": _set("skins", 0, "inverseBindMatrices", -1),
+    "skin-fractional-ibm": _set("skins", 0, "inverseBindMatrices", 1.5),
+    "node-negative-skin": _set("nodes", 4, "skin", -1),
+    "node-fractional-skin": _set("nodes", 4, "skin", 0.5),
+    "node-string-skin": _set("nodes", 4, "skin", "0"),
+    "animation-negative-target": _set("animations", 0, "channels", 0, "target", "node", -2),
+    "animation-fractional-target": _set("animations", 0, "channels", 0, "target", "node", 2.5),
+}
+
+
 def invalid_cases() -> list[Case]:
     """Files the Khronos validator rejects: refused with one line, or read where harmless."""
     json_text = _padded(_doc())
@@ -358,6 +390,8 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        *[Case(name, _rig_with(change), ".glb", inspect=2, words=("which is not an index",))
+          for name, change in NOT_INDICES.items()],
         Case("mesh-positions-of-unknown-type", _rig_with(lambda g: g["accessors"][0].update(
             type="NotaVEC3")), ".glb", inspect=2, words=("'NotaVEC3' is not a glTF accessor type",)),
         Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
@@ -594,6 +628,42 @@ def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path
                    f["pointer"].startswith(("/skins/0/", "/nodes/0/skin")) for f in found)
         assert sum(f["count"] for f in found) == theirs[path.parent.name] > 0, path.parent.name
     assert theirs["skin-unresolved-everything"] == 3
+
+
+# Khronos codes that a reference which is no index gives, and the pointers they are on.
+NOT_INDEX_CODES = ("INVALID_INDEX", "TYPE_MISMATCH", "SKIN_NO_COMMON_ROOT",
+                   "NODE_SKINNED_MESH_WITHOUT_SKIN", "UNRESOLVED_REFERENCE")
+
+
+def test_references_that_are_no_index_are_findings_with_the_khronos_codes(tmp_path: Path,
+                                                                           capsys):
+    """A skin, joint, skeleton, matrices accessor or target node that is negative or not an
+    integer: validate reports each under the validator's code, as many times, and still runs
+    its other rules; inspect and build refuse the file with one line (the cases' own test)."""
+    from conftest import validate_files
+
+    paths = []
+    for name in NOT_INDICES:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "a.glb").write_bytes(next(c for c in CASES if c.name == name).data)
+        paths.append(folder / "a.glb")
+    reports = {Path(r["file"]).parent.name: r for r in validate_files(paths)}
+    for path in paths:
+        name = path.parent.name
+        theirs = {code: sum(m["code"] == code for m in reports[name]["messages"])
+                  for code in NOT_INDEX_CODES}
+        code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+        findings = json.loads(stdout)["findings"]
+        ours = {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in NOT_INDEX_CODES}
+        assert code == 1 and "unreadable" not in {f["code"] for f in findings}, (name, stderr)
+        assert ours == theirs, name
+        assert theirs["INVALID_INDEX"] + theirs["TYPE_MISMATCH"] >= 1, name
+    # the validator finds no common root for a skin none of whose joints is a node
+    assert sum(m["code"] == "SKIN_NO_COMMON_ROOT" for m in
+               reports["skin-no-joint-is-a-node"]["messages"]) == 1
+    assert {m["code"] for m in reports["node-string-skin"]["messages"]} >= {
+        "TYPE_MISMATCH", "NODE_SKINNED_MESH_WITHOUT_SKIN"}
 
 
 def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):

@@ -35,6 +35,10 @@ ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
                                        r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "INVALID_INDEX": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "TYPE_MISMATCH": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                r"(skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
@@ -503,6 +507,53 @@ def target_missing(a):
     channel["target"]["node"] = len(a.gltf["nodes"]) + 5
 
 
+def skin_joint_negative(a):
+    skin = a.gltf["skins"][0]
+    skin["joints"][len(skin["joints"]) // 2] = -1
+
+
+def skin_joints_none_a_node(a):
+    # every joint: the validator then finds no common root either
+    skin = a.gltf["skins"][-1]
+    skin["joints"] = [-1 - k if k % 2 else k + 0.5 for k in range(len(skin["joints"]))]
+
+
+def skin_skeleton_fractional(a):
+    a.gltf["skins"][0]["skeleton"] = 0.5
+
+
+def skin_ibm_negative(a):
+    a.gltf["skins"][-1]["inverseBindMatrices"] = -3
+
+
+def node_skin_negative(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    next(n for n in a.gltf["nodes"] if n.get("skin") == s)["skin"] = -1
+
+
+def node_skin_string(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    next(n for n in a.gltf["nodes"] if n.get("skin") == s)["skin"] = str(s)
+
+
+def target_negative(a):
+    _, channel, _ = _sampler(a)
+    if channel is None:
+        return False
+    channel["target"]["node"] = -4
+
+
+def target_fractional(a):
+    _, channel, _ = _sampler(a)
+    if channel is None:
+        return False
+    channel["target"]["node"] = 1.25
+
+
 # mutation -> the Khronos code it must make the validator report on at least one sample
 MUTATIONS = {
     weights_unnormalized: "ACCESSOR_WEIGHTS_NON_NORMALIZED",
@@ -554,6 +605,14 @@ MUTATIONS = {
     skin_ibm_missing: "UNRESOLVED_REFERENCE",
     node_skin_missing: "UNRESOLVED_REFERENCE",
     skin_without_mesh: "UNSATISFIED_DEPENDENCY",
+    skin_joint_negative: "INVALID_INDEX",
+    skin_joints_none_a_node: "INVALID_INDEX",
+    skin_skeleton_fractional: "TYPE_MISMATCH",
+    skin_ibm_negative: "INVALID_INDEX",
+    node_skin_negative: "INVALID_INDEX",
+    node_skin_string: "TYPE_MISMATCH",
+    target_negative: "INVALID_INDEX",
+    target_fractional: "TYPE_MISMATCH",
 }
 
 

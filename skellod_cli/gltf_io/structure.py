@@ -220,9 +220,13 @@ def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
 
     def ref(value, kind: str, where: str) -> bool:
         if not _is_int(value) or not 0 <= value < count[kind]:
-            n = count[kind]
-            p.add(f"{where} refers to {kind[:-1].replace('meshe', 'mesh')} {_show(value)}, but "
-                  f"there {'is' if n == 1 else 'are'} {n}")
+            n, thing = count[kind], kind[:-1].replace('meshe', 'mesh')
+            if _is_int(value) and value >= 0:
+                p.add(f"{where} refers to {thing} {_show(value)}, but there "
+                      f"{'is' if n == 1 else 'are'} {n}")
+            else:
+                p.add(f"{where} refers to {thing} {_show(value)}, which is not an index (a "
+                      "non-negative integer)")
             return False
         return True
 
@@ -635,7 +639,7 @@ def _check_skins(gltf, p, ref, accessors_ok, layout) -> None:
         if "skeleton" in skin:
             ref(skin["skeleton"], "nodes", f"{where} skeleton")
         ibm = skin.get("inverseBindMatrices")
-        if ibm is not None and ref(ibm, "accessors", where) and accessors_ok[ibm]:
+        if ibm is not None and ref(ibm, "accessors", f"{where} inverseBindMatrices") and accessors_ok[ibm]:
             acc = accessors[ibm]
             if acc["type"] != "MAT4" or acc["componentType"] != FLOAT:
                 p.add(f"{where}: inverseBindMatrices must be float MAT4")

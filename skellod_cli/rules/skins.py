@@ -107,6 +107,22 @@ def roots(gltf: dict, s: int, joints: list[int], parents: np.ndarray) -> list[Pr
     return out
 
 
+def no_joint_placed(gltf: dict, s: int) -> list[Problem]:
+    """A skin none of whose joints is a node of the file: they have no root at all, so none in
+    common, and a `skeleton` is the ancestor of none of them (the glTF-Validator reports
+    both)."""
+    skin = gltf["skins"][s]
+    out = [Problem("no-common-root", f"{skin_text(gltf, s)}: none of its {len(skin['joints'])} "
+                   "joints is a node of the file, so they have no common root",
+                   pointer("skins", s, "joints"))]
+    if "skeleton" in skin:
+        out.append(Problem("skeleton-not-common-ancestor", f"{skin_text(gltf, s)}: skeleton "
+                           f"{node_text(gltf, skin['skeleton'])} is an ancestor of none of its "
+                           "joints, as none of them is a node of the file",
+                           pointer("skins", s, "skeleton")))
+    return out
+
+
 def meshes_without_joints(gltf: dict) -> list[Problem]:
     """Nodes with a skin but no mesh, or whose mesh has no influences in any primitive: the skin
     moves nothing; and nodes whose mesh has influences but that have no skin."""
@@ -136,11 +152,12 @@ def meshes_without_joints(gltf: dict) -> list[Problem]:
     return out
 
 
-def skinned_nodes(gltf: dict, parents: np.ndarray) -> list[Problem]:
+def skinned_nodes(gltf: dict, parents: np.ndarray, unplaced: frozenset = frozenset()) -> list[Problem]:
     """Skinned nodes with a parent or a transform of their own (glTF ignores both for a
     skinned mesh), and skinned nodes in a scene that does not hold their skin's joints.
 
-    parents (N,) the parent of every node (acyclic)."""
+    parents (N,) the parent of every node (acyclic); unplaced: skins none of whose joints is a
+    node of the file, which no scene can hold (the validator does not say so)."""
     nodes, skins = gltf.get("nodes", []), gltf.get("skins", [])
     roots = [set(scene.get("nodes", [])) for scene in gltf.get("scenes", [])]
 
@@ -158,7 +175,7 @@ def skinned_nodes(gltf: dict, parents: np.ndarray) -> list[Problem]:
             moved.append(n)
         joints = [j for j in skins[node["skin"]]["joints"] if is_index(j, len(nodes))]
         tops = {chain_of(j, parents)[-1] for j in joints}
-        if len(tops) == 1 and not scenes(n) <= scenes(tops.pop()):
+        if len(tops) == 1 and node["skin"] not in unplaced and not scenes(n) <= scenes(tops.pop()):
             elsewhere.append(n)
     out = []
     if elsewhere:

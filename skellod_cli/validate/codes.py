@@ -31,6 +31,11 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "skin-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a node's skin, or a skin's joint, "
                                "skeleton or inverseBindMatrices, names an object that does not "
                                "exist"),
+    "skin-reference-invalid": (ERROR, "INVALID_INDEX", "a node's skin, or a skin's skeleton or "
+                               "inverseBindMatrices, is a negative index, or a skin's joint is "
+                               "not a node index at all"),
+    "skin-reference-type": (ERROR, "TYPE_MISMATCH", "a node's skin, or a skin's skeleton or "
+                            "inverseBindMatrices, is not an integer"),
     "joint-duplicate": (ERROR, "DUPLICATE_ELEMENTS", "a skin lists the same node twice in its "
                                                      "joints"),
     "ibm-count": (ERROR, "INVALID_IBM_ACCESSOR_COUNT", "a skin has fewer inverse bind matrices "
@@ -149,10 +154,15 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                            "CUBICSPLINE sampler has fewer than 2 keys"),
     "anim-target-missing": (ERROR, "UNRESOLVED_REFERENCE", "an animation channel targets a node "
                                                            "that does not exist"),
+    "anim-target-invalid": (ERROR, "INVALID_INDEX", "an animation channel targets a negative node "
+                                                    "index"),
+    "anim-target-type": (ERROR, "TYPE_MISMATCH", "an animation channel's target node is not an "
+                                                 "integer"),
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
-SKELETON_RULES = ("skin-reference-missing", "joint-duplicate", "ibm-count", "ibm-format",
+SKELETON_RULES = ("skin-reference-missing", "skin-reference-invalid", "skin-reference-type",
+                  "joint-duplicate", "ibm-count", "ibm-format",
                   "ibm-strided", "ibm-not-affine", "ibm-not-finite", "ibm-not-invertible",
                   "no-common-root", "skeleton-not-common-ancestor", "skin-node-without-mesh",
                   "skin-mesh-not-skinned", "skin-not-in-scene", "mesh-skinned-without-skin",
@@ -167,7 +177,8 @@ ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-form
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
                    "anim-values-not-finite", "anim-duplicate-target", "anim-target-matrix",
                    "anim-weights-no-morphs", "anim-target-skinned-node", "anim-output-format",
-                   "anim-output-count", "anim-cubic-one-key", "anim-target-missing")
+                   "anim-output-count", "anim-cubic-one-key", "anim-target-missing",
+                   "anim-target-invalid", "anim-target-type")
 # skellod's own advice on naming and stray joints: glTF allows both and nothing deforms
 # differently, so --strict leaves them warnings (a file the validator passes is not failed
 # for them); --ignore leaves them out.

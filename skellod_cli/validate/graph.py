@@ -87,9 +87,12 @@ def skins(fc, fixed: dict) -> dict:
                 inverse_bind_matrices(fc, s, skin)
         if s not in fc.missing_joints:  # as the validator, which cannot place such a joint
             fc.report(skin_rules.roots(gltf, s, list(first), parents))
+        elif fc.missing_joints[s] == len(joints):
+            fc.report(skin_rules.no_joint_placed(gltf, s))
     fc.report(skin_rules.ibm_strided(gltf))
     fc.report(skin_rules.meshes_without_joints(gltf))
-    fc.report(skin_rules.skinned_nodes(gltf, parents))
+    unplaced = frozenset(s for s, n in fc.missing_joints.items() if n == len(gltf["skins"][s]["joints"]))
+    fc.report(skin_rules.skinned_nodes(gltf, parents, unplaced))
     return dict(fixed, skins=deduped)
 
 

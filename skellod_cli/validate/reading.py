@@ -174,8 +174,8 @@ def _patch_outputs(anim: dict, accessors: list) -> bool:
 
 
 def _patch_references(gltf: dict) -> list[Problem]:
-    """Remove channel targets past the node array, and skin references that resolve to
-    nothing (each one a finding, as the glTF-Validator reports it)."""
+    """Remove channel targets and skin references that resolve to nothing: past their array,
+    negative, or not integers (each one a finding, as the glTF-Validator reports it)."""
     out = _patch_skin_references(gltf)
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
     animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
@@ -184,30 +184,40 @@ def _patch_references(gltf: dict) -> list[Problem]:
         for c, channel in enumerate(channels if isinstance(channels, list) else []):
             target = channel.get("target") if isinstance(channel, dict) else None
             if isinstance(target, dict) and "node" in target and not is_index(target["node"], len(nodes)):
-                out.append(Problem("anim-target-missing", f"{anim_text(gltf, a)} channel {c} "
-                            f"({target.get('path')}) targets node {target['node']!r}, but the "
-                            f"file has {len(nodes)} nodes",
-                            ptr("animations", a, "channels", c, "target", "node")))
+                node, where = target["node"], f"{anim_text(gltf, a)} channel {c} ({target.get('path')})"
+                at = ptr("animations", a, "channels", c, "target", "node")
+                if _past(node, len(nodes)):
+                    out.append(Problem("anim-target-missing", f"{where} targets node {node!r}, "
+                                       f"but the file has {len(nodes)} nodes", at))
+                else:
+                    out.append(Problem(_not_index_code("anim-target", node),
+                                       f"{where} targets node {_show(node)}, {_not_index(node)}", at))
                 del target["node"]
     return out
 
 
 def _patch_skin_references(gltf: dict) -> list[Problem]:
-    """A node's skin past the skin array is removed. A skin's joints past the node array become
-    placeholder nodes under its skeleton, or under the root of its first joint (so JOINTS_n
-    indices keep their joints and no false root is found); a missing skeleton or inverse bind
-    matrices accessor is removed (identity matrices)."""
+    """A node's skin that is no skin (past the skin array, negative, not an integer) is removed.
+    A skin's joints that are no node become placeholder nodes under its skeleton, or under the
+    root of its first good joint (so JOINTS_n indices keep their joints and no false root is
+    found); a skeleton or inverse bind matrices accessor that is none is removed (identity
+    matrices)."""
     out = []
     skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
     nodes = gltf.get("nodes")
     count = len(nodes) if isinstance(nodes, list) else 0
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
-    placeholders: dict[int, int] = {}
+    placeholders: dict[tuple[str, str], int] = {}
     for n, node in enumerate(nodes if isinstance(nodes, list) else []):
-        if isinstance(node, dict) and _past(node.get("skin"), len(skins)):
-            out.append(Problem("skin-reference-missing", f"{node_text(gltf, n)} has skin "
-                               f"{node['skin']}, but the file has {len(skins)} skins",
-                               ptr("nodes", n, "skin")))
+        if isinstance(node, dict) and "skin" in node and not is_index(node["skin"], len(skins)):
+            if _past(node["skin"], len(skins)):
+                out.append(Problem("skin-reference-missing", f"{node_text(gltf, n)} has skin "
+                                   f"{node['skin']}, but the file has {len(skins)} skins",
+                                   ptr("nodes", n, "skin")))
+            else:
+                out.append(Problem(_not_index_code("skin-reference", node["skin"]),
+                                   f"{node_text(gltf, n)} has skin {_show(node['skin'])}, "
+                                   f"{_not_index(node['skin'])}", ptr("nodes", n, "skin")))
             if "mesh" not in node:  # the validator still says the skin needs a mesh
                 out.append(Problem("skin-node-without-mesh", f"{node_text(gltf, n)} has a skin "
                                    "but no mesh", ptr("nodes", n, "skin")))
@@ -221,28 +231,56 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
                 out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} joint {k} is "
                                    f"node {j}, but the file has {count} nodes",
                                    ptr("skins", s, "joints", k)))
+            elif not is_index(j, count):  # in an array of indices any other value is one code
+                out.append(Problem("skin-reference-invalid", f"{skin_text(gltf, s)} joint {k} is "
+                                   f"{_show(j)}, {_not_index(j)}", ptr("skins", s, "joints", k)))
         for key, kind, limit in (("skeleton", "node", count),
                                  ("inverseBindMatrices", "accessor", len(accessors))):
-            if _past(skin.get(key), limit):
+            if key not in skin or skin[key] is None or is_index(skin[key], limit):
+                continue
+            if _past(skin[key], limit):
                 out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} {key} is "
                                    f"{kind} {skin[key]}, but the file has {limit} {kind}s",
                                    ptr("skins", s, key)))
-                del skin[key]
-        if not any(_past(j, count) for j in joints):
+            else:
+                out.append(Problem(_not_index_code("skin-reference", skin[key]),
+                                   f"{skin_text(gltf, s)} {key} is {_show(skin[key])}, "
+                                   f"{_not_index(skin[key])}", ptr("skins", s, key)))
+            del skin[key]
+        if all(is_index(j, count) for j in joints):
             continue
         if not isinstance(nodes, list):
             nodes = gltf["nodes"] = []
         root = skin["skeleton"] if is_index(skin.get("skeleton"), count) else \
             _top(nodes, next((j for j in joints if is_index(j, count)), None))
         for k, j in enumerate(joints):
-            if _past(j, count):
-                if j not in placeholders:
-                    placeholders[j] = len(nodes)
-                    nodes.append({"name": f"(missing node {j})"})
+            if not is_index(j, count):
+                key = (type(j).__name__, repr(j))  # True and 1, or 1 and 1.5, stay apart
+                if key not in placeholders:
+                    placeholders[key] = len(nodes)
+                    nodes.append({"name": f"(missing node {_show(j)})"})
                     if root is not None:
-                        nodes[root].setdefault("children", []).append(placeholders[j])
-                joints[k] = placeholders[j]
+                        nodes[root].setdefault("children", []).append(placeholders[key])
+                joints[k] = placeholders[key]
     return out
+
+
+def _not_index_code(rule: str, value) -> str:
+    """The glTF-Validator's two codes for a reference that is no index: INVALID_INDEX for a
+    negative integer, TYPE_MISMATCH for any other value."""
+    negative = isinstance(value, int) and not isinstance(value, bool) and value < 0
+    return f"{rule}-invalid" if negative else f"{rule}-type"
+
+
+def _not_index(value) -> str:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return "but an index cannot be negative"
+    return "but an index must be a non-negative integer"
+
+
+def _show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _past(value, count: int) -> bool:

@@ -126,7 +126,7 @@ class FileCheck:
         self.gltf: dict = {}
         self.relaxed: tuple[str, ...] = ()  # codes the profile makes warnings
         self.compressed: set[int] = set()  # accessors whose values could not be checked
-        self.missing_joints: set[int] = set()  # skins with a joint past the node array
+        self.missing_joints: dict[int, int] = {}  # skin -> how many of its joints are no node
 
     def add(self, code: str, message: str, pointer: str | None = None, line: int | None = None,
             sidecar: str | None = None, count: int = 1) -> None:
@@ -199,8 +199,10 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     config, side = _sidecar(fc)
     targets = _targets(fc, config, side)
     fc.report(patched)
-    fc.missing_joints = {int(p.pointer.split("/")[2]) for p in patched
-                         if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
+    for p in patched:
+        if p.code in ("skin-reference-missing", "skin-reference-invalid") and "/joints/" in p.pointer:
+            skin = int(p.pointer.split("/")[2])
+            fc.missing_joints[skin] = fc.missing_joints.get(skin, 0) + 1
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
     fc.mark("skin-attributes-unpaired", "skin-attributes-format")

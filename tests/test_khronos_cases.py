@@ -376,6 +376,24 @@ NOT_INDICES = {
 }
 
 
+def _skin_in_unread_buffer(uri: str) -> bytes:
+    """Two root joints and MAT3 matrices, in a buffer whose URI reads nothing."""
+    return _doc(nodes=[{}, {}], skins=[{"inverseBindMatrices": 0, "joints": [0, 1]}],
+                accessors=[{"type": "MAT3", "componentType": FLOAT, "count": 2, "bufferView": 0}],
+                bufferViews=[{"buffer": 0, "byteLength": 72}],
+                buffers=[{"uri": uri, "byteLength": 72}])
+
+
+# Buffers that cannot be read, and nodes naming a mesh, camera or child that does not exist:
+# the file is unreadable, but the skin's problems need neither.
+UNREAD_BUFFERS = {"skin-buffer-empty-uri": _skin_in_unread_buffer(""),
+                  "skin-buffer-file-missing": _skin_in_unread_buffer("missing.bin"),
+                  "skin-buffer-broken-data-uri": _skin_in_unread_buffer(
+                      "data:application/octet-stream;;base64,AA=="),
+                  "node-missing-mesh-camera-child-and-skin": _doc(
+                      nodes=[{"camera": 0, "mesh": 0, "skin": 0}, {}, {"children": [4]}])}
+
+
 def invalid_cases() -> list[Case]:
     """Files the Khronos validator rejects: refused with one line, or read where harmless."""
     json_text = _padded(_doc())
@@ -392,6 +410,8 @@ def invalid_cases() -> list[Case]:
              inspect=2, words=("skeleton",)),
         *[Case(name, _rig_with(change), ".glb", inspect=2, words=("which is not an index",))
           for name, change in NOT_INDICES.items()],
+        *[Case(name, data, inspect=2, words=("buffer 0" if "buffer" in name else "node 0",))
+          for name, data in UNREAD_BUFFERS.items()],
         Case("mesh-positions-of-unknown-type", _rig_with(lambda g: g["accessors"][0].update(
             type="NotaVEC3")), ".glb", inspect=2, words=("'NotaVEC3' is not a glTF accessor type",)),
         Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
@@ -664,6 +684,36 @@ def test_references_that_are_no_index_are_findings_with_the_khronos_codes(tmp_pa
                reports["skin-no-joint-is-a-node"]["messages"]) == 1
     assert {m["code"] for m in reports["node-string-skin"]["messages"]} >= {
         "TYPE_MISMATCH", "NODE_SKINNED_MESH_WITHOUT_SKIN"}
+
+
+def test_rules_that_need_no_data_report_when_a_buffer_cannot_be_read(tmp_path: Path, capsys):
+    """The validator reports a buffer it cannot read, or a node's mesh that does not exist, and
+    still checks the skins; so does validate: each is an unreadable finding (exit 2), and the
+    skin's problems are reported under the validator's codes, as many times."""
+    from conftest import validate_files
+
+    paths = []
+    for name, data in UNREAD_BUFFERS.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "a.gltf").write_bytes(data)
+        paths.append(tmp_path / name / "a.gltf")
+    reports = {Path(r["file"]).parent.name: r for r in validate_files(paths)}
+    for path in paths:
+        name = path.parent.name
+        skin_codes = {"SKIN_IBM_INVALID_FORMAT": 1, "SKIN_NO_COMMON_ROOT": 1}
+        if name.startswith("node"):
+            skin_codes = {"UNRESOLVED_REFERENCE": 1}  # on /nodes/0/skin; the others are not
+        theirs = {k: sum(m["code"] == k and (k != "UNRESOLVED_REFERENCE" or
+                                             m["pointer"] == "/nodes/0/skin")
+                         for m in reports[name]["messages"]) for k in skin_codes}
+        code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+        findings = json.loads(stdout)["findings"]
+        ours = {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in skin_codes}
+        assert theirs == ours == skin_codes, name
+        assert code == 2, name
+        unread = [f["message"] for f in findings if f["code"] == "unreadable"]
+        assert len(unread) == (3 if name.startswith("node") else 1), (name, unread)
+        assert all(("buffer 0" if "buffer" in name else "node") in m for m in unread), unread
 
 
 def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):

@@ -402,31 +402,46 @@ def _is_fallback(buf: dict) -> bool:
 
 
 def _load_buffers(gltf: dict, bin_chunk: bytes | None, path: Path, root: Path,
-                  name: str, paths: dict[int, Path] | None = None) -> list[bytes]:
-    """Bytes of every buffer: GLB chunk, data URI or a file inside `root`; `paths` gets the files."""
+                  name: str, paths: dict[int, Path] | None = None,
+                  failed: list[InputError] | None = None) -> list[bytes]:
+    """Bytes of every buffer: GLB chunk, data URI or a file inside `root`; `paths` gets the files.
+
+    With `failed` given, a buffer that cannot be read (no file, a broken data URI, too short)
+    is kept as a MissingBuffer and its error appended there instead of raised.
+    """
     out = []
     for i, buf in enumerate(gltf.get("buffers", [])):
-        where = f"buffer {i}"
-        uri = buf.get("uri")
-        length = buf.get("byteLength")
-        if uri is None:
-            if i != 0 or bin_chunk is None:
-                # valid while nothing reads it (a meshopt fallback, a placeholder): decoding
-                # an accessor in it is the error
-                out.append(MissingBuffer())
-                continue
-            data = bin_chunk
-        elif resources.is_data_uri(uri):
-            data, _ = resources.decode_data_uri(uri, where, name)
-        else:
-            target = resources.resolve_uri(uri, path.parent, root, where, name)
-            if paths is not None:
-                paths[i] = target
-            data = resources.read_resource(target, where, name)
-        if not isinstance(length, int) or len(data) < length:
-            raise InputError(f"{where} has {len(data)} bytes, its byteLength says {length}", name)
-        out.append(data)
+        try:
+            out.append(_load_buffer(i, buf, bin_chunk, path, root, name, paths))
+        except InputError as exc:
+            if failed is None:
+                raise
+            failed.append(exc)
+            out.append(MissingBuffer())
     return out
+
+
+def _load_buffer(i: int, buf: dict, bin_chunk: bytes | None, path: Path, root: Path, name: str,
+                 paths: dict[int, Path] | None) -> bytes:
+    where = f"buffer {i}"
+    uri = buf.get("uri")
+    length = buf.get("byteLength")
+    if uri is None:
+        if i != 0 or bin_chunk is None:
+            # valid while nothing reads it (a meshopt fallback, a placeholder): decoding
+            # an accessor in it is the error
+            return MissingBuffer()
+        data = bin_chunk
+    elif resources.is_data_uri(uri):
+        data, _ = resources.decode_data_uri(uri, where, name)
+    else:
+        target = resources.resolve_uri(uri, path.parent, root, where, name)
+        if paths is not None:
+            paths[i] = target
+        data = resources.read_resource(target, where, name)
+    if not isinstance(length, int) or len(data) < length:
+        raise InputError(f"{where} has {len(data)} bytes, its byteLength says {length}", name)
+    return data
 
 
 def _image_paths(gltf: dict, path: Path, root: Path, name: str) -> dict[int, Path]:

@@ -17,19 +17,22 @@ from skellod_cli.rules.names import anim_text, is_index, node_text, ptr, skin_te
 from skellod_cli.rules.skins import ibm_format_ok
 
 
-def read(path: Path, resource_root: Path | None) -> tuple[Document, dict, list[Problem]]:
-    """The document, the glTF JSON the rules check, and the problem of each dangling reference
-    patched out of it.
+def read(path: Path, resource_root: Path | None
+         ) -> tuple[Document, dict, list[Problem], list[InputError]]:
+    """The document, the glTF JSON the rules check, the problem of each dangling reference
+    patched out of it, and the buffers that could not be read.
 
     The reader rejects some problems that are rules here: too few inverse bind matrices or
     ones that are not float MAT4, a
     channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
-    On failure the file is read once more with those patched; any other problem keeps the
-    reader's own error.
+    On failure the file is read once more with those patched, and with each buffer that cannot
+    be read (no file, a broken data URI) left without data: the file stays unreadable, but the
+    rules that need no data still report, as the Khronos validator does. Any other problem
+    keeps the reader's own error.
     """
     try:
         doc = read_document(path, resource_root, strict=False, allow_compressed=True)
-        return doc, doc.json, []
+        return doc, doc.json, [], []
     except InputError as exc:
         first = exc
     except (TypeError, ValueError, KeyError, IndexError, AttributeError, RecursionError) as exc:
@@ -62,16 +65,18 @@ def _read_patched(path: Path, resource_root: Path | None):
     json_bytes, bin_chunk = reader._split_glb(raw, name) if is_glb else (raw, None)
     gltf = reader._parse_json(json_bytes, name)
     patches = _patch_references(gltf)
+    failed = _drop_unresolved_node_references(gltf, name)
     checked = copy.deepcopy(gltf)
-    if not _patch_for_checks(checked) and not patches:
-        return None
+    changed = _patch_for_checks(checked)
     structure.check_top(checked, name)
     root = Path(resource_root) if resource_root else path.parent
-    buffers = reader._load_buffers(checked, bin_chunk, path, root, name)
+    buffers = reader._load_buffers(checked, bin_chunk, path, root, name, failed=failed)
+    if not changed and not patches and not failed:
+        return None
     graph = structure.check(checked, buffers, name, strict=False)
     doc = Document(path=path, json=checked, buffers=buffers, root=root, is_glb=is_glb,
                    problems=graph)
-    return doc, gltf, patches
+    return doc, gltf, patches, failed
 
 
 def _patch_for_checks(gltf: dict) -> bool:
@@ -171,6 +176,37 @@ def _patch_outputs(anim: dict, accessors: list) -> bool:
     return changed
 
 
+
+
+def _drop_unresolved_node_references(gltf: dict, file: str) -> list[InputError]:
+    """Remove a node's mesh or camera, a node's child and a scene's node that do not exist: no
+    skeleton rule reads them, so the rest can still be checked; each keeps the file unreadable.
+    Runs after the skin references are patched, so a skin on such a node is judged as found."""
+    out = []
+    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
+    count = {k: len(gltf[k]) if isinstance(gltf.get(k), list) else 0 for k in ("meshes", "cameras")}
+
+    def kept(items: list, where: str) -> list:
+        for c in items:
+            if not is_index(c, len(nodes)):
+                out.append(InputError(f"{where} refers to node {_show(c)}, but there are "
+                                      f"{len(nodes)}", file))
+        return [c for c in items if is_index(c, len(nodes))]
+
+    for n, node in enumerate(nodes):
+        if not isinstance(node, dict):
+            continue
+        for key, kind in (("mesh", "meshes"), ("camera", "cameras")):
+            if key in node and not is_index(node[key], count[kind]):
+                out.append(InputError(f"node {n} refers to {key} {_show(node[key])}, but there "
+                                      f"are {count[kind]}", file))
+                del node[key]
+        if isinstance(node.get("children"), list):
+            node["children"] = kept(node["children"], f"node {n} child")
+    for i, scene in enumerate(gltf.get("scenes") if isinstance(gltf.get("scenes"), list) else []):
+        if isinstance(scene, dict) and isinstance(scene.get("nodes"), list):
+            scene["nodes"] = kept(scene["nodes"], f"scene {i}")
+    return out
 
 
 def _patch_references(gltf: dict) -> list[Problem]:

@@ -177,10 +177,12 @@ class FileCheck:
 
 def check_file(fc: FileCheck) -> None:
     try:
-        fc.doc, fc.gltf, patched = reading.read(fc.path, fc.options.resource_root)
+        fc.doc, fc.gltf, patched, failed = reading.read(fc.path, fc.options.resource_root)
     except SkellodError as exc:
         _unreadable(fc, exc)
         return
+    for exc in failed:  # still unreadable, but the rules that need no data run
+        _unreadable(fc, exc)
     try:
         _stages(fc, patched)
     except SkellodError as exc:  # data that only decoding reveals, e.g. a bad sparse accessor
@@ -230,8 +232,9 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     if fc.compressed:
         fc.mark("data-compressed")
         fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold data skellod cannot "
-               "decode (Draco or meshopt compressed, or in a buffer declared without data): the "
-               "rules that need their values did not run on them", count=len(fc.compressed))
+               "decode (Draco or meshopt compressed, or in a buffer without data or that cannot "
+               "be read): the rules that need their values did not run on them",
+               count=len(fc.compressed))
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

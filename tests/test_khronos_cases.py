@@ -384,6 +384,16 @@ def _skin_in_unread_buffer(uri: str) -> bytes:
                 buffers=[{"uri": uri, "byteLength": 72}])
 
 
+def _scale_values_wrong_twice() -> bytes:
+    """A CUBICSPLINE scale channel whose values are SCALAR (not VEC3) and 2 (not 6)."""
+    return _doc(nodes=[{}], animations=[{"samplers": [{"input": 0, "output": 1,
+                                                       "interpolation": "CUBICSPLINE"}],
+                                         "channels": [{"sampler": 0, "target": {
+                                             "node": 0, "path": "scale"}}]}],
+                accessors=[{"type": "SCALAR", "componentType": FLOAT, "count": 2, "min": [0],
+                            "max": [1]}, {"type": "SCALAR", "componentType": FLOAT, "count": 2}])
+
+
 # Buffers that cannot be read, and nodes naming a mesh, camera or child that does not exist:
 # the file is unreadable, but the skin's problems need neither.
 UNREAD_BUFFERS = {"skin-buffer-empty-uri": _skin_in_unread_buffer(""),
@@ -714,6 +724,21 @@ def test_rules_that_need_no_data_report_when_a_buffer_cannot_be_read(tmp_path: P
         unread = [f["message"] for f in findings if f["code"] == "unreadable"]
         assert len(unread) == (3 if name.startswith("node") else 1), (name, unread)
         assert all(("buffer 0" if "buffer" in name else "node") in m for m in unread), unread
+
+
+def test_values_of_a_forbidden_format_still_have_their_count_checked(tmp_path: Path, capsys):
+    from conftest import validate_files
+
+    path = tmp_path / "a.gltf"
+    path.write_bytes(_scale_values_wrong_twice())
+    codes = ("ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
+             "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT")
+    report = validate_files([path])[0]
+    theirs = {k: sum(m["code"] == k for m in report["messages"]) for k in codes}
+    code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+    findings = json.loads(stdout)["findings"]
+    assert {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in codes} == theirs
+    assert theirs == {k: 1 for k in codes} and code == 1
 
 
 def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):

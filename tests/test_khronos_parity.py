@@ -408,6 +408,15 @@ def output_format(a):
     sampler["output"] = a.accessor(np.zeros((count, 3)), FLOAT, "VEC3")
 
 
+def output_format_and_count(a):
+    # a format glTF forbids does not spare the count its own check
+    _, channel, sampler = _sampler(a, "rotation")
+    if sampler is None:
+        return False
+    count = a.gltf["accessors"][sampler["input"]]["count"]
+    sampler["output"] = a.accessor(np.zeros((count + 1, 3)), FLOAT, "VEC3")
+
+
 def output_too_few(a):
     _, _, sampler = _sampler(a, keys=2)
     if sampler is None:
@@ -591,6 +600,7 @@ MUTATIONS = {
     output_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_too_few: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
+    output_format_and_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     cubic_one_key: "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS",
     rotation_not_unit: "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
     translation_not_finite: "ACCESSOR_INVALID_FLOAT",

@@ -161,8 +161,7 @@ def channel_problems(gltf: dict) -> list[Problem]:
             sampler = samplers[channel["sampler"]]
             if target.get("path") in PATH_TYPES and not output_format_ok(
                     accessors[sampler["output"]], target["path"]):
-                formats.append(c)
-                continue
+                formats.append(c)  # its count is still checked, as by the validator
             expected = accessors[sampler["input"]]["count"]
             expected *= 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
             if target.get("path") == "weights":

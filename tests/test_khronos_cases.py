@@ -344,6 +344,66 @@ def data_less_cases() -> list[Case]:
     ]
 
 
+def _set(*path_and_value):
+    """A change of the rig setting the value at a path of keys and indices."""
+    *path, key, value = path_and_value
+
+    def change(gltf: dict) -> None:
+        target = gltf
+        for step in path:
+            target = target[step]
+        target[key] = value
+    return change
+
+
+# References that are no index at all: negative, fractional, of another JSON type. The
+# validator's code depends on the place: INVALID_INDEX for any such joint and for a negative
+# skin, skeleton, inverseBindMatrices or target node; TYPE_MISMATCH for a non-integer one.
+NOT_INDICES = {
+    "skin-negative-joint": _set("skins", 0, "joints", 1, -1),
+    "skin-fractional-joint": _set("skins", 0, "joints", 1, 0.5),
+    "skin-string-joint": _set("skins", 0, "joints", 0, "Hips"),
+    "skin-no-joint-is-a-node": _set("skins", 0, "joints", [-1, 0.5, 40]),
+    "skin-negative-skeleton": _set("skins", 0, "skeleton", -1),
+    "skin-fractional-skeleton": _set("skins", 0, "skeleton", 1.5),
+    "skin-negative-ibm": _set("skins", 0, "inverseBindMatrices", -1),
+    "skin-fractional-ibm": _set("skins", 0, "inverseBindMatrices", 1.5),
+    "node-negative-skin": _set("nodes", 4, "skin", -1),
+    "node-fractional-skin": _set("nodes", 4, "skin", 0.5),
+    "node-string-skin": _set("nodes", 4, "skin", "0"),
+    "animation-negative-target": _set("animations", 0, "channels", 0, "target", "node", -2),
+    "animation-fractional-target": _set("animations", 0, "channels", 0, "target", "node", 2.5),
+}
+
+
+def _skin_in_unread_buffer(uri: str) -> bytes:
+    """Two root joints and MAT3 matrices, in a buffer whose URI reads nothing."""
+    return _doc(nodes=[{}, {}], skins=[{"inverseBindMatrices": 0, "joints": [0, 1]}],
+                accessors=[{"type": "MAT3", "componentType": FLOAT, "count": 2, "bufferView": 0}],
+                bufferViews=[{"buffer": 0, "byteLength": 72}],
+                buffers=[{"uri": uri, "byteLength": 72}])
+
+
+def _scale_values_wrong_twice() -> bytes:
+    """A CUBICSPLINE scale channel whose values are SCALAR (not VEC3) and 2 (not 6)."""
+    return _doc(nodes=[{}], animations=[{"samplers": [{"input": 0, "output": 1,
+                                                       "interpolation": "CUBICSPLINE"}],
+                                         "channels": [{"sampler": 0, "target": {
+                                             "node": 0, "path": "scale"}}]}],
+                accessors=[{"type": "SCALAR", "componentType": FLOAT, "count": 2, "min": [0],
+                            "max": [1]}, {"type": "SCALAR", "componentType": FLOAT, "count": 2}])
+
+
+# Buffers that cannot be read, and nodes naming a mesh, camera or child that does not exist:
+# the file is unreadable, but the skin's problems need neither.
+UNREAD_BUFFERS = {"skin-buffer-empty-uri": _skin_in_unread_buffer(""),
+                  "skin-buffer-file-missing": _skin_in_unread_buffer("missing.bin"),
+                  "skin-buffer-broken-data-uri": _skin_in_unread_buffer(
+                      "data:application/octet-stream;;base64,AA=="),
+                  "node-missing-mesh-camera-child-and-skin": _doc(
+                      nodes=[{"camera": 0, "mesh": 0, "skin": 0}, {}, {"children": [4]}])}
+
+
 def invalid_cases() -> list[Case]:
     """Files the Khronos validator rejects: refused with one line, or read where harmless."""
     json_text = _padded(_doc())
@@ -358,6 +418,10 @@ def invalid_cases() -> list[Case]:
              words=("node 1",)),
         Case("skin-unresolved-skeleton", _doc(nodes=[{}], skins=[{"joints": [0], "skeleton": 1}]),
              inspect=2, words=("skeleton",)),
+        *[Case(name, _rig_with(change), ".glb", inspect=2, words=("which is not an index",))
+          for name, change in NOT_INDICES.items()],
+        *[Case(name, data, inspect=2, words=("buffer 0" if "buffer" in name else "node 0",))
+          for name, data in UNREAD_BUFFERS.items()],
         Case("mesh-positions-of-unknown-type", _rig_with(lambda g: g["accessors"][0].update(
             type="NotaVEC3")), ".glb", inspect=2, words=("'NotaVEC3' is not a glTF accessor type",)),
         Case("skin-on-node-without-mesh", _doc(nodes=[{"skin": 0}, {}], skins=[{"joints": [1]}]),
@@ -594,6 +658,87 @@ def test_unresolved_skin_references_are_findings_with_the_khronos_count(tmp_path
                    f["pointer"].startswith(("/skins/0/", "/nodes/0/skin")) for f in found)
         assert sum(f["count"] for f in found) == theirs[path.parent.name] > 0, path.parent.name
     assert theirs["skin-unresolved-everything"] == 3
+
+
+# Khronos codes that a reference which is no index gives, and the pointers they are on.
+NOT_INDEX_CODES = ("INVALID_INDEX", "TYPE_MISMATCH", "SKIN_NO_COMMON_ROOT",
+                   "NODE_SKINNED_MESH_WITHOUT_SKIN", "UNRESOLVED_REFERENCE")
+
+
+def test_references_that_are_no_index_are_findings_with_the_khronos_codes(tmp_path: Path,
+                                                                           capsys):
+    """A skin, joint, skeleton, matrices accessor or target node that is negative or not an
+    integer: validate reports each under the validator's code, as many times, and still runs
+    its other rules; inspect and build refuse the file with one line (the cases' own test)."""
+    from conftest import validate_files
+
+    paths = []
+    for name in NOT_INDICES:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "a.glb").write_bytes(next(c for c in CASES if c.name == name).data)
+        paths.append(folder / "a.glb")
+    reports = {Path(r["file"]).parent.name: r for r in validate_files(paths)}
+    for path in paths:
+        name = path.parent.name
+        theirs = {code: sum(m["code"] == code for m in reports[name]["messages"])
+                  for code in NOT_INDEX_CODES}
+        code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+        findings = json.loads(stdout)["findings"]
+        ours = {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in NOT_INDEX_CODES}
+        assert code == 1 and "unreadable" not in {f["code"] for f in findings}, (name, stderr)
+        assert ours == theirs, name
+        assert theirs["INVALID_INDEX"] + theirs["TYPE_MISMATCH"] >= 1, name
+    # the validator finds no common root for a skin none of whose joints is a node
+    assert sum(m["code"] == "SKIN_NO_COMMON_ROOT" for m in
+               reports["skin-no-joint-is-a-node"]["messages"]) == 1
+    assert {m["code"] for m in reports["node-string-skin"]["messages"]} >= {
+        "TYPE_MISMATCH", "NODE_SKINNED_MESH_WITHOUT_SKIN"}
+
+
+def test_rules_that_need_no_data_report_when_a_buffer_cannot_be_read(tmp_path: Path, capsys):
+    """The validator reports a buffer it cannot read, or a node's mesh that does not exist, and
+    still checks the skins; so does validate: each is an unreadable finding (exit 2), and the
+    skin's problems are reported under the validator's codes, as many times."""
+    from conftest import validate_files
+
+    paths = []
+    for name, data in UNREAD_BUFFERS.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "a.gltf").write_bytes(data)
+        paths.append(tmp_path / name / "a.gltf")
+    reports = {Path(r["file"]).parent.name: r for r in validate_files(paths)}
+    for path in paths:
+        name = path.parent.name
+        skin_codes = {"SKIN_IBM_INVALID_FORMAT": 1, "SKIN_NO_COMMON_ROOT": 1}
+        if name.startswith("node"):
+            skin_codes = {"UNRESOLVED_REFERENCE": 1}  # on /nodes/0/skin; the others are not
+        theirs = {k: sum(m["code"] == k and (k != "UNRESOLVED_REFERENCE" or
+                                             m["pointer"] == "/nodes/0/skin")
+                         for m in reports[name]["messages"]) for k in skin_codes}
+        code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+        findings = json.loads(stdout)["findings"]
+        ours = {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in skin_codes}
+        assert theirs == ours == skin_codes, name
+        assert code == 2, name
+        unread = [f["message"] for f in findings if f["code"] == "unreadable"]
+        assert len(unread) == (3 if name.startswith("node") else 1), (name, unread)
+        assert all(("buffer 0" if "buffer" in name else "node") in m for m in unread), unread
+
+
+def test_values_of_a_forbidden_format_still_have_their_count_checked(tmp_path: Path, capsys):
+    from conftest import validate_files
+
+    path = tmp_path / "a.gltf"
+    path.write_bytes(_scale_values_wrong_twice())
+    codes = ("ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
+             "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT")
+    report = validate_files([path])[0]
+    theirs = {k: sum(m["code"] == k for m in report["messages"]) for k in codes}
+    code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+    findings = json.loads(stdout)["findings"]
+    assert {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in codes} == theirs
+    assert theirs == {k: 1 for k in codes} and code == 1
 
 
 def test_empty_arrays_of_the_input_are_left_out_of_outputs(tmp_path: Path, capsys):

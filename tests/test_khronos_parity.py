@@ -35,6 +35,10 @@ ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
                                        r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "INVALID_INDEX": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+    "TYPE_MISMATCH": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
+                                r"(skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
@@ -438,6 +442,15 @@ def output_format(a):
     sampler["output"] = a.accessor(np.zeros((count, 3)), FLOAT, "VEC3")
 
 
+def output_format_and_count(a):
+    # a format glTF forbids does not spare the count its own check
+    _, channel, sampler = _sampler(a, "rotation")
+    if sampler is None:
+        return False
+    count = a.gltf["accessors"][sampler["input"]]["count"]
+    sampler["output"] = a.accessor(np.zeros((count + 1, 3)), FLOAT, "VEC3")
+
+
 def output_too_few(a):
     _, _, sampler = _sampler(a, keys=2)
     if sampler is None:
@@ -537,6 +550,53 @@ def target_missing(a):
     channel["target"]["node"] = len(a.gltf["nodes"]) + 5
 
 
+def skin_joint_negative(a):
+    skin = a.gltf["skins"][0]
+    skin["joints"][len(skin["joints"]) // 2] = -1
+
+
+def skin_joints_none_a_node(a):
+    # every joint: the validator then finds no common root either
+    skin = a.gltf["skins"][-1]
+    skin["joints"] = [-1 - k if k % 2 else k + 0.5 for k in range(len(skin["joints"]))]
+
+
+def skin_skeleton_fractional(a):
+    a.gltf["skins"][0]["skeleton"] = 0.5
+
+
+def skin_ibm_negative(a):
+    a.gltf["skins"][-1]["inverseBindMatrices"] = -3
+
+
+def node_skin_negative(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    next(n for n in a.gltf["nodes"] if n.get("skin") == s)["skin"] = -1
+
+
+def node_skin_string(a):
+    s, _ = _skinned(a)
+    if s is None:
+        return False
+    next(n for n in a.gltf["nodes"] if n.get("skin") == s)["skin"] = str(s)
+
+
+def target_negative(a):
+    _, channel, _ = _sampler(a)
+    if channel is None:
+        return False
+    channel["target"]["node"] = -4
+
+
+def target_fractional(a):
+    _, channel, _ = _sampler(a)
+    if channel is None:
+        return False
+    channel["target"]["node"] = 1.25
+
+
 # mutation -> the Khronos code it must make the validator report on at least one sample
 MUTATIONS = {
     weights_unnormalized: "ACCESSOR_WEIGHTS_NON_NORMALIZED",
@@ -578,6 +638,7 @@ MUTATIONS = {
     output_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_too_few: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     output_format: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_FORMAT",
+    output_format_and_count: "ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT",
     cubic_one_key: "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS",
     rotation_not_unit: "ACCESSOR_ANIMATION_SAMPLER_OUTPUT_NON_NORMALIZED_QUATERNION",
     translation_not_finite: "ACCESSOR_INVALID_FLOAT",
@@ -592,6 +653,14 @@ MUTATIONS = {
     skin_ibm_missing: "UNRESOLVED_REFERENCE",
     node_skin_missing: "UNRESOLVED_REFERENCE",
     skin_without_mesh: "UNSATISFIED_DEPENDENCY",
+    skin_joint_negative: "INVALID_INDEX",
+    skin_joints_none_a_node: "INVALID_INDEX",
+    skin_skeleton_fractional: "TYPE_MISMATCH",
+    skin_ibm_negative: "INVALID_INDEX",
+    node_skin_negative: "INVALID_INDEX",
+    node_skin_string: "TYPE_MISMATCH",
+    target_negative: "INVALID_INDEX",
+    target_fractional: "TYPE_MISMATCH",
 }
 
 

@@ -128,7 +128,7 @@ class FileCheck:
         self.gltf: dict = {}
         self.relaxed: tuple[str, ...] = ()  # codes the profile makes warnings
         self.compressed: set[int] = set()  # accessors whose values could not be checked
-        self.missing_joints: set[int] = set()  # skins with a joint past the node array
+        self.missing_joints: dict[int, int] = {}  # skin -> how many of its joints are no node
 
     def add(self, code: str, message: str, pointer: str | None = None, line: int | None = None,
             sidecar: str | None = None, count: int = 1) -> None:
@@ -179,10 +179,12 @@ class FileCheck:
 
 def check_file(fc: FileCheck) -> None:
     try:
-        fc.doc, fc.gltf, patched = reading.read(fc.path, fc.options.resource_root)
+        fc.doc, fc.gltf, patched, failed = reading.read(fc.path, fc.options.resource_root)
     except SkellodError as exc:
         _unreadable(fc, exc)
         return
+    for exc in failed:  # still unreadable, but the rules that need no data run
+        _unreadable(fc, exc)
     try:
         _stages(fc, patched)
     except SkellodError as exc:  # data that only decoding reveals, e.g. a bad sparse accessor
@@ -201,8 +203,10 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     config, side = _sidecar(fc)
     targets = _targets(fc, config, side)
     fc.report(patched)
-    fc.missing_joints = {int(p.pointer.split("/")[2]) for p in patched
-                         if p.code == "skin-reference-missing" and "/joints/" in p.pointer}
+    for p in patched:
+        if p.code in ("skin-reference-missing", "skin-reference-invalid") and "/joints/" in p.pointer:
+            skin = int(p.pointer.split("/")[2])
+            fc.missing_joints[skin] = fc.missing_joints.get(skin, 0) + 1
     fc.mark(*HIERARCHY_RULES)
     fixed = graph.hierarchy(fc)
     fc.mark(*NODE_RULES)
@@ -232,8 +236,9 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     if fc.compressed:
         fc.mark("data-compressed")
         fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold data skellod cannot "
-               "decode (Draco or meshopt compressed, or in a buffer declared without data): the "
-               "rules that need their values did not run on them", count=len(fc.compressed))
+               "decode (Draco or meshopt compressed, or in a buffer without data or that cannot "
+               "be read): the rules that need their values did not run on them",
+               count=len(fc.compressed))
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

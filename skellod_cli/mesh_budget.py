@@ -98,31 +98,35 @@ class Meshes:
             m = self.doc.json["nodes"][n]["mesh"]
             if self.probes is None:
                 self.probes = verify.probe_poses(self.doc, self.nodes)
-            if m in matches:
-                source, bind = matches[m]
-                corr = deviation.settle(bind, self.probes[n])
-                out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
-                continue
-            source, tris, base = [], [], 0
-            for p in range(len(nm.offsets) - 1):
-                entry = plan.primitives.get((m, p))
-                lay = entry.layout if entry is not None else None
-                first, count = int(nm.offsets[p]), int(nm.offsets[p + 1] - nm.offsets[p])
-                if lay is None:  # kept as it is (too small, not triangles)
-                    source.append(np.arange(first, first + count, dtype=np.int64))
-                    inside = (nm.triangles >= first) & (nm.triangles < first + count)
-                    tris.append(nm.triangles[inside.all(axis=1)] - first + base)
-                else:
-                    source.append(first + lay.order[:lay.prefix[level]].astype(np.int64))
-                    tris.append(lay.indices[level].astype(np.int64).reshape(-1, 3) + base)
-                base += len(source[-1])
-            source = np.concatenate(source) if source else np.zeros(0, np.int64)
-            tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
-            bind = deviation.match(nm.positions, nm.triangles, nm.positions[source], tris, source)
-            matches[m] = (source, bind)
+            if m not in matches:
+                matches[m] = self._bind_match(plan, nm, m, level)
+            source, bind = matches[m]
             corr = deviation.settle(bind, self.probes[n])
             out[n] = NodeLod(source, corr, deviation.on_source(corr, source))
         return out
+
+    @staticmethod
+    def _bind_match(plan: mesh_lods.MeshPlan, nm: verify.NodeMesh, m: int, level: int
+                    ) -> tuple[np.ndarray, deviation.Match]:
+        """Mesh `m`'s LOD `level` in the plan: the input vertex of each LOD vertex, and its
+        bind-pose match with the input's mesh."""
+        source, tris, base = [], [], 0
+        for p in range(len(nm.offsets) - 1):
+            entry = plan.primitives.get((m, p))
+            lay = entry.layout if entry is not None else None
+            first, count = int(nm.offsets[p]), int(nm.offsets[p + 1] - nm.offsets[p])
+            if lay is None:  # kept as it is (too small, not triangles)
+                source.append(np.arange(first, first + count, dtype=np.int64))
+                inside = (nm.triangles >= first) & (nm.triangles < first + count)
+                tris.append(nm.triangles[inside.all(axis=1)] - first + base)
+            else:
+                source.append(first + lay.order[:lay.prefix[level]].astype(np.int64))
+                tris.append(lay.indices[level].astype(np.int64).reshape(-1, 3) + base)
+            base += len(source[-1])
+        source = np.concatenate(source) if source else np.zeros(0, np.int64)
+        tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
+        return source, deviation.match(nm.positions, nm.triangles, nm.positions[source], tris,
+                                      source)
 
 
 def fewest_triangles(rungs: list[float], within) -> float:

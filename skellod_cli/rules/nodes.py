@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
-from skellod_cli.rules import QUATERNION_TOLERANCE, Problem, pointer
-from skellod_cli.transform import column_major, decompose
+from skellod_cli.rules import Problem, pointer
+from skellod_cli.rules import animation as animation_rules
+from skellod_cli.transform import column_major, decompose, normalize
 
 TRS = ("translation", "rotation", "scale")
 
@@ -28,15 +29,14 @@ def rotation_out_of_range(gltf: dict) -> dict[int, list[int]]:
 
 
 def rotation_not_unit(gltf: dict) -> list[int]:
-    """Nodes whose rotation (within [-1, 1]) is off unit length by more than
-    QUATERNION_TOLERANCE, the validator's tolerance for rotations."""
-    out = []
-    for n, node in enumerate(gltf.get("nodes", [])):
-        r = node.get("rotation")
-        if _numbers(r, 4) and all(-1.0 <= v <= 1.0 for v in r):
-            if abs(1.0 - math.sqrt(sum(v * v for v in r))) > QUATERNION_TOLERANCE:
-                out.append(n)
-    return out
+    """Nodes whose rotation (within [-1, 1]) is off unit length: the rule of rotation keys."""
+    nodes = [n for n, node in enumerate(gltf.get("nodes", []))
+             if _numbers(node.get("rotation"), 4) and all(-1.0 <= v <= 1.0
+                                                          for v in node["rotation"])]
+    if not nodes:
+        return []
+    q = np.array([gltf["nodes"][n]["rotation"] for n in nodes], np.float64)
+    return [n for n, off in zip(nodes, animation_rules.rotation_not_unit(q, False)) if off]
 
 
 def matrix_and_trs(gltf: dict) -> list[int]:
@@ -97,9 +97,7 @@ def repaired(gltf: dict) -> None:
         node.update(translation=[float(v) for v in t], rotation=[float(v) for v in r],
                     scale=[float(v) for v in s])
     for n in list(rotation_out_of_range(gltf)) + rotation_not_unit(gltf):
-        r = nodes[n]["rotation"]
-        length = math.sqrt(sum(v * v for v in r))
-        nodes[n]["rotation"] = [v / length for v in r] if length > 0 else [0.0, 0.0, 0.0, 1.0]
+        nodes[n]["rotation"] = [float(v) for v in normalize(np.array(nodes[n]["rotation"], float))]
     for n in matrix_and_trs(gltf):
         for key in TRS:
             nodes[n].pop(key, None)

@@ -58,3 +58,26 @@ def at_line(sidecar: Path, line: int | None) -> str:
 
 def is_index(value, count: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < count
+
+
+def past(value, count: int) -> bool:
+    """Whether `value` is an index past the end of an array of `count` items."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= count
+
+
+def not_index_code(rule: str, value) -> str:
+    """The glTF-Validator's two codes for a reference that is no index: INVALID_INDEX for a
+    negative integer, TYPE_MISMATCH for any other value."""
+    negative = isinstance(value, int) and not isinstance(value, bool) and value < 0
+    return f"{rule}-invalid" if negative else f"{rule}-type"
+
+
+def not_index(value) -> str:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return "but an index cannot be negative"
+    return "but an index must be a non-negative integer"
+
+
+def show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."

@@ -13,7 +13,17 @@ from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
-from skellod_cli.rules.names import anim_text, is_index, node_text, ptr, skin_text
+from skellod_cli.rules.names import (
+    anim_text,
+    is_index,
+    node_text,
+    not_index,
+    not_index_code,
+    past,
+    ptr,
+    show,
+    skin_text,
+)
 from skellod_cli.rules.skins import ibm_format_ok
 
 
@@ -189,7 +199,7 @@ def _drop_unresolved_node_references(gltf: dict, file: str) -> list[InputError]:
     def kept(items: list, where: str) -> list:
         for c in items:
             if not is_index(c, len(nodes)):
-                out.append(InputError(f"{where} refers to node {_show(c)}, but there are "
+                out.append(InputError(f"{where} refers to node {show(c)}, but there are "
                                       f"{len(nodes)}", file))
         return [c for c in items if is_index(c, len(nodes))]
 
@@ -198,7 +208,7 @@ def _drop_unresolved_node_references(gltf: dict, file: str) -> list[InputError]:
             continue
         for key, kind in (("mesh", "meshes"), ("camera", "cameras")):
             if key in node and not is_index(node[key], count[kind]):
-                out.append(InputError(f"node {n} refers to {key} {_show(node[key])}, but there "
+                out.append(InputError(f"node {n} refers to {key} {show(node[key])}, but there "
                                       f"are {count[kind]}", file))
                 del node[key]
         if isinstance(node.get("children"), list):
@@ -222,12 +232,12 @@ def _patch_references(gltf: dict) -> list[Problem]:
             if isinstance(target, dict) and "node" in target and not is_index(target["node"], len(nodes)):
                 node, where = target["node"], f"{anim_text(gltf, a)} channel {c} ({target.get('path')})"
                 at = ptr("animations", a, "channels", c, "target", "node")
-                if _past(node, len(nodes)):
+                if past(node, len(nodes)):
                     out.append(Problem("anim-target-missing", f"{where} targets node {node!r}, "
                                        f"but the file has {len(nodes)} nodes", at))
                 else:
-                    out.append(Problem(_not_index_code("anim-target", node),
-                                       f"{where} targets node {_show(node)}, {_not_index(node)}", at))
+                    out.append(Problem(not_index_code("anim-target", node),
+                                       f"{where} targets node {show(node)}, {not_index(node)}", at))
                 del target["node"]
     return out
 
@@ -246,14 +256,14 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
     placeholders: dict[tuple[str, str], int] = {}
     for n, node in enumerate(nodes if isinstance(nodes, list) else []):
         if isinstance(node, dict) and "skin" in node and not is_index(node["skin"], len(skins)):
-            if _past(node["skin"], len(skins)):
+            if past(node["skin"], len(skins)):
                 out.append(Problem("skin-reference-missing", f"{node_text(gltf, n)} has skin "
                                    f"{node['skin']}, but the file has {len(skins)} skins",
                                    ptr("nodes", n, "skin")))
             else:
-                out.append(Problem(_not_index_code("skin-reference", node["skin"]),
-                                   f"{node_text(gltf, n)} has skin {_show(node['skin'])}, "
-                                   f"{_not_index(node['skin'])}", ptr("nodes", n, "skin")))
+                out.append(Problem(not_index_code("skin-reference", node["skin"]),
+                                   f"{node_text(gltf, n)} has skin {show(node['skin'])}, "
+                                   f"{not_index(node['skin'])}", ptr("nodes", n, "skin")))
             if "mesh" not in node:  # the validator still says the skin needs a mesh
                 out.append(Problem("skin-node-without-mesh", f"{node_text(gltf, n)} has a skin "
                                    "but no mesh", ptr("nodes", n, "skin")))
@@ -263,25 +273,25 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
             continue
         joints = skin.get("joints") if isinstance(skin.get("joints"), list) else []
         for k, j in enumerate(joints):
-            if _past(j, count):
+            if past(j, count):
                 out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} joint {k} is "
                                    f"node {j}, but the file has {count} nodes",
                                    ptr("skins", s, "joints", k)))
             elif not is_index(j, count):  # in an array of indices any other value is one code
                 out.append(Problem("skin-reference-invalid", f"{skin_text(gltf, s)} joint {k} is "
-                                   f"{_show(j)}, {_not_index(j)}", ptr("skins", s, "joints", k)))
+                                   f"{show(j)}, {not_index(j)}", ptr("skins", s, "joints", k)))
         for key, kind, limit in (("skeleton", "node", count),
                                  ("inverseBindMatrices", "accessor", len(accessors))):
             if key not in skin or skin[key] is None or is_index(skin[key], limit):
                 continue
-            if _past(skin[key], limit):
+            if past(skin[key], limit):
                 out.append(Problem("skin-reference-missing", f"{skin_text(gltf, s)} {key} is "
                                    f"{kind} {skin[key]}, but the file has {limit} {kind}s",
                                    ptr("skins", s, key)))
             else:
-                out.append(Problem(_not_index_code("skin-reference", skin[key]),
-                                   f"{skin_text(gltf, s)} {key} is {_show(skin[key])}, "
-                                   f"{_not_index(skin[key])}", ptr("skins", s, key)))
+                out.append(Problem(not_index_code("skin-reference", skin[key]),
+                                   f"{skin_text(gltf, s)} {key} is {show(skin[key])}, "
+                                   f"{not_index(skin[key])}", ptr("skins", s, key)))
             del skin[key]
         if all(is_index(j, count) for j in joints):
             continue
@@ -294,34 +304,11 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
                 key = (type(j).__name__, repr(j))  # True and 1, or 1 and 1.5, stay apart
                 if key not in placeholders:
                     placeholders[key] = len(nodes)
-                    nodes.append({"name": f"(missing node {_show(j)})"})
+                    nodes.append({"name": f"(missing node {show(j)})"})
                     if root is not None:
                         nodes[root].setdefault("children", []).append(placeholders[key])
                 joints[k] = placeholders[key]
     return out
-
-
-def _not_index_code(rule: str, value) -> str:
-    """The glTF-Validator's two codes for a reference that is no index: INVALID_INDEX for a
-    negative integer, TYPE_MISMATCH for any other value."""
-    negative = isinstance(value, int) and not isinstance(value, bool) and value < 0
-    return f"{rule}-invalid" if negative else f"{rule}-type"
-
-
-def _not_index(value) -> str:
-    if isinstance(value, int) and not isinstance(value, bool):
-        return "but an index cannot be negative"
-    return "but an index must be a non-negative integer"
-
-
-def _show(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def _past(value, count: int) -> bool:
-    """Whether `value` is an index past the end of an array of `count` items."""
-    return isinstance(value, int) and not isinstance(value, bool) and value >= count
 
 
 def _top(nodes: list, start: int | None) -> int | None:

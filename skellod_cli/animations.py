@@ -57,6 +57,19 @@ def prune_animations(out: Output, ch: Character) -> None:
         _keep_channels(animation, kept)
 
 
+def fill_empty(out: Output, ch: Character) -> None:
+    """Give each animation of `out` without channels one still channel: the first joint that
+    has no matrix, held at its rotation at time 0. glTF requires channels and samplers, and the
+    clip keeps its index and name and moves nothing (what REPAIRS says of such a clip)."""
+    nodes = out.json.get("nodes", [])
+    still = next((int(n) for n in ch.skeleton.nodes if "matrix" not in nodes[n]), None)
+    for animation in out.json.get("animations", []):
+        if animation.get("channels") or still is None:
+            continue
+        animation["samplers"] = []  # without channels, none is used
+        animation["channels"] = [_constant_channel(out, animation, still, (0.0, 0.0))]
+
+
 def _attached(node: dict) -> bool:
     return "mesh" in node or "camera" in node or LIGHTS in node.get("extensions", {})
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from skellod_cli import anim, budgets, mesh_lods, verify
 from skellod_cli import manifest as manifest_mod
-from skellod_cli.animations import prune_animations
+from skellod_cli.animations import fill_empty, prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
     Character,
@@ -174,6 +174,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
                 outputs.append((out, skinned))
             if plan.level > 0 and not options.keep_animations:
                 prune_animations(out, ch)
+            fill_empty(out, ch)  # after pruning, which reads the input's key times
             name = f"{stem}.lod{plan.level}.{suffix}"
             with _timed(timings, "write"):
                 encoded = _encode(out, options.out_dir, name, options.format, image_uris)

@@ -5,20 +5,32 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.gltf_io.reader import Document
+from skellod_cli.gltf_io.structure import set_gaps
 
 
 def influence_sets(attrs: dict) -> int:
-    """Number of consecutive JOINTS_n/WEIGHTS_n pairs among a primitive's attributes."""
+    """Number of consecutive JOINTS_n/WEIGHTS_n pairs among a primitive's attributes; 0 where
+    the sets of either kind are numbered with a gap, which glTF then ignores."""
+    if set_gaps(attrs):
+        return 0
     n = 0
     while f"JOINTS_{n}" in attrs and f"WEIGHTS_{n}" in attrs:
         n += 1
     return n
 
 
+def set_counts(attrs: dict) -> tuple[int, int]:
+    """(JOINTS_n, WEIGHTS_n) sets as the glTF-Validator counts them: none of a kind whose sets
+    are numbered with a gap."""
+    names = [a.partition("_")[0] for a in attrs]
+    gaps = set_gaps(attrs)
+    return tuple(0 if kind in gaps else names.count(kind) for kind in ("JOINTS", "WEIGHTS"))
+
+
 def has_joints(prim: dict) -> bool:
     """Whether a primitive has influences: JOINTS_n and WEIGHTS_n sets, as many of each."""
-    names = [a.partition("_")[0] for a in prim.get("attributes", {})]
-    return 0 < names.count("JOINTS") == names.count("WEIGHTS")
+    joints, weights = set_counts(prim.get("attributes", {}))
+    return 0 < joints == weights
 
 
 def mesh_has_joints(mesh: dict) -> bool:

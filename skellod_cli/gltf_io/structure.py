@@ -464,6 +464,18 @@ def _semantic(name: str) -> str:
     return base if base in ("JOINTS", "WEIGHTS") and index.isdigit() else name
 
 
+def set_gaps(attrs: dict) -> list[str]:
+    """"JOINTS" and "WEIGHTS" where a primitive's sets of that kind are not numbered 0, 1, ...
+    without a gap, as glTF requires; the glTF-Validator then ignores every set of the kind."""
+    out = []
+    for kind in ("JOINTS", "WEIGHTS"):
+        sets = [int(i) for base, _, i in (name.partition("_") for name in attrs)
+                if base == kind and i.isdigit()]
+        if sets and max(sets) + 1 != len(sets):
+            out.append(kind)
+    return out
+
+
 def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
     accessors = _entries(gltf, "accessors")
 
@@ -504,6 +516,9 @@ def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
             weights = sum(1 for name in prim["attributes"] if _semantic(name) == "WEIGHTS")
             if joints != weights:
                 p.add(f"{where}: {joints} JOINTS attribute(s) but {weights} WEIGHTS")
+            for kind in set_gaps(prim["attributes"]):
+                p.add(f"{where}: its {kind}_n sets are not numbered 0, 1, ... without a gap, as "
+                      "glTF requires")
             if "indices" in prim and usable(prim["indices"], f"{where} indices"):
                 a = prim["indices"]
                 acc = accessors[a]
@@ -667,7 +682,11 @@ def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
             ok = True
             for key in ("input", "output"):
                 a_ = sampler.get(key)
-                ok &= ref(a_, "accessors", f"{where} {key}") and accessors_ok[a_]
+                if key not in sampler:
+                    p.add(f"{where} has no {key}")
+                    ok = False
+                else:
+                    ok &= ref(a_, "accessors", f"{where} {key}") and accessors_ok[a_]
             interpolation = sampler.get("interpolation", "LINEAR")
             if interpolation not in INTERPOLATIONS:
                 p.add(f"{where}: unknown interpolation {_show(interpolation)}")
@@ -684,16 +703,25 @@ def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
             good.append(ok)
         for c, channel in enumerate(channels):
             where = f"animation {a} channel {c}"
+            if isinstance(channel, dict) and "target" not in channel:
+                p.add(f"{where} has no target")
+                continue
             if not isinstance(channel, dict) or not isinstance(channel.get("target"), dict):
                 p.add(f"{where}: target must be an object")
                 continue
             s = channel.get("sampler")
+            if "sampler" not in channel:
+                p.add(f"{where} has no sampler")
+                continue
             if not _is_int(s) or not 0 <= s < len(samplers):
                 p.add(f"{where} refers to sampler {_show(s)}, but the animation has "
                       f"{len(samplers)}")
                 continue
             target = channel["target"]
             path = target.get("path")
+            if "path" not in target:
+                p.add(f"{where}: its target has no path")
+                continue
             if not isinstance(path, str):
                 p.add(f"{where}: target path must be a name")
                 continue

@@ -5,9 +5,20 @@ from __future__ import annotations
 import numpy as np
 
 from skellod_cli.components import BYTE, FLOAT, SHORT, UNSIGNED_BYTE, UNSIGNED_SHORT
-from skellod_cli.gltf_io.structure import PATH_TYPES
+from skellod_cli.gltf_io.structure import INTERPOLATIONS, PATH_TYPES
 from skellod_cli.rules import QUATERNION_TOLERANCE, Problem, pointer
-from skellod_cli.rules.names import anim_text
+from skellod_cli.rules.names import (
+    LISTED,
+    anim_text,
+    is_index,
+    not_index,
+    not_index_code,
+    past,
+    show,
+)
+
+# With this extension used, "pointer" is a target path too (the extension names the property).
+POINTER_EXTENSION = "KHR_animation_pointer"
 
 # the component types glTF allows for each channel path's values (normalized if integer)
 OUTPUT_COMPONENTS = {"translation": {FLOAT}, "scale": {FLOAT},
@@ -20,6 +31,101 @@ def output_format_ok(acc: dict, path: str) -> bool:
     ctype = acc.get("componentType")
     return (acc.get("type") == PATH_TYPES[path] and ctype in OUTPUT_COMPONENTS[path]
             and (ctype == FLOAT) != bool(acc.get("normalized", False)))
+
+
+def linked(anim: dict) -> bool:
+    """Whether the validator checks an animation's samplers and channels: it checks nothing
+    more of one whose channels or samplers are missing or empty (a finding of its own)."""
+    return all(isinstance(anim.get(k), list) and anim[k] for k in ("channels", "samplers"))
+
+
+def checked(gltf: dict) -> list[tuple[int, dict]]:
+    """(index, animation) of each animation the validator checks (see `linked`)."""
+    return [(a, anim) for a, anim in enumerate(gltf.get("animations", [])) if linked(anim)]
+
+
+def sampler_of(anim: dict, channel: dict) -> dict | None:
+    """The sampler a channel names, None where it names none."""
+    s = channel.get("sampler")
+    return anim["samplers"][s] if is_index(s, len(anim["samplers"])) else None
+
+
+def accessor_of(gltf: dict, sampler: dict | None, key: str) -> int | None:
+    """A sampler's "input" or "output" accessor, None where it names none."""
+    i = sampler.get(key) if sampler is not None else None
+    return i if is_index(i, len(gltf.get("accessors", []))) else None
+
+
+def structure_problems(gltf: dict) -> list[Problem]:
+    """Per animation and code, as the validator reports them: channels or samplers missing or
+    empty, a channel without sampler or target, a target without path, a sampler without input
+    or output, references that are no index, references past their array (only where the
+    animation is checked at all, see `linked`), interpolations and paths glTF does not define."""
+    paths = set(PATH_TYPES) | ({"pointer"} if POINTER_EXTENSION in gltf.get("extensionsUsed", [])
+                               else set())
+    out = []
+    for a, anim in enumerate(gltf.get("animations", [])):
+        found: dict[str, list[tuple[str, str]]] = {}  # code -> (what, pointer) of each issue
+        for code, what, at in _structure(anim, len(gltf.get("accessors", [])), paths):
+            found.setdefault(code, []).append((what, pointer("animations", a, *at)))
+        for code, items in found.items():
+            shown = "; ".join(what for what, _ in items[:LISTED])
+            more = f"; and {len(items) - LISTED} more" if len(items) > LISTED else ""
+            out.append(Problem(code, f"{anim_text(gltf, a)}: {shown}{more}", items[0][1],
+                               count=len(items)))
+    return out
+
+
+def _structure(anim: dict, accessors: int, paths: set[str]):
+    """(code, what, pointer parts below the animation) of each issue `structure_problems`
+    reports for one animation."""
+    for key in ("channels", "samplers"):
+        if key not in anim:
+            yield "anim-property-undefined", f"it has no {key}", ()
+        elif anim[key] == []:
+            yield "anim-structure-empty", f"its {key} array is empty", (key,)
+    samplers = anim.get("samplers", [])
+    for s, sampler in enumerate(samplers):
+        for key in ("input", "output"):
+            yield from _reference(anim, sampler, key, accessors, f"sampler {s}", f"sampler {s} "
+                                  f"{key}", "accessor", "the file", ("samplers", s))
+        interpolation = sampler.get("interpolation", "LINEAR")
+        if interpolation not in INTERPOLATIONS:
+            yield "anim-interpolation-unknown", (f"sampler {s} has interpolation "
+                                                 f"{show(interpolation)}, which glTF does not "
+                                                 "define (LINEAR, STEP, CUBICSPLINE); skellod "
+                                                 "cannot play it"), \
+                ("samplers", s, "interpolation")
+    for c, channel in enumerate(anim.get("channels", [])):
+        yield from _reference(anim, channel, "sampler", len(samplers), f"channel {c}",
+                              f"channel {c}", "sampler", "the animation", ("channels", c))
+        if "target" not in channel:
+            yield "anim-property-undefined", f"channel {c} has no target", ("channels", c)
+        elif "path" not in channel["target"]:
+            yield "anim-property-undefined", f"channel {c} has a target without path", \
+                ("channels", c, "target")
+        elif channel["target"]["path"] not in paths:
+            yield "anim-path-unknown", (f"channel {c} targets path "
+                                        f"{show(channel['target']['path'])}, which glTF does not "
+                                        "define; skellod does not play it"), \
+                ("channels", c, "target", "path")
+
+
+def _reference(anim: dict, holder: dict, key: str, count: int, owner: str, label: str,
+               kind: str, scope: str, at: tuple):
+    """The issue of `holder[key]`, an index into `scope`'s `count` `kind`s, if any; `owner`
+    names the holder, `label` the reference."""
+    value = holder.get(key)
+    if key not in holder:
+        yield "anim-property-undefined", f"{owner} has no {key}", at
+    elif past(value, count):
+        if linked(anim):  # the validator resolves nothing in an animation it skips
+            yield "anim-reference-missing", (f"{label} refers to {kind} {value}, but {scope} "
+                                             f"has {count}"), (*at, key)
+    elif not is_index(value, count):
+        yield not_index_code("anim-reference", value), (f"{label} refers to {kind} "
+                                                        f"{show(value)}, {not_index(value)}"), \
+            (*at, key)
 
 
 def bad_times(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +165,8 @@ def strided_sampler_data(gltf: dict) -> list[tuple[int, int, str]]:
     """(animation, sampler, "input" or "output") of every sampler accessor whose buffer view has
     a byteStride, which glTF forbids for animation data."""
     out = []
-    for a, anim in enumerate(gltf.get("animations", [])):
-        for s, sampler in enumerate(anim.get("samplers", [])):
+    for a, anim in checked(gltf):
+        for s, sampler in enumerate(anim["samplers"]):
             for key in ("input", "output"):
                 if _strided(gltf, sampler.get(key)):
                     out.append((a, s, key))
@@ -77,10 +183,10 @@ def inputs_without_bounds(gltf: dict) -> list[tuple[int, int]]:
     """(animation, sampler) whose key times accessor lacks min or max (glTF requires both)."""
     accessors = gltf.get("accessors", [])
     out = []
-    for a, anim in enumerate(gltf.get("animations", [])):
-        for s, sampler in enumerate(anim.get("samplers", [])):
+    for a, anim in checked(gltf):
+        for s, sampler in enumerate(anim["samplers"]):
             i = sampler.get("input")
-            if _index(i, len(accessors)) and ("min" not in accessors[i] or "max" not in accessors[i]):
+            if is_index(i, len(accessors)) and ("min" not in accessors[i] or "max" not in accessors[i]):
                 out.append((a, s))
     return out
 
@@ -91,14 +197,10 @@ def anim_input(gltf: dict, a: int, s: int) -> int:
 
 def _strided(gltf: dict, accessor) -> bool:
     accessors, views = gltf.get("accessors", []), gltf.get("bufferViews", [])
-    if not _index(accessor, len(accessors)):
+    if not is_index(accessor, len(accessors)):
         return False
     view = accessors[accessor].get("bufferView")
-    return _index(view, len(views)) and views[view].get("byteStride") is not None
-
-
-def _index(value, count: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < count
+    return is_index(view, len(views)) and views[view].get("byteStride") is not None
 
 
 def layout_problems(gltf: dict) -> list[Problem]:
@@ -135,21 +237,28 @@ def layout_problems(gltf: dict) -> list[Problem]:
 def channel_problems(gltf: dict) -> list[Problem]:
     """Per animation: channels that target the same node and path as an earlier channel, TRS
     channels on a node that has a matrix, and samplers with more values than their key times
-    call for (glTF requires exactly one per key, three for CUBICSPLINE)."""
+    call for (glTF requires exactly one per key, three for CUBICSPLINE). Like the validator,
+    the sampler checks skip a channel whose sampler, input or output names nothing, and the
+    count one a path glTF does not define."""
     nodes, accessors = gltf.get("nodes", []), gltf.get("accessors", [])
     out = []
-    for a, anim in enumerate(gltf.get("animations", [])):
-        channels, samplers = anim.get("channels", []), anim.get("samplers", [])
-        seen: dict[tuple[int, str], int] = {}
+    for a, anim in checked(gltf):
+        channels, samplers = anim["channels"], anim["samplers"]
+        # the validator compares a channel's target with the later ones' only where the channel
+        # names a sampler (even one that does not exist): so many pairs each later one makes
+        named: dict[tuple[int, str], int] = {}
+        pairs = 0
         duplicates, matrix, counts, no_morphs, skinned, formats = [], [], [], [], [], []
         for c, channel in enumerate(channels):
-            target = channel["target"]
-            if "node" not in target or not _index(target["node"], len(nodes)):
+            target = channel.get("target")
+            if target is None or "node" not in target or not is_index(target["node"], len(nodes)):
                 continue
             key = (target["node"], target.get("path"))
-            if key in seen:
+            if named.get(key):
                 duplicates.append(c)
-            seen.setdefault(key, c)
+                pairs += named[key]
+            if _names_sampler(channel):
+                named[key] = named.get(key, 0) + 1
             node = nodes[target["node"]]
             if target.get("path") in ("translation", "rotation", "scale"):
                 if "matrix" in node:
@@ -158,20 +267,22 @@ def channel_problems(gltf: dict) -> list[Problem]:
                     skinned.append(c)
             elif target.get("path") == "weights" and not _morph_targets(gltf, node):
                 no_morphs.append(c)
-            sampler = samplers[channel["sampler"]]
-            if target.get("path") in PATH_TYPES and not output_format_ok(
-                    accessors[sampler["output"]], target["path"]):
+            sampler = sampler_of(anim, channel)
+            output = accessor_of(gltf, sampler, "output")
+            if output is None or target.get("path") not in PATH_TYPES:
+                continue
+            if not output_format_ok(accessors[output], target["path"]):
                 formats.append(c)  # its count is still checked, as by the validator
-            expected = accessors[sampler["input"]]["count"]
+            keys = accessor_of(gltf, sampler, "input")
+            if keys is None:
+                continue
+            expected = accessors[keys]["count"]
             expected *= 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
             if target.get("path") == "weights":
                 expected *= _morph_targets(gltf, node)
-            if expected and accessors[sampler["output"]]["count"] != expected:  # more or fewer
+            if expected and accessors[output]["count"] != expected:  # more or fewer
                 counts.append(c)
         name = anim_text(gltf, a)
-        # the validator reports each later channel once per earlier one with the same target
-        pairs = sum(sum(1 for d in channels[:c] if _same_target(d, channels[c]))
-                    for c in duplicates)
         if duplicates:
             out.append(Problem("anim-duplicate-target", f"{name}: {len(duplicates)} channel(s) "
                                f"target the same node and path as an earlier channel (first: "
@@ -185,7 +296,8 @@ def channel_problems(gltf: dict) -> list[Problem]:
                                pointer("animations", a, "channels", matrix[0], "target"),
                                count=len(matrix)))
         few = [s for s, sampler in enumerate(samplers) if sampler.get("interpolation") ==
-               "CUBICSPLINE" and accessors[sampler["input"]]["count"] < 2]
+               "CUBICSPLINE" and accessor_of(gltf, sampler, "input") is not None
+               and accessors[sampler["input"]]["count"] < 2]
         if few:
             out.append(Problem("anim-cubic-one-key", f"{name}: {len(few)} CUBICSPLINE sampler(s) "
                                f"have fewer than 2 keys (first: sampler {few[0]})",
@@ -231,16 +343,17 @@ def times_not_float(gltf: dict) -> list[tuple[int, int]]:
     """(animation, sampler) whose key times accessor is not float SCALAR, as glTF requires."""
     accessors = gltf.get("accessors", [])
     out = []
-    for a, anim in enumerate(gltf.get("animations", [])):
-        for s, sampler in enumerate(anim.get("samplers", [])):
+    for a, anim in checked(gltf):
+        for s, sampler in enumerate(anim["samplers"]):
             i = sampler.get("input")
-            if _index(i, len(accessors)) and (
+            if is_index(i, len(accessors)) and (
                     accessors[i].get("type") != "SCALAR" or accessors[i].get("componentType") != FLOAT
                     or accessors[i].get("normalized", False)):
                 out.append((a, s))
     return out
 
 
-def _same_target(a: dict, b: dict) -> bool:
-    ta, tb = a["target"], b["target"]
-    return "node" in ta and ta.get("node") == tb.get("node") and ta.get("path") == tb.get("path")
+def _names_sampler(channel: dict) -> bool:
+    """Whether a channel's sampler is an index at all, if maybe past the samplers."""
+    s = channel.get("sampler")
+    return isinstance(s, int) and not isinstance(s, bool) and s >= 0

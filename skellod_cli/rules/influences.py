@@ -8,6 +8,7 @@ import numpy as np
 
 from skellod_cli.components import FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT
 from skellod_cli.gltf_io.influences import influence_sets
+from skellod_cli.gltf_io.structure import set_gaps
 from skellod_cli.rules import WEIGHT_SUM_EPSILON, Problem, pointer, stored
 from skellod_cli.rules.names import prim_text, skin_text
 
@@ -45,6 +46,25 @@ def attribute_formats(gltf: dict) -> list[Problem]:
                                    "normalized unsigned byte or short, VEC4)",
                                    pointer("meshes", m, "primitives", p, "attributes", bad[0][0]),
                                    count=len(bad)))
+    return out
+
+
+def set_gap_problems(gltf: dict) -> list[Problem]:
+    """Primitives (of any mesh) whose JOINTS_n or WEIGHTS_n sets are numbered with a gap: one
+    issue per kind, as the validator counts them; it then ignores every set of that kind."""
+    out = []
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            attrs = prim.get("attributes", {})
+            gaps = set_gaps(attrs)
+            if gaps:
+                names = ", ".join(sorted(a for a in attrs if a.partition("_")[0] in gaps))
+                out.append(Problem("skin-attributes-gap", f"{prim_text(gltf, m, p)}: its "
+                                   f"{' and '.join(f'{k}_n' for k in gaps)} sets ({names}) are not "
+                                   "numbered 0, 1, ... without a gap, as glTF requires; glTF "
+                                   "ignores them, so the primitive has no influences",
+                                   pointer("meshes", m, "primitives", p, "attributes"),
+                                   count=len(gaps)))
     return out
 
 
@@ -163,7 +183,8 @@ def skinned(gltf: dict) -> list[tuple[int, int, int, int]]:
     fewest: dict[int, int] = {}
     skins = gltf.get("skins", [])
     for node in gltf.get("nodes", []):
-        if "mesh" in node and "skin" in node:
+        # a skin without joints: the validator checks no influences against it
+        if "mesh" in node and "skin" in node and skins[node["skin"]]["joints"]:
             m, s = node["mesh"], node["skin"]
             if m not in fewest or len(skins[s]["joints"]) < len(skins[fewest[m]]["joints"]):
                 fewest[m] = s

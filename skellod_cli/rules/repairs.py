@@ -33,6 +33,11 @@ REPAIRS = {
                            "plays the matrix",
     "anim-target-matrix": "the node is written with the translation, rotation and scale of its "
                           "matrix, which skellod plays the channels over",
+    "anim-structure-empty": "it is written with one channel holding a joint still, so the clip "
+                            "keeps its place and moves nothing",
+    "anim-property-undefined": "it is written with one channel holding a joint still, so the "
+                               "clip keeps its place and moves nothing",
+    "anim-path-unknown": "carried into the outputs unchanged",
 }
 
 
@@ -54,6 +59,7 @@ def input_problems(doc: Document) -> list[Problem]:
         found = influence_rules.check(read_joints(doc, attrs, sets), read_weights(doc, attrs, sets),
                                       len(gltf["skins"][s]["joints"]))
         out += influence_rules.problems(gltf, m, p, s, found)
+    out += animation_rules.structure_problems(gltf)
     out += animation_rules.layout_problems(gltf)
     out += node_rules.problems(gltf)
     out += animation_rules.channel_problems(gltf)

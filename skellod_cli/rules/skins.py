@@ -53,9 +53,10 @@ def ibm_strided(gltf: dict) -> list[Problem]:
 
 
 def ibm_values(gltf: dict, s: int, ibm: np.ndarray) -> list[Problem]:
-    """Last rows that are not (0, 0, 0, 1), and singular matrices, of skin s's matrices (n, 16)."""
+    """Last rows that are not (0, 0, 0, 1) and values that are not finite, of every matrix of
+    skin s (n, 16), as the validator checks them; singular matrices among the joints' own."""
     joints = gltf["skins"][s]["joints"]
-    ibm = np.asarray(ibm, np.float64)[:len(joints)]
+    ibm = np.asarray(ibm, np.float64)
     where = f"{skin_text(gltf, s)} (accessor {gltf['skins'][s]['inverseBindMatrices']})"
     at = pointer("skins", s, "inverseBindMatrices")
     out = []
@@ -66,20 +67,27 @@ def ibm_values(gltf: dict, s: int, ibm: np.ndarray) -> list[Problem]:
     if len(bad):
         row = ", ".join(f"{x:g}" for x in ibm[bad[0]][matrices_rules.LAST_ROW])
         out.append(Problem("ibm-not-affine", f"{where}: {len(bad)} inverse bind matrices are not "
-                           f"affine, for {list_nodes(gltf, [joints[i] for i in bad])}; the last "
-                           f"row of the first is ({row}), not (0, 0, 0, 1)", at, count=int(off.sum())))
+                           f"affine{_for_joints(gltf, joints, bad)}; the last row of the first is "
+                           f"({row}), not (0, 0, 0, 1)", at, count=int(off.sum())))
     finite = np.isfinite(ibm)
     broken = np.flatnonzero(~finite.all(axis=1))
     if len(broken):
         out.append(Problem("ibm-not-finite", f"{where}: {len(broken)} inverse bind matrices hold "
-                           f"NaN or infinity, for {list_nodes(gltf, [joints[i] for i in broken])}",
+                           f"NaN or infinity{_for_joints(gltf, joints, broken)}",
                            at, count=int((~finite).sum())))
+    ibm, finite = ibm[:len(joints)], finite[:len(joints)]
     singular = np.flatnonzero(matrices_rules.singular(ibm) & finite.all(axis=1))
     if len(singular):
         out.append(Problem("ibm-not-invertible", f"{where}: {len(singular)} inverse bind matrices "
                            f"are singular, so their joints collapse the vertices they move, for "
                            f"{list_nodes(gltf, [joints[i] for i in singular])}", at))
     return out
+
+
+def _for_joints(gltf: dict, joints: list[int], rows: np.ndarray) -> str:
+    """", for <the joints of those matrices>", or "" when none of the matrices is a joint's."""
+    named = [joints[i] for i in rows if i < len(joints)]
+    return f", for {list_nodes(gltf, named)}" if named else ""
 
 
 def roots(gltf: dict, s: int, joints: list[int], parents: np.ndarray) -> list[Problem]:
@@ -121,6 +129,17 @@ def no_joint_placed(gltf: dict, s: int) -> list[Problem]:
                            "joints, as none of them is a node of the file",
                            pointer("skins", s, "skeleton")))
     return out
+
+
+def no_joints(gltf: dict, s: int) -> list[Problem]:
+    """A skin without joints has no roots to compare, and its `skeleton` is the ancestor of none
+    of them (the glTF-Validator says so)."""
+    skin = gltf["skins"][s]
+    if "skeleton" not in skin:
+        return []
+    return [Problem("skeleton-not-common-ancestor", f"{skin_text(gltf, s)}: skeleton "
+                    f"{node_text(gltf, skin['skeleton'])} is an ancestor of no joint, as the skin "
+                    "has none", pointer("skins", s, "skeleton"))]
 
 
 def meshes_without_joints(gltf: dict) -> list[Problem]:

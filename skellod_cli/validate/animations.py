@@ -12,33 +12,39 @@ from skellod_cli.rules.names import LISTED, anim_text, node_text, ptr
 
 def animations(fc) -> None:
     gltf = fc.gltf
+    fc.report(animation_rules.structure_problems(gltf))
     fc.report(animation_rules.layout_problems(gltf))
     fc.report(animation_rules.channel_problems(gltf))
     bad_format = set(animation_rules.times_not_float(gltf))
     outputs_seen: set[int] = set()
-    for a, anim in enumerate(gltf.get("animations", [])):
+    for a, anim in animation_rules.checked(gltf):  # the validator checks no other animation
         drives: dict[int, list[str]] = {}
         rotations: dict[int, int] = {}  # sampler -> rotation channels it drives
-        for channel in anim.get("channels", []):
-            target = channel["target"]
+        for channel in anim["channels"]:
+            target, sampler = channel.get("target"), animation_rules.sampler_of(anim, channel)
+            if target is None or sampler is None:
+                continue
             what = f"{node_text(gltf, target['node'])} {target.get('path')}" if "node" in target \
                 else f"{target.get('path')}"
             drives.setdefault(channel["sampler"], []).append(what)
-            if target.get("path") == "rotation" and "node" in target and \
-                    animation_rules.output_format_ok(gltf["accessors"][
-                        anim["samplers"][channel["sampler"]]["output"]], "rotation"):
+            output = animation_rules.accessor_of(gltf, sampler, "output")
+            if target.get("path") == "rotation" and "node" in target and output is not None and \
+                    animation_rules.output_format_ok(gltf["accessors"][output], "rotation"):
                 rotations[channel["sampler"]] = rotations.get(channel["sampler"], 0) + 1
         name = anim_text(gltf, a)
-        for s, sampler in enumerate(anim.get("samplers", [])):
+        for s, sampler in enumerate(anim["samplers"]):
             where = f"{name} sampler {s} (drives {', '.join(drives.get(s, [])[:LISTED]) or 'nothing'})"
-            if sampler["output"] not in outputs_seen:  # the validator checks each accessor once
-                outputs_seen.add(sampler["output"])
-                output_values(fc, sampler["output"], where, ptr("animations", a, "samplers", s,
-                                                                "output"))
+            output = animation_rules.accessor_of(gltf, sampler, "output")
+            if output is not None and output not in outputs_seen:  # each accessor checked once
+                outputs_seen.add(output)
+                output_values(fc, output, where, ptr("animations", a, "samplers", s, "output"))
+            if s in rotations and stored(gltf, output):  # whatever its key times, as the validator
+                rotation_keys(fc, a, s, sampler, where, rotations[s])
             at = ptr("animations", a, "samplers", s, "input")
-            if not stored(gltf, sampler["input"]) or (a, s) in bad_format:
-                continue  # zeros by definition, or not times at all: nothing to check
-            times = fc.decoded(sampler["input"], "anim-times-not-increasing", where, at)
+            keys = animation_rules.accessor_of(gltf, sampler, "input")
+            if keys is None or not stored(gltf, keys) or (a, s) in bad_format:
+                continue  # none, zeros by definition, or not times at all: nothing to check
+            times = fc.decoded(keys, "anim-times-not-increasing", where, at)
             if times is None:
                 continue
             t = np.asarray(times)[:, 0]
@@ -53,8 +59,6 @@ def animations(fc) -> None:
                 fc.add("anim-times-not-increasing", f"{where}: key times do not strictly "
                        f"increase at key {i} ({step}); {int(not_increasing.sum())} bad key(s)", at,
                        count=int(not_increasing.sum()))
-            if s in rotations and stored(gltf, sampler["output"]):
-                rotation_keys(fc, a, s, sampler, where, rotations[s])
 
 
 def output_values(fc, index: int, where: str, at: str) -> None:

@@ -167,6 +167,26 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                                                     "index"),
     "anim-target-type": (ERROR, "TYPE_MISMATCH", "an animation channel's target node is not an "
                                                  "integer"),
+    "skin-joints-empty": (ERROR, "EMPTY_ENTITY", "a skin's joints array is empty"),
+    "skin-joints-undefined": (ERROR, "UNDEFINED_PROPERTY", "a skin has no joints array"),
+    "skin-attributes-gap": (ERROR, "MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY", "a primitive's "
+                            "JOINTS_n or WEIGHTS_n sets are not numbered 0, 1, ... without a gap, "
+                            "so glTF ignores them"),
+    "anim-structure-empty": (ERROR, "EMPTY_ENTITY", "an animation's channels or samplers array is "
+                                                    "empty"),
+    "anim-property-undefined": (ERROR, "UNDEFINED_PROPERTY", "an animation without channels or "
+                                "samplers, a channel without sampler or target, a target without "
+                                "path, or a sampler without input or output"),
+    "anim-reference-missing": (ERROR, "UNRESOLVED_REFERENCE", "a channel's sampler, or a "
+                               "sampler's input or output, names an object that does not exist"),
+    "anim-reference-invalid": (ERROR, "INVALID_INDEX", "a channel's sampler, or a sampler's input "
+                               "or output, is a negative index"),
+    "anim-reference-type": (ERROR, "TYPE_MISMATCH", "a channel's sampler, or a sampler's input or "
+                            "output, is not an integer"),
+    "anim-interpolation-unknown": (ERROR, "VALUE_NOT_IN_LIST", "a sampler's interpolation is not "
+                                   "LINEAR, STEP or CUBICSPLINE, so skellod cannot play it"),
+    "anim-path-unknown": (WARNING, "VALUE_NOT_IN_LIST", "a channel's target path is not one glTF "
+                          "defines, so skellod (like most engines) does not play it"),
 }
 
 HIERARCHY_RULES = ("hierarchy-cycle", "hierarchy-two-parents", "child-duplicate")
@@ -180,7 +200,8 @@ SKELETON_RULES = ("skin-reference-missing", "skin-reference-invalid", "skin-refe
                   "joint-unnamed", "skin-attributes-unpaired", "skin-attributes-format",
                   "skin-attributes-count", "skin-attributes-invalid", "joints-out-of-range",
                   "weights-negative", "weights-not-normalized", "weights-duplicate-joint",
-                  "joints-zero-weight", "joint-unweighted")
+                  "joints-zero-weight", "joint-unweighted", "skin-joints-empty",
+                  "skin-joints-undefined", "skin-attributes-gap")
 DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
               "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
@@ -188,17 +209,21 @@ ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-form
                    "anim-values-not-finite", "anim-duplicate-target", "anim-target-matrix",
                    "anim-weights-no-morphs", "anim-target-skinned-node", "anim-output-format",
                    "anim-output-count", "anim-cubic-one-key", "anim-target-missing",
-                   "anim-target-invalid", "anim-target-type")
+                   "anim-target-invalid", "anim-target-type", "anim-structure-empty",
+                   "anim-property-undefined", "anim-reference-missing", "anim-reference-invalid",
+                   "anim-reference-type", "anim-interpolation-unknown", "anim-path-unknown")
 # skellod's own advice on naming and stray joints: glTF allows both and nothing deforms
 # differently, so --strict leaves them warnings (a file the validator passes is not failed
 # for them); --ignore leaves them out.
 STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 # The codes `build` reports as warnings: it repairs them in its outputs, except no-common-root,
-# which only a new node hierarchy could repair and which it carries over.
+# which only a new node hierarchy could repair, and anim-path-unknown, a channel skellod does not
+# play but an engine may: both are carried over.
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root", *NODE_RULES,
                "skin-node-without-mesh", "skin-mesh-not-skinned", "weights-not-normalized",
                "weights-duplicate-joint",
-               "anim-data-strided", "anim-times-no-bounds", "anim-target-matrix")
+               "anim-data-strided", "anim-times-no-bounds", "anim-target-matrix",
+               "anim-structure-empty", "anim-property-undefined", "anim-path-unknown")
 
 
 def severity(code: str) -> str:

@@ -85,7 +85,9 @@ def skins(fc, fixed: dict) -> dict:
             fc.report([p for p in problems if p])
             if problems[1] is None:
                 inverse_bind_matrices(fc, s, skin)
-        if s not in fc.missing_joints:  # as the validator, which cannot place such a joint
+        if not joints:
+            fc.report(skin_rules.no_joints(gltf, s))
+        elif s not in fc.missing_joints:  # as the validator, which cannot place such a joint
             fc.report(skin_rules.roots(gltf, s, list(first), parents))
         elif fc.missing_joints[s] == len(joints):
             fc.report(skin_rules.no_joint_placed(gltf, s))

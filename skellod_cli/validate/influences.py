@@ -8,8 +8,10 @@ import numpy as np
 from skellod_cli.gltf_io.influences import (
     read_joints,
     read_weights,
+    set_counts,
     skinned_primitives,
 )
+from skellod_cli.gltf_io.structure import set_gaps
 from skellod_cli.ops.weights import subtree_totals
 from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules.names import is_index, list_nodes, node_text, prim_text, ptr, skin_text
@@ -23,10 +25,11 @@ def attributes(fc) -> set[tuple[int, int]]:
     for m, mesh in enumerate(fc.gltf.get("meshes", [])):
         for p, prim in enumerate(mesh["primitives"]):
             attrs = prim.get("attributes", {})
-            names = [a.partition("_")[0] for a in attrs]
-            if names.count("JOINTS") != names.count("WEIGHTS"):
+            joints, weights = set_counts(attrs)
+            if joints != weights:
                 skin_attributes(fc, m, p, attrs, 0, False)  # reports the unpaired set
                 reported.add((m, p))
+    fc.report(influence_rules.set_gap_problems(fc.gltf))
     fc.report(influence_rules.attribute_formats(fc.gltf))
     fc.report(influence_rules.attribute_counts(fc.gltf))
     return reported
@@ -88,12 +91,12 @@ def skin_attributes(fc, m: int, p: int, attrs: dict, sets: int, reported: bool) 
                     kind == "JOINTS" and influence_rules.format_ok(dict(acc, normalized=False), kind)):
                 readable = False
     # a JOINTS_n without its WEIGHTS_n (or the other way round) is a set glTF cannot pair
-    names = [a.partition("_")[0] for a in attrs]
-    if names.count("JOINTS") != names.count("WEIGHTS") and not reported:
-        fc.add("skin-attributes-unpaired", f"{prim_text(fc.gltf, m, p)} has "
-               f"{names.count('JOINTS')} JOINTS_n and {names.count('WEIGHTS')} WEIGHTS_n "
-               "attributes; glTF pairs them set by set", ptr("meshes", m, "primitives", p,
-                                                               "attributes"))
+    joints, weights = set_counts(attrs)
+    if joints != weights and not reported:
+        gaps = " (sets numbered with a gap do not count)" if set_gaps(attrs) else ""
+        fc.add("skin-attributes-unpaired", f"{prim_text(fc.gltf, m, p)} has {joints} JOINTS_n "
+               f"and {weights} WEIGHTS_n attributes{gaps}; glTF pairs them set by set",
+               ptr("meshes", m, "primitives", p, "attributes"))
         reported = True
     for name in attrs:
         kind, _, n = name.partition("_")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from skellod_cli.components import FLOAT
 from skellod_cli.errors import InputError, SkellodError
-from skellod_cli.gltf_io import Document
+from skellod_cli.gltf_io import Document, structure
 from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
@@ -33,8 +33,10 @@ def read(path: Path, resource_root: Path | None
     patched out of it, and the buffers that could not be read.
 
     The reader rejects some problems that are rules here: too few inverse bind matrices or
-    ones that are not float MAT4, a
-    channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
+    ones that are not float MAT4, a skin without joints, a
+    channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n or
+    ones numbered with a gap, a channel or sampler without a property or naming nothing, an
+    unknown interpolation.
     On failure the file is read once more with those patched, and with each buffer that cannot
     be read (no file, a broken data URI) left without data: the file stays unreadable, but the
     rules that need no data still report, as the Khronos validator does. Any other problem
@@ -90,9 +92,9 @@ def _read_patched(path: Path, resource_root: Path | None):
 
 
 def _patch_for_checks(gltf: dict) -> bool:
-    """Make duplicate joints, short or malformed inverse bind matrices and malformed influence
-    sets pass the structure check; whether anything changed. The rules report them from the
-    unpatched JSON."""
+    """Make skins without joints, duplicate joints, short or malformed inverse bind matrices,
+    malformed influence sets and broken channels and samplers pass the structure check;
+    whether anything changed. The rules report them from the unpatched JSON."""
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
@@ -100,6 +102,10 @@ def _patch_for_checks(gltf: dict) -> bool:
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):
             continue
+        if not joints:  # a placeholder joint: the rules check the skin as one without joints
+            nodes.append({})
+            joints.append(len(nodes) - 1)
+            changed = True
         ibm = skin.get("inverseBindMatrices")
         acc = accessors[ibm] if is_index(ibm, len(accessors)) else None
         if isinstance(acc, dict) and (not isinstance(acc.get("count"), int) or acc["count"] < len(joints)
@@ -120,6 +126,8 @@ def _patch_for_checks(gltf: dict) -> bool:
             return False
         return influence_rules.format_ok(acc, kind)
 
+    changed |= _patch_animations(gltf)
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
     for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
         samplers = anim.get("samplers") if isinstance(anim, dict) else None
         for sampler in samplers if isinstance(samplers, list) else []:
@@ -151,7 +159,62 @@ def _patch_for_checks(gltf: dict) -> bool:
                         attrs.pop(k, None)
                     changed = True
                 i += 1
+            if structure.set_gaps(attrs):  # glTF ignores sets numbered with a gap; so do the rules
+                for k in [k for k in attrs if k.partition("_")[0] in ("JOINTS", "WEIGHTS")]:
+                    del attrs[k]
+                changed = True
     return changed
+
+
+# Stand-ins for a sampler's input or output that names no accessor: its channels are left out.
+_PLACEHOLDERS = {"input": {"componentType": FLOAT, "type": "SCALAR", "count": 1, "min": [0.0],
+                           "max": [0.0]},
+                 "output": {"componentType": FLOAT, "type": "SCALAR", "count": 1}}
+
+
+def _patch_animations(gltf: dict) -> bool:
+    """Leave out what the rules report as broken: an animation without channels or samplers
+    (the validator checks nothing more of it) loses both, a channel without target, path or
+    usable sampler is dropped; a sampler's input or output that names no accessor gets a
+    placeholder, an unknown interpolation becomes LINEAR. Whether anything changed. Channel
+    indices may shift here: the rules read them from the unpatched JSON."""
+    changed = False
+    for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
+        if not isinstance(anim, dict) or any(k in anim and not isinstance(anim[k], list)
+                                             for k in ("channels", "samplers")):
+            continue  # not arrays at all: the reader's error stands
+        channels, samplers = anim.get("channels", []), anim.get("samplers", [])
+        if not channels or not samplers:
+            changed |= bool(channels or samplers)
+            anim["channels"], anim["samplers"] = [], []
+            continue
+        accessors = gltf.setdefault("accessors", [])
+        broken = set()
+        for s, sampler in enumerate(samplers):
+            if not isinstance(sampler, dict):
+                continue
+            for key, placeholder in _PLACEHOLDERS.items():
+                if not is_index(sampler.get(key), len(accessors)):
+                    accessors.append(dict(placeholder))
+                    sampler[key] = len(accessors) - 1
+                    broken.add(s)
+            interpolation = sampler.get("interpolation")
+            if isinstance(interpolation, str) and interpolation not in structure.INTERPOLATIONS:
+                sampler["interpolation"] = "LINEAR"
+                changed = True
+        kept = [c for c in channels if not _broken_channel(c, len(samplers), broken)]
+        changed |= bool(broken) or len(kept) < len(channels)
+        anim["channels"] = kept
+    return changed
+
+
+def _broken_channel(channel, samplers: int, broken: set[int]) -> bool:
+    """A channel without target or path, or whose sampler is none or has a placeholder."""
+    if not isinstance(channel, dict):
+        return False  # the reader's error stands
+    target = channel.get("target")
+    return "target" not in channel or (isinstance(target, dict) and "path" not in target) or \
+        not is_index(channel.get("sampler"), samplers) or channel["sampler"] in broken
 
 
 def _patch_outputs(anim: dict, accessors: list) -> bool:
@@ -271,6 +334,14 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
     for s, skin in enumerate(skins):
         if not isinstance(skin, dict):
             continue
+        if "joints" not in skin:  # checked as a skin without joints, as the validator does
+            out.append(Problem("skin-joints-undefined", f"{skin_text(gltf, s)} has no joints "
+                               "array, which glTF requires; it deforms nothing", ptr("skins", s)))
+            skin["joints"] = []
+        elif skin["joints"] == []:
+            out.append(Problem("skin-joints-empty", f"{skin_text(gltf, s)} lists no joints (an "
+                               "empty joints array, which glTF forbids); it deforms nothing",
+                               ptr("skins", s, "joints")))
         joints = skin.get("joints") if isinstance(skin.get("joints"), list) else []
         for k, j in enumerate(joints):
             if past(j, count):

@@ -211,7 +211,8 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     fixed = graph.hierarchy(fc)
     fc.mark(*NODE_RULES)
     fc.report(node_rules.problems(fc.gltf))
-    fc.mark("skin-attributes-unpaired", "skin-attributes-format", "skin-attributes-count")
+    fc.mark("skin-attributes-unpaired", "skin-attributes-gap", "skin-attributes-format",
+            "skin-attributes-count")
     unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):
         fc.mark(*SKELETON_RULES)

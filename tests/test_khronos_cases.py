@@ -859,3 +859,87 @@ def test_influence_attributes_are_checked_without_skins(tmp_path: Path, capsys):
     found = {f["code"]: (f["khronos"], f["count"]) for f in json.loads(stdout)["findings"]}
     assert code == 1 and found["skin-attributes-unpaired"] == (
         "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH", 1) and "no-skins" in found
+
+
+def _broken_clips(gltf: dict) -> None:
+    """Beside the rig's clip (given a duplicate target, a finding of the rules that still run),
+    one clip per way a channel or sampler can be broken, and a skin without joints."""
+    bend = gltf["animations"][0]
+
+    def clip(channel: dict | None = None, sampler: dict | None = None, drop: str | None = None):
+        out = json.loads(json.dumps(bend))
+        out["channels"][0].update(channel or {})
+        out["samplers"][0].update(sampler or {})
+        if drop:
+            part, key = drop.split(".")
+            del (out["channels"][0] if part == "channel" else
+                 out["channels"][0]["target"] if part == "target" else out["samplers"][0])[key]
+        return out
+
+    gltf["animations"] += [
+        clip({"sampler": 7}), clip({"sampler": -1}), clip(sampler={"input": "6"}),
+        clip(sampler={"output": 99}), clip(drop="sampler.output"), clip(drop="channel.target"),
+        clip(drop="target.path"), clip(sampler={"interpolation": "CUBIC"}),
+        clip({"target": {"node": 2, "path": "position"}}),
+        {"samplers": bend["samplers"]}, {"channels": [], "samplers": []}]
+    bend["channels"].append(dict(bend["channels"][0]))
+    gltf["skins"].append({"joints": []})
+
+
+STRUCTURE_CODES = ("EMPTY_ENTITY", "UNDEFINED_PROPERTY", "UNRESOLVED_REFERENCE", "INVALID_INDEX",
+                   "TYPE_MISMATCH", "VALUE_NOT_IN_LIST", "ANIMATION_DUPLICATE_TARGETS")
+
+
+def test_broken_clips_and_skins_are_findings_with_the_khronos_counts(tmp_path: Path, capsys):
+    """Channels and samplers that miss a part or name nothing, values glTF does not define and
+    a skin without joints: validate reports each under the validator's code, as many times, and
+    the rules still run on the rest (exit 1, not unreadable); build refuses it with one line."""
+    from conftest import validate_files
+
+    path = tmp_path / "a.glb"
+    path.write_bytes(_rig_with(_broken_clips))
+    report = validate_files([path])[0]
+    theirs = {k: sum(m["code"] == k for m in report["messages"]) for k in STRUCTURE_CODES}
+    code, stdout, stderr = run_cli(capsys, "validate", "--strict", path, "--json")
+    findings = json.loads(stdout)["findings"]
+    ours = {k: sum(f["count"] for f in findings if f["khronos"] == k) for k in STRUCTURE_CODES}
+    assert code == 1 and "unreadable" not in {f["code"] for f in findings}, stderr
+    assert ours == theirs and all(theirs.values()), (ours, theirs)
+    code, _, stderr = run_cli(capsys, "build", path, "-o", tmp_path / "out")
+    assert code == 2 and stderr.count("skellod: error: a.glb: ") == 1, stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_clips_without_channels_or_with_unknown_paths_are_built_valid(tmp_path: Path, capsys):
+    """An animation without channels is written with one still channel, and a channel whose
+    path glTF does not define is carried over: build warns for each as validate reports them,
+    its outputs keep every clip and have no Khronos error, and they verify."""
+    from conftest import validate_files
+
+    def change(gltf):
+        bend = gltf["animations"][0]
+        gltf["animations"] += [{"name": "Empty", "channels": [], "samplers": []},
+                               {"name": "Unset", "samplers": bend["samplers"]}]
+        bend["channels"].append({"sampler": 0, "target": {"node": 3, "path": "position"}})
+
+    path = tmp_path / "a.glb"
+    path.write_bytes(_rig_with(change))
+    code, stdout, _ = run_cli(capsys, "validate", path, "--json")
+    found = {f["code"]: f["message"] for f in json.loads(stdout)["findings"]}
+    assert code == 1 and {"anim-structure-empty", "anim-property-undefined",
+                          "anim-path-unknown"} <= set(found)
+    (tmp_path / "a.skellod.yaml").write_text("skellod: 1\ndefault_importance: 1\n"
+                                             "lods:\n  - bones: 2\n")
+    code, _, stderr = run_cli(capsys, "build", path, "-o", tmp_path / "out", "--chain")
+    assert code == 0, stderr
+    for code_name in ("anim-structure-empty", "anim-property-undefined", "anim-path-unknown"):
+        assert stderr.count(found[code_name]) == 1, (code_name, stderr)
+    outputs = sorted((tmp_path / "out").glob("*.glb"))
+    for report in validate_files(outputs):
+        assert report["errors"] == 0, report
+    for output in outputs:
+        clips = read(output).json["animations"]
+        assert [c.get("name") for c in clips] == ["Bend", "Empty", "Unset"]
+        assert all(len(c["channels"]) == len(c["samplers"]) == 1 for c in clips[1:])
+    code, _, stderr = run_cli(capsys, "verify", path, tmp_path / "out" / "a.skellod.json")
+    assert code == 0, stderr

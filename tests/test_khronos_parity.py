@@ -34,11 +34,22 @@ SKELETON_CODES = {k for _, k, _ in V.RULES.values() if k}
 ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
-                                       r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+                                       r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin"
+                                       r"|animations/\d+/(channels/\d+/sampler|samplers/\d+/"
+                                       r"(input|output)))$"),
     "INVALID_INDEX": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
-                                r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+                                r"(joints/\d+|skeleton|inverseBindMatrices)|nodes/\d+/skin"
+                                r"|animations/\d+/(channels/\d+/sampler|samplers/\d+/"
+                                r"(input|output)))$"),
     "TYPE_MISMATCH": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
-                                r"(skeleton|inverseBindMatrices)|nodes/\d+/skin)$"),
+                                r"(skeleton|inverseBindMatrices)|nodes/\d+/skin"
+                                r"|animations/\d+/(channels/\d+/sampler|samplers/\d+/"
+                                r"(input|output)))$"),
+    "EMPTY_ENTITY": re.compile(r"^/(skins/\d+/joints|animations/\d+/(channels|samplers))$"),
+    "UNDEFINED_PROPERTY": re.compile(r"^/(skins/\d+|animations/\d+(/channels/\d+(/target)?"
+                                     r"|/samplers/\d+)?)$"),
+    "VALUE_NOT_IN_LIST": re.compile(r"^/animations/\d+/(samplers/\d+/interpolation|channels/\d+/"
+                                    r"target/path)$"),
     "UNSATISFIED_DEPENDENCY": re.compile(r"^/nodes/\d+/skin$"),
     "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
@@ -46,6 +57,11 @@ ON_SKELETON = {
     "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
+}
+# Codes whose pointer does not tell skeleton objects from others (every indexed attribute
+# semantic): compared only where the message names JOINTS or WEIGHTS.
+ON_SKELETON_MESSAGE = {
+    "MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY": re.compile(r".*semantic '(JOINTS|WEIGHTS)'"),
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
 # Khronos warnings skellod reports as info: glTF itself says the transform is ignored, and the
@@ -597,6 +613,125 @@ def target_fractional(a):
     channel["target"]["node"] = 1.25
 
 
+# -- broken structure: skins without joints, channels and samplers missing a part or naming
+# nothing, values glTF does not define, influence sets numbered with a gap ------------------------
+
+def skin_joints_empty(a):
+    a.gltf["skins"][0]["joints"] = []
+
+
+def skin_without_joints(a):
+    del a.gltf["skins"][0]["joints"]
+
+
+def _first_animation(a: Asset):
+    anim, _, _ = _sampler(a)
+    return anim
+
+
+def channels_empty(a):
+    anim = _first_animation(a)
+    if anim is None:
+        return False
+    anim["channels"] = []
+
+
+def samplers_empty(a):
+    anim = _first_animation(a)
+    if anim is None:
+        return False
+    anim["samplers"] = []
+
+
+def _channel_edit(a, change):
+    anim, channel, sampler = _sampler(a)
+    if anim is None:
+        return False
+    change(anim, channel, sampler)
+
+
+def channel_without_sampler(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel.pop("sampler"))
+
+
+def channel_without_target(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel.pop("target"))
+
+
+def target_without_path(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel["target"].pop("path"))
+
+
+def channel_sampler_missing(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel.update(
+        sampler=len(anim["samplers"]) + 3))
+
+
+def channel_sampler_negative(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel.update(sampler=-1))
+
+
+def channel_sampler_fractional(a):
+    return _channel_edit(a, lambda anim, channel, sampler: channel.update(sampler=0.5))
+
+
+def sampler_input_missing(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(
+        input=len(a.gltf["accessors"]) + 9))
+
+
+def sampler_output_missing(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(
+        output=len(a.gltf["accessors"]) + 9))
+
+
+def sampler_input_negative(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(input=-2))
+
+
+def sampler_input_string(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(
+        input=str(sampler["input"])))
+
+
+def sampler_output_negative(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(output=-1))
+
+
+def sampler_output_fractional(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(output=1.5))
+
+
+def sampler_without_input(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.pop("input"))
+
+
+def sampler_without_output(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.pop("output"))
+
+
+def interpolation_unknown(a):
+    return _channel_edit(a, lambda anim, channel, sampler: sampler.update(interpolation="CUBIC"))
+
+
+def path_unknown(a):
+    # on RobotExpressive a weights channel, whose count is then no longer checked either
+    return _channel_edit(a, lambda anim, channel, sampler: channel["target"].update(
+        path="position"))
+
+
+def influence_sets_gap(a):
+    # the last JOINTS_n/WEIGHTS_n set moves one number up: the validator then ignores them all,
+    # and a node whose mesh has no other influences is a skinned node without joints
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    attrs = prim["attributes"]
+    last = max(int(k.split("_")[1]) for k in attrs if k.startswith("JOINTS_"))
+    for kind in ("JOINTS", "WEIGHTS"):
+        attrs[f"{kind}_{last + 1}"] = attrs.pop(f"{kind}_{last}")
+
+
 # mutation -> the Khronos code it must make the validator report on at least one sample
 MUTATIONS = {
     weights_unnormalized: "ACCESSOR_WEIGHTS_NON_NORMALIZED",
@@ -661,6 +796,28 @@ MUTATIONS = {
     node_skin_string: "TYPE_MISMATCH",
     target_negative: "INVALID_INDEX",
     target_fractional: "TYPE_MISMATCH",
+    # broken structure
+    skin_joints_empty: "EMPTY_ENTITY",
+    skin_without_joints: "UNDEFINED_PROPERTY",
+    channels_empty: "EMPTY_ENTITY",
+    samplers_empty: "EMPTY_ENTITY",
+    channel_without_sampler: "UNDEFINED_PROPERTY",
+    channel_without_target: "UNDEFINED_PROPERTY",
+    target_without_path: "UNDEFINED_PROPERTY",
+    channel_sampler_missing: "UNRESOLVED_REFERENCE",
+    channel_sampler_negative: "INVALID_INDEX",
+    channel_sampler_fractional: "TYPE_MISMATCH",
+    sampler_input_missing: "UNRESOLVED_REFERENCE",
+    sampler_output_missing: "UNRESOLVED_REFERENCE",
+    sampler_input_negative: "INVALID_INDEX",
+    sampler_input_string: "TYPE_MISMATCH",
+    sampler_output_negative: "INVALID_INDEX",
+    sampler_output_fractional: "TYPE_MISMATCH",
+    sampler_without_input: "UNDEFINED_PROPERTY",
+    sampler_without_output: "UNDEFINED_PROPERTY",
+    interpolation_unknown: "VALUE_NOT_IN_LIST",
+    path_unknown: "VALUE_NOT_IN_LIST",
+    influence_sets_gap: "MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY",
 }
 
 
@@ -712,6 +869,8 @@ def _theirs(report: dict) -> Counter:
         pattern = ON_SKELETON.get(code)
         if pattern is not None and not pattern.match(m.get("pointer") or ""):
             continue
+        if code in ON_SKELETON_MESSAGE and not ON_SKELETON_MESSAGE[code].match(m["message"]):
+            continue
         counts[code] += 1
     return counts
 
@@ -740,7 +899,7 @@ def _common_roots_missed(gltf: dict) -> int:
 
     missed = 0
     for skin in gltf.get("skins", []):
-        chains = [chain(j) for j in skin["joints"]]
+        chains = [chain(j) for j in skin.get("joints", [])]
         running: set[int] = set()
         for c in chains:
             running = set(c) if not running else running & set(c)

@@ -86,25 +86,31 @@ def _structure(anim: dict, accessors: int, paths: set[str]):
             yield "anim-structure-empty", f"its {key} array is empty", (key,)
     samplers = anim.get("samplers", [])
     for s, sampler in enumerate(samplers):
+        if not isinstance(sampler, dict):  # only an animation the validator skips gets here
+            continue
         for key in ("input", "output"):
             yield from _reference(anim, sampler, key, accessors, f"sampler {s}", f"sampler {s} "
                                   f"{key}", "accessor", "the file", ("samplers", s))
         interpolation = sampler.get("interpolation", "LINEAR")
-        if interpolation not in INTERPOLATIONS:
+        if isinstance(interpolation, str) and interpolation not in INTERPOLATIONS:
             yield "anim-interpolation-unknown", (f"sampler {s} has interpolation "
                                                  f"{show(interpolation)}, which glTF does not "
                                                  "define (LINEAR, STEP, CUBICSPLINE); skellod "
                                                  "cannot play it"), \
                 ("samplers", s, "interpolation")
     for c, channel in enumerate(anim.get("channels", [])):
+        if not isinstance(channel, dict):
+            continue
         yield from _reference(anim, channel, "sampler", len(samplers), f"channel {c}",
                               f"channel {c}", "sampler", "the animation", ("channels", c))
         if "target" not in channel:
             yield "anim-property-undefined", f"channel {c} has no target", ("channels", c)
+        elif not isinstance(channel["target"], dict):
+            continue
         elif "path" not in channel["target"]:
             yield "anim-property-undefined", f"channel {c} has a target without path", \
                 ("channels", c, "target")
-        elif channel["target"]["path"] not in paths:
+        elif isinstance(channel["target"]["path"], str) and channel["target"]["path"] not in paths:
             yield "anim-path-unknown", (f"channel {c} targets path "
                                         f"{show(channel['target']['path'])}, which glTF does not "
                                         "define; skellod does not play it"), \

@@ -89,8 +89,7 @@ def _structure(anim: dict, accessors: int, paths: set[str]):
         if not isinstance(sampler, dict):  # only an animation the validator skips gets here
             continue
         for key in ("input", "output"):
-            yield from _reference(anim, sampler, key, accessors, f"sampler {s}", f"sampler {s} "
-                                  f"{key}", "accessor", "the file", ("samplers", s))
+            yield from _reference(anim, sampler, key, accessors, f"sampler {s}", ("samplers", s))
         interpolation = sampler.get("interpolation", "LINEAR")
         if isinstance(interpolation, str) and interpolation not in INTERPOLATIONS:
             yield "anim-interpolation-unknown", (f"sampler {s} has interpolation "
@@ -102,7 +101,7 @@ def _structure(anim: dict, accessors: int, paths: set[str]):
         if not isinstance(channel, dict):
             continue
         yield from _reference(anim, channel, "sampler", len(samplers), f"channel {c}",
-                              f"channel {c}", "sampler", "the animation", ("channels", c))
+                              ("channels", c))
         if "target" not in channel:
             yield "anim-property-undefined", f"channel {c} has no target", ("channels", c)
         elif not isinstance(channel["target"], dict):
@@ -117,11 +116,12 @@ def _structure(anim: dict, accessors: int, paths: set[str]):
                 ("channels", c, "target", "path")
 
 
-def _reference(anim: dict, holder: dict, key: str, count: int, owner: str, label: str,
-               kind: str, scope: str, at: tuple):
-    """The issue of `holder[key]`, an index into `scope`'s `count` `kind`s, if any; `owner`
-    names the holder, `label` the reference."""
+def _reference(anim: dict, holder: dict, key: str, count: int, owner: str, at: tuple):
+    """The issue of `holder[key]`, if any: a channel's "sampler" (an index into the animation's
+    `count` samplers) or a sampler's "input" or "output" (into the file's `count` accessors)."""
     value = holder.get(key)
+    kind, scope = ("sampler", "the animation") if key == "sampler" else ("accessor", "the file")
+    label = owner if key == "sampler" else f"{owner} {key}"
     if key not in holder:
         yield "anim-property-undefined", f"{owner} has no {key}", at
     elif past(value, count):
@@ -250,8 +250,8 @@ def channel_problems(gltf: dict) -> list[Problem]:
     out = []
     for a, anim in checked(gltf):
         channels, samplers = anim["channels"], anim["samplers"]
-        # the validator compares a channel's target with the later ones' only where the channel
-        # names a sampler (even one that does not exist): so many pairs each later one makes
+        # the validator pairs a channel with each later one of the same target, but only where
+        # the earlier names a sampler (even one past the end): per target, how many such do
         named: dict[tuple[int, str], int] = {}
         pairs = 0
         duplicates, matrix, counts, no_morphs, skinned, formats = [], [], [], [], [], []

@@ -179,6 +179,8 @@ def _patch_animations(gltf: dict) -> bool:
     placeholder, an unknown interpolation becomes LINEAR. Whether anything changed. Channel
     indices may shift here: the rules read them from the unpatched JSON."""
     changed = False
+    # placeholders go past the file's own accessors, which are all a sampler may name
+    count = len(gltf["accessors"]) if isinstance(gltf.get("accessors"), list) else 0
     for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
         if not isinstance(anim, dict) or any(k in anim and not isinstance(anim[k], list)
                                              for k in ("channels", "samplers")):
@@ -194,7 +196,7 @@ def _patch_animations(gltf: dict) -> bool:
             if not isinstance(sampler, dict):
                 continue
             for key, placeholder in _PLACEHOLDERS.items():
-                if not is_index(sampler.get(key), len(accessors)):
+                if not is_index(sampler.get(key), count):
                     accessors.append(dict(placeholder))
                     sampler[key] = len(accessors) - 1
                     broken.add(s)

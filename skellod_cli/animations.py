@@ -5,7 +5,9 @@ nothing the LOD draws (see `ops/prune.py`). Its channels are dropped (the writer
 their samplers' data), and its node is set to the rest transform the runtime loop gives it
 (`rest_relative`), so the file plays exactly as the loop does. Node indices never change. Every animation keeps at least
 one channel and its time span: where pruning would empty or shorten a clip, one constant
-two-key channel on a dropped joint holds it.
+two-key channel on a dropped joint holds it. Channels glTF forbids that move nothing (morph
+weights of a mesh without morph targets) are left out of every file, the clip's span held the
+same way.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from skellod_cli.character import Character
 from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
 from skellod_cli.ops import prune, runtime
+from skellod_cli.rules import animation as animation_rules
 
 LIGHTS = "KHR_lights_punctual"
 
@@ -49,11 +52,31 @@ def prune_animations(out: Output, ch: Character) -> None:
         targets = np.array([c.get("target", {}).get("node", -1) for c in channels], np.int64)
         keep = prune.kept_channels(targets, droppable)
         kept = [c for c, k in zip(channels, keep) if k]
-        span = _span(ch, animation, channels)
-        if len(kept) < len(channels) and (not kept or span != _span(ch, animation, kept)):
+        span = _span(out, animation, channels)
+        if len(kept) < len(channels) and (not kept or span != _span(out, animation, kept)):
             if keeper is None or span is None:  # nothing can hold the span: keep the clip whole
                 continue
             kept.append(_constant_channel(out, animation, keeper, span))
+        _keep_channels(animation, kept)
+
+
+def drop_weights_without_morphs(out: Output) -> None:
+    """Leave out of `out` the channels that animate morph weights of a node whose mesh has no
+    morph targets (glTF forbids them, and they move nothing); each clip keeps its time span."""
+    gltf = out.json
+    nodes = gltf.get("nodes", [])
+    for animation in gltf.get("animations", []):
+        channels = animation.get("channels", [])
+        kept = [c for c in channels if not animation_rules.weights_without_morphs(gltf, c)]
+        if len(kept) == len(channels):
+            continue
+        span = _span(out, animation, channels)
+        if span is not None and span != _span(out, animation, kept):
+            turned = {c["target"].get("node") for c in kept if c["target"].get("path") == "rotation"}
+            keeper = next((n for n, node in enumerate(nodes) if n not in turned
+                           and "matrix" not in node and "skin" not in node), None)
+            if keeper is not None:  # else the clip ends at its last kept key
+                kept.append(_constant_channel(out, animation, keeper, span))
         _keep_channels(animation, kept)
 
 
@@ -107,10 +130,11 @@ def _floats(values: np.ndarray) -> list[float]:
     return [float(x) for x in values]
 
 
-def _span(ch: Character, animation: dict, channels: list[dict]) -> tuple[float, float] | None:
-    """(first, last) key time over the samplers `channels` use, None without channels."""
+def _span(out: Output, animation: dict, channels: list[dict]) -> tuple[float, float] | None:
+    """(first, last) key time over the samplers `channels` use, None without channels (key
+    times are float: their stored values are their times)."""
     samplers = animation.get("samplers", [])
-    times = np.concatenate([ch.doc.floats(samplers[s]["input"]).reshape(-1)
+    times = np.concatenate([out.values(samplers[s]["input"]).reshape(-1).astype(np.float64)
                             for s in {c["sampler"] for c in channels}] or [np.zeros(0)])
     times = times[np.isfinite(times)]
     return (float(times.min()), float(times.max())) if len(times) else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 
 from skellod_cli import mesh_lods
+from skellod_cli.animations import drop_weights_without_morphs
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
@@ -20,6 +21,7 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
     vertex buffers and use that LOD's reduced skin."""
     chain = Output(ch.doc)
     node_rules.repaired(chain.json)  # as every LOD file's
+    drop_weights_without_morphs(chain)
     skinned = rebind_skins(chain, ch, plans[0], [])
     mesh_lods.apply(chain, mesh_plan, 0, skinned.mesh_source, mesh_options)
     gltf = chain.json

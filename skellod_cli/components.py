@@ -15,5 +15,7 @@ DTYPES = {
     FLOAT: np.dtype("<f4"),
 }
 COMPONENT_TYPES = {dtype: ctype for ctype, dtype in DTYPES.items()}
+# Buffer view targets: vertex data and indices.
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 # Largest stored value of each normalized integer type, the divisor that maps it to 1.0.
 NORM_MAX = {BYTE: 127, UNSIGNED_BYTE: 255, SHORT: 32767, UNSIGNED_SHORT: 65535}

@@ -15,7 +15,7 @@ import numpy as np
 
 from skellod_cli import anim, budgets, mesh_lods, verify
 from skellod_cli import manifest as manifest_mod
-from skellod_cli.animations import prune_animations
+from skellod_cli.animations import drop_weights_without_morphs, prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
     Character,
@@ -163,6 +163,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         for plan in plans:
             out = Output(ch.doc)
             node_rules.repaired(out.json)  # what REPAIRS says of node transforms
+            drop_weights_without_morphs(out)
             with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
                 skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
             meshed = mesh_lods.MeshResult()

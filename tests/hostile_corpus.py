@@ -470,7 +470,7 @@ def accessor_overflow() -> list[Case]:
         case("offset-2-62", lambda g: g["accessors"][pos].update(byteOffset=2**62),
              ("byteOffset",)),
         case("offset-misaligned", lambda g: g["accessors"][pos].update(byteOffset=2),
-             ("multiple of its component size",)),
+             ("past the end of buffer view",)),
         case("offset-without-view", lambda g: g["accessors"][pos].update(byteOffset=4) or
              g["accessors"][pos].pop("bufferView"), ("without a bufferView",)),
         case("view-past-buffer", lambda g: g["bufferViews"][pos].update(byteLength=10**6),

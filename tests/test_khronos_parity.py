@@ -31,6 +31,9 @@ from skellod_cli.components import FLOAT, SHORT, UNSIGNED_BYTE
 SKELETON_CODES = {k for _, k, _ in V.RULES.values() if k}
 # Codes the validator also uses for objects skellod does not check: compared only where the
 # pointer is on a skeleton object.
+# Where skeleton data is used: JOINTS_n/WEIGHTS_n, inverse bind matrices, animation samplers.
+SKELETON_DATA = re.compile(r"^/(meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+|skins/\d+/"
+                           r"inverseBindMatrices|animations/\d+/samplers/\d+/(input|output))$")
 ON_SKELETON = {
     "DUPLICATE_ELEMENTS": re.compile(r"^/(skins/\d+/joints|nodes/\d+/children)/\d+$"),
     "UNRESOLVED_REFERENCE": re.compile(r"^/(animations/\d+/channels/\d+/target/node|skins/\d+/"
@@ -45,6 +48,12 @@ ON_SKELETON = {
     "VALUE_NOT_IN_RANGE": re.compile(r"^/nodes/\d+/rotation/\d+$"),
     "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT": re.compile(
         r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
+    "MESH_PRIMITIVE_ACCESSOR_UNALIGNED": re.compile(
+        r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
+    "MESH_PRIMITIVE_ACCESSOR_WITHOUT_BYTESTRIDE": re.compile(
+        r"^/meshes/\d+/primitives/\d+/attributes/(JOINTS|WEIGHTS)_\d+$"),
+    "BUFFER_VIEW_TARGET_OVERRIDE": SKELETON_DATA,
+    "ACCESSOR_USAGE_OVERRIDE": SKELETON_DATA,
     "ACCESSOR_INVALID_FLOAT": None,  # mesh data: compared where skellod reads it (all meshes)
 }
 LOOP_DEPENDENT = ("SKIN_NO_COMMON_ROOT", "SKIN_SKELETON_INVALID", "NODE_SKIN_NO_SCENE")
@@ -319,6 +328,117 @@ def ibm_wrong_format(a):
     if acc is None:
         return False
     a.gltf["accessors"][acc]["componentType"] = SHORT
+
+
+# -- layout: where skeleton data sits in its buffer views, and what else uses them ----------------
+
+def _shifted(a: Asset, acc: int, pad: int) -> None:
+    """Store accessor `acc`'s bytes again, `pad` bytes into a fresh view (byteOffset `pad`)."""
+    meta = a.gltf["accessors"][acc]
+    values = a.values(acc)
+    a.replace(acc, values)
+    view = a.gltf["bufferViews"][meta["bufferView"]]
+    raw = bytes(a.blob[view["byteOffset"]:view["byteOffset"] + view["byteLength"]])
+    meta["bufferView"] = a.view(bytes(pad) + raw)
+    meta["byteOffset"] = pad
+
+
+def ibm_view_targeted(a):
+    acc, _ = _ibm(a)
+    if acc is None:
+        return False
+    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["target"] = 34962
+
+
+def anim_view_targeted(a):
+    if not a.gltf.get("animations"):
+        return False
+    sampler = a.gltf["animations"][0]["samplers"][0]
+    for key in ("input", "output"):
+        a.gltf["bufferViews"][a.gltf["accessors"][sampler[key]]["bufferView"]]["target"] = 34962
+
+
+def joints_in_index_view(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    acc = a.gltf["accessors"][prim["attributes"]["JOINTS_0"]]
+    a.gltf["bufferViews"][acc["bufferView"]]["target"] = 34963
+
+
+def ibm_as_animation_values(a):
+    acc, _ = _ibm(a)
+    if acc is None or not a.gltf.get("animations"):
+        return False
+    a.gltf["animations"][0]["samplers"][0]["output"] = acc
+
+
+def ibm_normalized(a):
+    acc, _ = _ibm(a)
+    if acc is None:
+        return False
+    a.gltf["accessors"][acc]["normalized"] = True
+
+
+def ibm_offset_unaligned(a):
+    acc, _ = _ibm(a)
+    if acc is None:
+        return False
+    _shifted(a, acc, 2)
+
+
+def ibm_view_unaligned(a):
+    acc, _ = _ibm(a)
+    if acc is None:
+        return False
+    a.replace(acc, a.values(acc))
+    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteOffset"] += 2
+    a.blob.extend(bytes(8))
+    a.gltf["buffers"][0]["byteLength"] = len(a.blob)
+
+
+def joints_offset_unaligned(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    acc = prim["attributes"]["JOINTS_0"]
+    _shifted(a, acc, 2 if a.gltf["accessors"][acc]["componentType"] != 5121 else 1)
+
+
+def influences_in_one_view(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    joints, weights = prim["attributes"]["JOINTS_0"], prim["attributes"]["WEIGHTS_0"]
+    raw = a.values(joints).tobytes()
+    raw += bytes(-len(raw) % 4)
+    view = a.view(raw + a.values(weights).tobytes())
+    a.gltf["accessors"][joints].update(bufferView=view, byteOffset=0)
+    a.gltf["accessors"][weights].update(bufferView=view, byteOffset=len(raw))
+
+
+def weights_stride_too_small(a):
+    _, prim = _skinned(a)
+    if prim is None:
+        return False
+    acc = prim["attributes"]["WEIGHTS_0"]
+    a.replace(acc, a.values(acc))
+    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteStride"] = 4
+
+
+def anim_values_too_long(a):
+    if not a.gltf.get("animations"):
+        return False
+    acc = a.gltf["accessors"][a.gltf["animations"][0]["samplers"][0]["output"]]
+    a.gltf["bufferViews"][acc["bufferView"]]["byteLength"] -= 4
+
+
+def ibm_view_past_buffer(a):
+    acc, _ = _ibm(a)
+    if acc is None:
+        return False
+    a.replace(acc, a.values(acc))
+    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteLength"] += 64
 
 
 def _sampler(a: Asset, path: str | None = None, keys: int = 1):
@@ -626,6 +746,18 @@ MUTATIONS = {
     ibm_zero: "ACCESSOR_INVALID_IBM",
     ibm_without_data: None,  # zeros by definition: valid, as in the validator's own test files
     ibm_wrong_format: "SKIN_IBM_INVALID_FORMAT",
+    ibm_view_targeted: "BUFFER_VIEW_TARGET_OVERRIDE",
+    anim_view_targeted: "BUFFER_VIEW_TARGET_OVERRIDE",
+    joints_in_index_view: "BUFFER_VIEW_TARGET_OVERRIDE",
+    ibm_as_animation_values: "ACCESSOR_USAGE_OVERRIDE",
+    ibm_normalized: "ACCESSOR_NORMALIZED_INVALID",
+    ibm_offset_unaligned: "ACCESSOR_OFFSET_ALIGNMENT",
+    ibm_view_unaligned: "ACCESSOR_TOTAL_OFFSET_ALIGNMENT",
+    joints_offset_unaligned: "MESH_PRIMITIVE_ACCESSOR_UNALIGNED",
+    influences_in_one_view: "MESH_PRIMITIVE_ACCESSOR_WITHOUT_BYTESTRIDE",
+    weights_stride_too_small: "ACCESSOR_SMALL_BYTESTRIDE",
+    anim_values_too_long: "ACCESSOR_TOO_LONG",
+    ibm_view_past_buffer: "BUFFER_VIEW_TOO_LONG",
     anim_output_strided: "ANIMATION_SAMPLER_ACCESSOR_WITH_BYTESTRIDE",
     anim_input_strided: "ANIMATION_SAMPLER_ACCESSOR_WITH_BYTESTRIDE",
     times_not_increasing: "ACCESSOR_ANIMATION_INPUT_NON_INCREASING",

@@ -10,7 +10,7 @@ from pathlib import Path
 import hostile_corpus as hc
 import numpy as np
 import pytest
-from conftest import SAMPLE_FILES, SAMPLES, error_codes, sample, validate_files
+from conftest import SAMPLE_FILES, SAMPLES, distinct_sidecar, error_codes, sample, validate_files
 
 from skellod_cli import config as config_mod
 from skellod_cli import pipeline, verify
@@ -102,6 +102,75 @@ def test_build_warns_once_per_problem(tmp_path):
         assert result.problems == repairs.input_problems(read(path)) and result.problems
         for problem in result.problems:
             assert result.warnings.count(repairs.warning(problem)) == 1
+
+
+def test_build_writes_misplaced_skeleton_data_where_it_belongs(tmp_path):
+    gltf, blob = _load(sample("CesiumMan.glb"))
+    skin, prim = gltf["skins"][0], gltf["meshes"][0]["primitives"][0]
+    # inverse bind matrices in a view marked as vertex data
+    gltf["bufferViews"][gltf["accessors"][skin["inverseBindMatrices"]]["bufferView"]]["target"] = 34962
+    # JOINTS_0 moved 2 bytes into a view of its own: the same values, off 4-byte alignment
+    joints = gltf["accessors"][prim["attributes"]["JOINTS_0"]]
+    view = gltf["bufferViews"][joints["bufferView"]]
+    start = view["byteOffset"] + joints.get("byteOffset", 0)
+    size = joints["count"] * 4 * (1 if joints["componentType"] == 5121 else 2)
+    blob.extend(b"\0" * (-len(blob) % 4))
+    gltf["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": size + 2})
+    blob.extend(bytes(2) + bytes(blob[start:start + size]))
+    joints.update(bufferView=len(gltf["bufferViews"]) - 1, byteOffset=2)
+    path = _save(gltf, blob, tmp_path / "misplaced.glb")
+    codes = {code for code, _, _ in _build_warnings(path)}
+    assert {"view-usage-conflict", "skin-attributes-unaligned"} <= codes
+    assert _build_warnings(path) == _validate_findings(path)
+    before = pipeline.build(sample("CesiumMan.glb"), pipeline.BuildOptions(out_dir=tmp_path / "a"))
+    after = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "b"))
+    written = [f for f in after.files if f.suffix == ".glb"]
+    for r in validate_files(written):
+        assert {"BUFFER_VIEW_TARGET_OVERRIDE", "MESH_PRIMITIVE_ACCESSOR_UNALIGNED"}.isdisjoint(
+            error_codes(r)), r["file"]
+    # the values were read where they sit: the outputs are those of the well-placed file
+    for a, b in zip(sorted(f for f in before.files if f.suffix == ".glb"), sorted(written)):
+        da, db = read(a), read(b)
+        for i in range(len(da.json["accessors"])):
+            assert np.array_equal(da.accessor(i), db.accessor(i))
+
+
+def test_build_leaves_out_weights_channels_without_morph_targets(tmp_path):
+    gltf, blob = _load(sample("CesiumMan.glb"))
+    anim = gltf["animations"][0]
+    sampler = anim["samplers"][anim["channels"][0]["sampler"]]
+    times = read(sample("CesiumMan.glb")).floats(sampler["input"])[:, 0]
+    # the only channel reaching the clip's last key animates weights of a joint: the clip
+    # must keep its length without it
+    blob.extend(b"\0" * (-len(blob) % 4))
+    later = np.array([times[-1] + 1.0], np.float32)
+    gltf["bufferViews"] += [{"buffer": 0, "byteOffset": len(blob), "byteLength": 4},
+                            {"buffer": 0, "byteOffset": len(blob) + 4, "byteLength": 4}]
+    blob.extend(later.tobytes() + np.zeros(1, np.float32).tobytes())
+    views = len(gltf["bufferViews"])
+    gltf["accessors"] += [{"bufferView": views - 2, "componentType": 5126, "count": 1,
+                           "type": "SCALAR", "min": [float(later[0])], "max": [float(later[0])]},
+                          {"bufferView": views - 1, "componentType": 5126, "count": 1,
+                           "type": "SCALAR"}]
+    anim["samplers"].append({"input": len(gltf["accessors"]) - 2,
+                             "output": len(gltf["accessors"]) - 1})
+    anim["channels"].append({"sampler": len(anim["samplers"]) - 1,
+                             "target": {"node": gltf["skins"][0]["joints"][0], "path": "weights"}})
+    path = _save(gltf, blob, tmp_path / "weights.glb")
+    assert "anim-weights-no-morphs" in {code for code, _, _ in _build_warnings(path)}
+    assert _build_warnings(path) == _validate_findings(path)
+    sidecar = distinct_sidecar(path, tmp_path, lods=("50%",), influences=(4,))
+    result = pipeline.build(path, pipeline.BuildOptions(out_dir=tmp_path / "out", chain=True,
+                                                        importance=sidecar))
+    written = [f for f in result.files if f.suffix == ".glb"]
+    for r in validate_files(written):
+        assert "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS" not in error_codes(r), r["file"]
+    for f in written:
+        out = read(f)
+        for a in out.json["animations"]:
+            assert all(c["target"]["path"] != "weights" for c in a["channels"])
+        ends = [out.floats(s["input"]).max() for s in out.json["animations"][0]["samplers"]]
+        assert max(ends) == pytest.approx(float(later[0]))
 
 
 def test_build_repairs_node_transforms_as_it_plays_them(tmp_path):

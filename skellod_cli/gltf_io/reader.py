@@ -93,6 +93,11 @@ class Document:
         """Whether accessor `index` can be decoded (False for compressed or fallback data)."""
         return index not in self._layout().no_data
 
+    def leave_unchecked(self, indices) -> None:
+        """Treat accessors `indices` as holding no data: `validate` checks no value of an
+        accessor whose bytes are misplaced in their buffer view, as the glTF-Validator."""
+        self._layout().no_data.update(indices)
+
     def accessor(self, index: int) -> np.ndarray:
         """Stored values of accessor `index` as (count, components) in its component dtype.
 

@@ -386,9 +386,6 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
             p.add(f"{where}: elements of {size} bytes do not fit buffer view {b}'s byteStride "
                   f"{stride}")
             return False
-        if offset % DTYPES[ctype].itemsize:
-            p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
-            good = False
         end = offset + span(ctype, type_, n, stride)
         if end > view["byteLength"]:
             p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view {b}")

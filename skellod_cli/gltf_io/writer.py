@@ -14,14 +14,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from skellod_cli.components import COMPONENT_TYPES, DTYPES, FLOAT
+from skellod_cli.components import (
+    ARRAY_BUFFER,
+    COMPONENT_TYPES,
+    DTYPES,
+    ELEMENT_ARRAY_BUFFER,
+    FLOAT,
+)
 from skellod_cli.errors import InputError
 from skellod_cli.gltf_io.accessors import TYPE_OF_WIDTH, layout
 from skellod_cli.gltf_io.influences import mesh_has_joints
 from skellod_cli.gltf_io.reader import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, Document, guess_mime
 from skellod_cli.gltf_io.structure import accessor_refs
 
-ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 ALIGN = 4
 
 

@@ -156,7 +156,7 @@ def channel_problems(gltf: dict) -> list[Problem]:
                     matrix.append(c)
                 if "skin" in node and "mesh" in node:
                     skinned.append(c)
-            elif target.get("path") == "weights" and not _morph_targets(gltf, node):
+            elif weights_without_morphs(gltf, channel):
                 no_morphs.append(c)
             sampler = samplers[channel["sampler"]]
             if target.get("path") in PATH_TYPES and not output_format_ok(
@@ -219,6 +219,15 @@ def channel_problems(gltf: dict) -> list[Problem]:
                                pointer("animations", a, "channels", counts[0], "sampler"),
                                count=len(counts)))
     return out
+
+
+def weights_without_morphs(gltf: dict, channel: dict) -> bool:
+    """Whether a channel animates the morph weights of a node whose mesh has no morph targets
+    (or of a node without a mesh): glTF forbids it, and it moves nothing."""
+    target = channel.get("target", {})
+    nodes = gltf.get("nodes", [])
+    return target.get("path") == "weights" and _index(target.get("node"), len(nodes)) and \
+        not _morph_targets(gltf, nodes[target["node"]])
 
 
 def _morph_targets(gltf: dict, node: dict) -> int:

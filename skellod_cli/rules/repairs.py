@@ -13,6 +13,7 @@ from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
 from skellod_cli.rules import nodes as node_rules
 from skellod_cli.rules import skins as skin_rules
+from skellod_cli.rules import views as view_rules
 from skellod_cli.skeleton import node_parents
 
 # code -> what build does about it
@@ -33,6 +34,12 @@ REPAIRS = {
                            "plays the matrix",
     "anim-target-matrix": "the node is written with the translation, rotation and scale of its "
                           "matrix, which skellod plays the channels over",
+    "anim-weights-no-morphs": "left out: they move nothing",
+    "accessor-offset-unaligned": "written aligned",
+    "accessor-total-offset-unaligned": "written aligned",
+    "skin-attributes-unaligned": "written aligned",
+    "skin-attributes-unstrided": "written in buffer views of their own",
+    "view-usage-conflict": "written in buffer views of their own",
 }
 
 
@@ -40,7 +47,8 @@ def input_problems(doc: Document) -> list[Problem]:
     """Every problem of `doc` that REPAIRS lists, in the order validate reports them."""
     gltf = doc.json
     parents = node_parents(gltf)
-    out = []
+    out = view_rules.accessor_problems(gltf) + view_rules.attribute_problems(gltf)
+    out += view_rules.usage_problems(gltf)
     for s, skin in enumerate(gltf.get("skins", [])):
         if skin.get("inverseBindMatrices") is not None:
             count = skin_rules.ibm_count(gltf, s)

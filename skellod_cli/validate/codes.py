@@ -21,8 +21,8 @@ RULES: dict[str, tuple[str, str | None, str]] = {
     "no-files": (ERROR, None, "a folder given on the command line holds no .gltf, .glb or .vrm "
                               "file"),
     "no-skins": (INFO, None, "the file has no skins, so the skeleton rules do not apply"),
-    "data-compressed": (INFO, None, "accessors hold compressed data, so the rules that need "
-                                    "their values did not run on them"),
+    "data-compressed": (INFO, None, "accessors hold compressed or misplaced data, so the rules "
+                                    "that need their values did not run on them"),
     "hierarchy-cycle": (ERROR, "NODE_LOOP", "nodes form a cycle (a node is its own ancestor or "
                                             "its own child)"),
     "hierarchy-two-parents": (ERROR, "NODE_PARENT_OVERRIDE", "a node is listed as a child of two "
@@ -109,6 +109,34 @@ RULES: dict[str, tuple[str, str | None, str]] = {
                          "below its declared min"),
     "bounds-above-max": (ERROR, "ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND", "an accessor holds values "
                          "above its declared max"),
+    "accessor-normalized-invalid": (ERROR, "ACCESSOR_NORMALIZED_INVALID", "a float or uint32 "
+                                    "accessor is marked normalized, which only 8- and 16-bit "
+                                    "integers can be"),
+    "accessor-stride-too-small": (ERROR, "ACCESSOR_SMALL_BYTESTRIDE", "an accessor's elements are "
+                                  "longer than its buffer view's byteStride"),
+    "accessor-offset-unaligned": (ERROR, "ACCESSOR_OFFSET_ALIGNMENT", "an accessor's byteOffset is "
+                                  "not a multiple of its component size (build writes it "
+                                  "aligned)"),
+    "accessor-total-offset-unaligned": (ERROR, "ACCESSOR_TOTAL_OFFSET_ALIGNMENT", "an accessor "
+                                        "starts at a byte of its buffer that is not a multiple "
+                                        "of its component size (build writes it aligned)"),
+    "accessor-too-long": (ERROR, "ACCESSOR_TOO_LONG", "an accessor reaches past the end of its "
+                                                      "buffer view"),
+    "view-too-long": (ERROR, "BUFFER_VIEW_TOO_LONG", "a buffer view reaches past the end of its "
+                                                     "buffer"),
+    "skin-attributes-unaligned": (ERROR, "MESH_PRIMITIVE_ACCESSOR_UNALIGNED", "a JOINTS_n/WEIGHTS_n "
+                                  "accessor's byteOffset is not a multiple of 4 (build writes it "
+                                  "aligned)"),
+    "skin-attributes-unstrided": (ERROR, "MESH_PRIMITIVE_ACCESSOR_WITHOUT_BYTESTRIDE", "a "
+                                  "JOINTS_n/WEIGHTS_n accessor shares a buffer view without a "
+                                  "byteStride with another vertex attribute (build writes it in a "
+                                  "view of its own)"),
+    "accessor-usage-conflict": (ERROR, "ACCESSOR_USAGE_OVERRIDE", "skeleton data (JOINTS_n, "
+                                "WEIGHTS_n, inverse bind matrices, animation samplers) uses an "
+                                "accessor that another use claimed first"),
+    "view-usage-conflict": (ERROR, "BUFFER_VIEW_TARGET_OVERRIDE", "skeleton data sits in a buffer "
+                            "view that another use, or the view's target, claimed first (build "
+                            "writes each use in views of its own)"),
     "bones-over-target": (ERROR, None, "a skin has more joints than the max_bones target"),
     "influences-over-target": (ERROR, None, "vertices with more influences than the "
                                             "max_influences target"),
@@ -183,6 +211,11 @@ SKELETON_RULES = ("skin-reference-missing", "skin-reference-invalid", "skin-refe
                   "joints-zero-weight", "joint-unweighted")
 DATA_RULES = ("data-not-finite", "indices-out-of-range", "bounds-min-mismatch",
               "bounds-max-mismatch", "bounds-below-min", "bounds-above-max")
+LAYOUT_RULES = ("accessor-normalized-invalid", "accessor-stride-too-small",
+                "accessor-offset-unaligned", "accessor-total-offset-unaligned", "accessor-too-long",
+                "view-too-long", "skin-attributes-unaligned", "skin-attributes-unstrided",
+                "accessor-usage-conflict",
+                "view-usage-conflict")
 ANIMATION_RULES = ("anim-data-strided", "anim-times-no-bounds", "anim-times-format",
                    "anim-times-negative", "anim-times-not-increasing", "anim-rotation-not-unit",
                    "anim-values-not-finite", "anim-duplicate-target", "anim-target-matrix",
@@ -198,7 +231,9 @@ STYLE_RULES = ("joint-unnamed", "joint-unweighted")
 BUILD_WARNS = ("ibm-count", "ibm-strided", "ibm-not-affine", "no-common-root", *NODE_RULES,
                "skin-node-without-mesh", "skin-mesh-not-skinned", "weights-not-normalized",
                "weights-duplicate-joint",
-               "anim-data-strided", "anim-times-no-bounds", "anim-target-matrix")
+               "anim-data-strided", "anim-times-no-bounds", "anim-target-matrix",
+               "anim-weights-no-morphs", "accessor-offset-unaligned", "accessor-total-offset-unaligned",
+               "skin-attributes-unaligned", "skin-attributes-unstrided", "view-usage-conflict")
 
 
 def severity(code: str) -> str:

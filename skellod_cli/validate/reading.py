@@ -13,6 +13,7 @@ from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
+from skellod_cli.rules import views as view_rules
 from skellod_cli.rules.names import anim_text, is_index, node_text, ptr, skin_text
 from skellod_cli.rules.skins import ibm_format_ok
 
@@ -47,6 +48,19 @@ def read(path: Path, resource_root: Path | None
     if patched is None:
         raise first
     return patched
+
+
+def json_only(path: Path) -> dict | None:
+    """The file's glTF JSON object, or None when even that cannot be read."""
+    from skellod_cli.gltf_io import reader, resources
+
+    try:
+        raw = resources.read_file(path, reader.MAX_INPUT_BYTES, path.name)
+        json_bytes = reader._split_glb(raw, path.name)[0] if raw[:4] == b"glTF" else raw
+        gltf = reader._parse_json(json_bytes, path.name)
+    except (SkellodError, OSError, ValueError):
+        return None
+    return gltf if isinstance(gltf, dict) else None
 
 
 def _read_patched(path: Path, resource_root: Path | None):
@@ -86,6 +100,22 @@ def _patch_for_checks(gltf: dict) -> bool:
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    placed = view_rules.accessor_problems(gltf)
+    for i in view_rules.misplaced(gltf, placed):  # no value read, as by the validator
+        accessors[i].pop("bufferView", None)
+        accessors[i].pop("byteOffset", None)
+        changed = True
+    for p in placed:
+        index = int(p.pointer.split("/")[2])
+        if p.code == "accessor-normalized-invalid":  # the rules judge it from the unpatched JSON
+            accessors[index].pop("normalized")
+            changed = True
+        elif p.code == "view-too-long":  # no accessor reads it any more: cut it to its buffer
+            view = gltf["bufferViews"][index]
+            total = gltf["buffers"][view["buffer"]]["byteLength"]
+            view["byteOffset"] = min(view.get("byteOffset", 0), total - 1)
+            view["byteLength"] = total - view["byteOffset"]
+            changed = True
     for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):

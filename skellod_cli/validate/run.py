@@ -23,6 +23,7 @@ from skellod_cli.rules import Problem
 from skellod_cli.rules import data as data_rules
 from skellod_cli.rules import nodes as node_rules
 from skellod_cli.rules import sidecar as sidecar_rules
+from skellod_cli.rules import views as view_rules
 from skellod_cli.sidecar import load_config
 from skellod_cli.validate import animations, graph, influences, reading, sidecar
 from skellod_cli.validate.codes import (
@@ -30,6 +31,7 @@ from skellod_cli.validate.codes import (
     DATA_RULES,
     ERROR,
     HIERARCHY_RULES,
+    LAYOUT_RULES,
     NODE_RULES,
     PROFILES,
     RULES,
@@ -182,6 +184,10 @@ def check_file(fc: FileCheck) -> None:
         fc.doc, fc.gltf, patched, failed = reading.read(fc.path, fc.options.resource_root)
     except SkellodError as exc:
         _unreadable(fc, exc)
+        gltf = reading.json_only(fc.path)
+        if gltf is not None:  # where the bytes sit is known without reading them
+            fc.mark(*LAYOUT_RULES)
+            fc.report(_layout_problems(gltf)[0])
         return
     for exc in failed:  # still unreadable, but the rules that need no data run
         _unreadable(fc, exc)
@@ -211,6 +217,10 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     fixed = graph.hierarchy(fc)
     fc.mark(*NODE_RULES)
     fc.report(node_rules.problems(fc.gltf))
+    fc.mark(*LAYOUT_RULES)
+    problems, misplaced = _layout_problems(fc.gltf)
+    fc.report(problems)
+    fc.doc.leave_unchecked(misplaced)
     fc.mark("skin-attributes-unpaired", "skin-attributes-format", "skin-attributes-count")
     unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):
@@ -236,9 +246,16 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     if fc.compressed:
         fc.mark("data-compressed")
         fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold data skellod cannot "
-               "decode (Draco or meshopt compressed, or in a buffer without data or that cannot "
-               "be read): the rules that need their values did not run on them",
+               "decode (Draco or meshopt compressed, misplaced in their buffer view, or in a "
+               "buffer without data or that cannot be read): the rules that need their values did not run on them",
                count=len(fc.compressed))
+
+
+def _layout_problems(gltf: dict) -> tuple[list[Problem], set[int]]:
+    """The layout rules' problems, and the accessors whose values then go unchecked."""
+    placed = view_rules.accessor_problems(gltf)
+    found = placed + view_rules.attribute_problems(gltf) + view_rules.usage_problems(gltf)
+    return found, view_rules.misplaced(gltf, placed)
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

@@ -17,7 +17,7 @@ from skellod_cli import pipeline, verify
 from skellod_cli import validate as V
 from skellod_cli.errors import ConfigError, SkellodError, UnreadableConfig, Unsupported
 from skellod_cli.gltf_io import read
-from skellod_cli.rules import animation, influences, matrices, repairs
+from skellod_cli.rules import animation, influences, matrices, repairs, views
 from skellod_cli.validate.codes import BUILD_WARNS, STYLE_RULES
 
 ALL_SAMPLES = [*SAMPLE_FILES, SAMPLES / "humanoid" / "humanoid.glb"]
@@ -76,6 +76,48 @@ def test_key_times_as_the_validator_reads_them():
 def test_rotation_tolerance():
     q = np.array([[0, 0, 0, 1.0], [0, 0, 0, 1.007], [0, 0, 0, 1.008]])
     assert animation.rotation_not_unit(q, cubic=False).tolist() == [False, False, True]
+
+
+def test_buffer_view_uses_as_the_validator_counts_them():
+    gltf = {
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "MAT4"},
+                      {"bufferView": 1, "componentType": 5126, "count": 2, "type": "SCALAR"},
+                      {"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"}],
+        "bufferViews": [{"buffer": 0, "byteLength": 128, "target": 34962},
+                        {"buffer": 0, "byteOffset": 128, "byteLength": 32}],
+        "buffers": [{"byteLength": 160}],
+        "skins": [{"joints": [0], "inverseBindMatrices": 0}],
+        "animations": [{"channels": [], "samplers": [{"input": 1, "output": 2},
+                                                     {"input": 1, "output": 0}]}],
+    }
+    found = {(p.code, p.pointer): p.count for p in views.usage_problems(gltf)}
+    assert found == {
+        # the view's target claims it for vertex data first
+        ("view-usage-conflict", "/skins/0/inverseBindMatrices"): 1,
+        # the matrices' accessor, and their view twice over (an animation's values are met twice)
+        ("accessor-usage-conflict", "/animations/0/samplers/1/output"): 1,
+        ("view-usage-conflict", "/animations/0/samplers/1/output"): 2,
+    }
+
+
+def test_accessor_layout_as_the_validator_checks_it():
+    gltf = {"accessors": [{"bufferView": 0, "byteOffset": 2, "componentType": 5126, "count": 2,
+                           "type": "VEC4"},
+                          {"bufferView": 1, "componentType": 5123, "count": 3, "type": "VEC4"},
+                          {"bufferView": 0, "componentType": 5126, "count": 1, "type": "SCALAR",
+                           "normalized": True}],
+            "bufferViews": [{"buffer": 0, "byteLength": 32},
+                            {"buffer": 0, "byteOffset": 34, "byteLength": 20}],
+            "buffers": [{"byteLength": 50}]}
+    found = sorted((p.code, p.pointer) for p in views.accessor_problems(gltf))
+    assert found == [("accessor-normalized-invalid", "/accessors/2/normalized"),
+                     ("accessor-offset-unaligned", "/accessors/0/byteOffset"),
+                     ("accessor-too-long", "/accessors/0"),  # 2 + 32 > 32
+                     ("accessor-too-long", "/accessors/1"),  # 24 > 20
+                     ("accessor-total-offset-unaligned", "/accessors/0"),
+                     ("view-too-long", "/bufferViews/1/byteLength")]  # 34 + 20 > 50
+    # the validator reads none of the misplaced accessors' values
+    assert views.misplaced(gltf, views.accessor_problems(gltf)) == {0, 1}
 
 
 # --- build and validate agree -------------------------------------------------------------------

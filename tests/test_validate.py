@@ -1029,3 +1029,24 @@ def test_rules_agree_with_khronos_validator(tmp_path):
         else:
             assert ours in codes(report), name
             assert theirs in khronos[f"{name}.glb"], (name, khronos[f"{name}.glb"])
+
+
+def test_other_attribute_faults_leave_skin_attributes_checked(tmp_path):
+    # A normal of the wrong type and a colour of another count are the validator's mesh
+    # findings; skellod reads neither, and still reports the WEIGHTS_0 that has no JOINTS_0,
+    # even though the file's buffer cannot be read.
+    gltf = {"asset": {"version": "2.0"}, "buffers": [{"uri": "", "byteLength": 64}],
+            "bufferViews": [{"buffer": 0, "byteLength": 64}],
+            "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "VEC3",
+                           "min": [0, 0, 0], "max": [1, 1, 1]},
+                          {"bufferView": 0, "componentType": 5126, "count": 2, "type": "VEC2"},
+                          {"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC4"},
+                          {"bufferView": 0, "componentType": 5126, "count": 2, "type": "VEC4"}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1,
+                                                       "COLOR_0": 2, "WEIGHTS_0": 3}}]}],
+            "nodes": [{"mesh": 0}]}
+    path = tmp_path / "faults.gltf"
+    path.write_text(json.dumps(gltf))
+    report = V.run([path])
+    assert {"unreadable", "skin-attributes-unpaired"} <= codes(report)
+    assert only(report, "skin-attributes-unpaired").khronos == "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH"

@@ -444,7 +444,7 @@ def _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout)
     return good
 
 
-def _format_problem(acc: dict, rule: tuple, what: str) -> str | None:
+def format_problem(acc: dict, rule: tuple, what: str) -> str | None:
     """Why accessor `acc` cannot hold `what` (a vertex attribute, indices...), or None."""
     types, ctypes, normalized = rule
     if acc["type"] not in types:
@@ -489,7 +489,7 @@ def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
                     continue
                 acc = accessors[a]
                 rule = ATTRIBUTE_FORMATS.get(_semantic(name))
-                problem = rule and _format_problem(acc, rule, f"{where} attribute {name}")
+                problem = rule and format_problem(acc, rule, f"{where} attribute {name}")
                 if problem:
                     p.add(problem)
                 counts.add(acc["count"])
@@ -523,7 +523,7 @@ def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
                         continue
                     acc = accessors[a]
                     rule = TARGET_FORMATS.get(name)
-                    problem = rule and _format_problem(acc, rule, f"{where} target {t} {name}")
+                    problem = rule and format_problem(acc, rule, f"{where} target {t} {name}")
                     if problem:
                         p.add(problem)
                     counts.add(acc["count"])

@@ -160,6 +160,9 @@ def _patch_for_checks(gltf: dict) -> bool:
             attrs = prim.get("attributes") if isinstance(prim, dict) else None
             if not isinstance(attrs, dict):
                 continue
+            for name in [n for n, a in attrs.items() if _other_attribute_malformed(attrs, n, accessors)]:
+                del attrs[name]  # no rule here reads it; the validator reports it on its own
+                changed = True
             pos = attrs.get("POSITION")
             count = accessors[pos].get("count") if is_index(pos, len(accessors)) and \
                 isinstance(accessors[pos], dict) else None
@@ -172,6 +175,26 @@ def _patch_for_checks(gltf: dict) -> bool:
                     changed = True
                 i += 1
     return changed
+
+
+def _other_attribute_malformed(attrs: dict, name: str, accessors: list) -> bool:
+    """Whether a vertex attribute other than POSITION, JOINTS_n and WEIGHTS_n has a format
+    the reader refuses, or another count than the attribute the others are counted against
+    (POSITION, else the first)."""
+    from skellod_cli.gltf_io.structure import ATTRIBUTE_FORMATS, format_problem
+
+    def meta(key):
+        a = attrs.get(key)
+        acc = accessors[a] if is_index(a, len(accessors)) else None
+        return acc if isinstance(acc, dict) and isinstance(acc.get("type"), str) else None
+
+    first = "POSITION" if "POSITION" in attrs else next(iter(attrs))
+    acc, reference = meta(name), meta(first)
+    if name == "POSITION" or name.startswith(("JOINTS_", "WEIGHTS_")) or acc is None:
+        return False
+    rule = ATTRIBUTE_FORMATS.get(name)
+    return (rule is not None and format_problem(acc, rule, name) is not None) or (
+        name != first and reference is not None and acc.get("count") != reference.get("count"))
 
 
 def _patch_outputs(anim: dict, accessors: list) -> bool:

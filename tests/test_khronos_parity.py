@@ -332,15 +332,17 @@ def ibm_wrong_format(a):
 
 # -- layout: where skeleton data sits in its buffer views, and what else uses them ----------------
 
+def _own_view(a: Asset, acc: int) -> dict:
+    """Store accessor `acc`'s values again in a buffer view of its own; returns that view."""
+    a.replace(acc, a.values(acc))
+    return a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]
+
+
 def _shifted(a: Asset, acc: int, pad: int) -> None:
     """Store accessor `acc`'s bytes again, `pad` bytes into a fresh view (byteOffset `pad`)."""
-    meta = a.gltf["accessors"][acc]
-    values = a.values(acc)
-    a.replace(acc, values)
-    view = a.gltf["bufferViews"][meta["bufferView"]]
+    view = _own_view(a, acc)
     raw = bytes(a.blob[view["byteOffset"]:view["byteOffset"] + view["byteLength"]])
-    meta["bufferView"] = a.view(bytes(pad) + raw)
-    meta["byteOffset"] = pad
+    a.gltf["accessors"][acc].update(bufferView=a.view(bytes(pad) + raw), byteOffset=pad)
 
 
 def ibm_view_targeted(a):
@@ -391,8 +393,7 @@ def ibm_view_unaligned(a):
     acc, _ = _ibm(a)
     if acc is None:
         return False
-    a.replace(acc, a.values(acc))
-    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteOffset"] += 2
+    _own_view(a, acc)["byteOffset"] += 2
     a.blob.extend(bytes(8))
     a.gltf["buffers"][0]["byteLength"] = len(a.blob)
 
@@ -421,9 +422,7 @@ def weights_stride_too_small(a):
     _, prim = _skinned(a)
     if prim is None:
         return False
-    acc = prim["attributes"]["WEIGHTS_0"]
-    a.replace(acc, a.values(acc))
-    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteStride"] = 4
+    _own_view(a, prim["attributes"]["WEIGHTS_0"])["byteStride"] = 4
 
 
 def anim_values_too_long(a):
@@ -437,8 +436,7 @@ def ibm_view_past_buffer(a):
     acc, _ = _ibm(a)
     if acc is None:
         return False
-    a.replace(acc, a.values(acc))
-    a.gltf["bufferViews"][a.gltf["accessors"][acc]["bufferView"]]["byteLength"] += 64
+    _own_view(a, acc)["byteLength"] += 64
 
 
 def _sampler(a: Asset, path: str | None = None, keys: int = 1):

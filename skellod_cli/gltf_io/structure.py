@@ -386,9 +386,6 @@ def _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout) -> bo
             p.add(f"{where}: elements of {size} bytes do not fit buffer view {b}'s byteStride "
                   f"{stride}")
             return False
-        if offset % DTYPES[ctype].itemsize:
-            p.add(f"{where}: byteOffset {offset} is not a multiple of its component size")
-            good = False
         end = offset + span(ctype, type_, n, stride)
         if end > view["byteLength"]:
             p.add(f"{where} reads {end - view['byteLength']} bytes past the end of buffer view {b}")
@@ -447,7 +444,7 @@ def _check_sparse(sparse, acc, i, views, views_ok, view_no_data, p, ref, layout)
     return good
 
 
-def _format_problem(acc: dict, rule: tuple, what: str) -> str | None:
+def format_problem(acc: dict, rule: tuple, what: str) -> str | None:
     """Why accessor `acc` cannot hold `what` (a vertex attribute, indices...), or None."""
     types, ctypes, normalized = rule
     if acc["type"] not in types:
@@ -504,7 +501,7 @@ def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
                     continue
                 acc = accessors[a]
                 rule = ATTRIBUTE_FORMATS.get(_semantic(name))
-                problem = rule and _format_problem(acc, rule, f"{where} attribute {name}")
+                problem = rule and format_problem(acc, rule, f"{where} attribute {name}")
                 if problem:
                     p.add(problem)
                 counts.add(acc["count"])
@@ -541,7 +538,7 @@ def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
                         continue
                     acc = accessors[a]
                     rule = TARGET_FORMATS.get(name)
-                    problem = rule and _format_problem(acc, rule, f"{where} target {t} {name}")
+                    problem = rule and format_problem(acc, rule, f"{where} target {t} {name}")
                     if problem:
                         p.add(problem)
                     counts.add(acc["count"])

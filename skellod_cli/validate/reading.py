@@ -13,6 +13,7 @@ from skellod_cli.gltf_io import read as read_document
 from skellod_cli.rules import Problem
 from skellod_cli.rules import animation as animation_rules
 from skellod_cli.rules import influences as influence_rules
+from skellod_cli.rules import views as view_rules
 from skellod_cli.rules.names import (
     anim_text,
     is_index,
@@ -61,6 +62,19 @@ def read(path: Path, resource_root: Path | None
     return patched
 
 
+def json_only(path: Path) -> dict | None:
+    """The file's glTF JSON object, or None when even that cannot be read."""
+    from skellod_cli.gltf_io import reader, resources
+
+    try:
+        raw = resources.read_file(path, reader.MAX_INPUT_BYTES, path.name)
+        json_bytes = reader._split_glb(raw, path.name)[0] if raw[:4] == b"glTF" else raw
+        gltf = reader._parse_json(json_bytes, path.name)
+    except (SkellodError, OSError, ValueError):
+        return None
+    return gltf if isinstance(gltf, dict) else None
+
+
 def _read_patched(path: Path, resource_root: Path | None):
     """The reader's steps, with the rule-checked problems patched between parsing and checking.
 
@@ -98,6 +112,22 @@ def _patch_for_checks(gltf: dict) -> bool:
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
     accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    placed = view_rules.accessor_problems(gltf)
+    for i in view_rules.misplaced(gltf, placed):  # no value read, as by the validator
+        accessors[i].pop("bufferView", None)
+        accessors[i].pop("byteOffset", None)
+        changed = True
+    for p in placed:
+        index = int(p.pointer.split("/")[2])
+        if p.code == "accessor-normalized-invalid":  # the rules judge it from the unpatched JSON
+            accessors[index].pop("normalized")
+            changed = True
+        elif p.code == "view-too-long":  # no accessor reads it any more: cut it to its buffer
+            view = gltf["bufferViews"][index]
+            total = gltf["buffers"][view["buffer"]]["byteLength"]
+            view["byteOffset"] = min(view.get("byteOffset", 0), total - 1)
+            view["byteLength"] = total - view["byteOffset"]
+            changed = True
     for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):
@@ -148,6 +178,9 @@ def _patch_for_checks(gltf: dict) -> bool:
             attrs = prim.get("attributes") if isinstance(prim, dict) else None
             if not isinstance(attrs, dict):
                 continue
+            for name in [n for n, a in attrs.items() if _other_attribute_malformed(attrs, n, accessors)]:
+                del attrs[name]  # no rule here reads it; the validator reports it on its own
+                changed = True
             pos = attrs.get("POSITION")
             count = accessors[pos].get("count") if is_index(pos, len(accessors)) and \
                 isinstance(accessors[pos], dict) else None
@@ -217,6 +250,26 @@ def _broken_channel(channel, samplers: int, broken: set[int]) -> bool:
     target = channel.get("target")
     return "target" not in channel or (isinstance(target, dict) and "path" not in target) or \
         not is_index(channel.get("sampler"), samplers) or channel["sampler"] in broken
+
+
+def _other_attribute_malformed(attrs: dict, name: str, accessors: list) -> bool:
+    """Whether a vertex attribute other than POSITION, JOINTS_n and WEIGHTS_n has a format
+    the reader refuses, or another count than the attribute the others are counted against
+    (POSITION, else the first)."""
+    from skellod_cli.gltf_io.structure import ATTRIBUTE_FORMATS, format_problem
+
+    def meta(key):
+        a = attrs.get(key)
+        acc = accessors[a] if is_index(a, len(accessors)) else None
+        return acc if isinstance(acc, dict) and isinstance(acc.get("type"), str) else None
+
+    first = "POSITION" if "POSITION" in attrs else next(iter(attrs))
+    acc, reference = meta(name), meta(first)
+    if name == "POSITION" or name.startswith(("JOINTS_", "WEIGHTS_")) or acc is None:
+        return False
+    rule = ATTRIBUTE_FORMATS.get(name)
+    return (rule is not None and format_problem(acc, rule, name) is not None) or (
+        name != first and reference is not None and acc.get("count") != reference.get("count"))
 
 
 def _patch_outputs(anim: dict, accessors: list) -> bool:

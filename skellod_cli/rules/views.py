@@ -31,6 +31,22 @@ def _uint(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
+def _layout(acc) -> tuple[int, str, int] | None:
+    """(component type, type, count) of an accessor whose layout can be judged, else None."""
+    if not isinstance(acc, dict):
+        return None
+    ctype, type_, count = acc.get("componentType"), acc.get("type"), acc.get("count")
+    if not _uint(ctype) or ctype not in DTYPES or not isinstance(type_, str) or \
+            type_ not in COMPONENTS or not _uint(count) or not count:
+        return None
+    return ctype, type_, count
+
+
+def _target_use(view) -> str | None:
+    target = view.get("target") if isinstance(view, dict) else None
+    return TARGET_USE.get(target) if _uint(target) else None
+
+
 def accessor_problems(gltf: dict) -> list[Problem]:
     """Every accessor normalized where glTF forbids it, with a stride smaller than its
     elements, an offset that is not a multiple of its component size (on its own or added to
@@ -38,11 +54,9 @@ def accessor_problems(gltf: dict) -> list[Problem]:
     out = []
     views, buffers = _list(gltf, "bufferViews"), _list(gltf, "buffers")
     for i, acc in enumerate(_list(gltf, "accessors")):
-        if not isinstance(acc, dict):
+        if _layout(acc) is None:
             continue
-        ctype, type_, count = acc.get("componentType"), acc.get("type"), acc.get("count")
-        if ctype not in DTYPES or type_ not in COMPONENTS or not _uint(count) or not count:
-            continue
+        ctype, type_, count = _layout(acc)
         if acc.get("normalized") is True and ctype in (FLOAT, UNSIGNED_INT):
             out.append(Problem("accessor-normalized-invalid", f"accessor {i} is "
                                f"{'float' if ctype == FLOAT else 'uint32'} and normalized, "
@@ -101,12 +115,12 @@ def misplaced(gltf: dict, problems: list[Problem]) -> set[int]:
     long_views = {int(p.pointer.split("/")[2]) for p in problems if p.code == "view-too-long"}
     views, buffers = _list(gltf, "bufferViews"), _list(gltf, "buffers")
     for i, acc in enumerate(_list(gltf, "accessors")):
-        if i in out or not isinstance(acc, dict) or acc.get("bufferView") not in long_views:
+        if i in out or _layout(acc) is None or not _uint(acc.get("bufferView")) or \
+                acc["bufferView"] not in long_views or not _uint(acc.get("byteOffset", 0)):
             continue
         view = views[acc["bufferView"]]
         stride = view.get("byteStride") if _uint(view.get("byteStride")) else None
-        end = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + span(
-            acc["componentType"], acc["type"], acc["count"], stride)
+        end = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + span(*_layout(acc), stride)
         if end > buffers[view["buffer"]]["byteLength"]:
             out.add(i)
     return out
@@ -195,8 +209,7 @@ def usage_problems(gltf: dict) -> list[Problem]:
     each to one use. One issue per use, as the validator counts them."""
     accessors, views = _list(gltf, "accessors"), _list(gltf, "bufferViews")
     accessor_use: dict[int, str] = {}
-    view_use = {v: TARGET_USE[view["target"]] for v, view in enumerate(views)
-                if isinstance(view, dict) and view.get("target") in TARGET_USE}
+    view_use = {v: _target_use(view) for v, view in enumerate(views) if _target_use(view)}
     out = []
     for a, use, view_kind, at, what, ours, times in _uses(gltf):
         if not is_index(a, len(accessors)) or not isinstance(accessors[a], dict):
@@ -210,7 +223,7 @@ def usage_problems(gltf: dict) -> list[Problem]:
             continue
         first = view_use.setdefault(b, view_kind)
         if first != view_kind and ours:
-            targeted = views[b].get("target") in TARGET_USE
+            targeted = _target_use(views[b]) is not None
             out.append(Problem("view-usage-conflict", f"{what}: accessor {a} sits in buffer view "
                                f"{b}, which holds {first}{' by its target' if targeted else ''}, "
                                "and glTF gives a buffer view one use", at, count=times))

@@ -47,8 +47,7 @@ def input_problems(doc: Document) -> list[Problem]:
     """Every problem of `doc` that REPAIRS lists, in the order validate reports them."""
     gltf = doc.json
     parents = node_parents(gltf)
-    out = view_rules.accessor_problems(gltf) + view_rules.attribute_problems(gltf)
-    out += view_rules.usage_problems(gltf)
+    out = view_rules.problems(gltf)
     for s, skin in enumerate(gltf.get("skins", [])):
         if skin.get("inverseBindMatrices") is not None:
             count = skin_rules.ibm_count(gltf, s)

@@ -229,3 +229,7 @@ def usage_problems(gltf: dict) -> list[Problem]:
                                "and glTF gives a buffer view one use", at, count=times))
     return out
 
+
+def problems(gltf: dict) -> list[Problem]:
+    """Every layout problem: accessors, skin attributes, then the uses of views and accessors."""
+    return accessor_problems(gltf) + attribute_problems(gltf) + usage_problems(gltf)

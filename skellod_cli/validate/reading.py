@@ -24,8 +24,9 @@ def read(path: Path, resource_root: Path | None
     patched out of it, and the buffers that could not be read.
 
     The reader rejects some problems that are rules here: too few inverse bind matrices or
-    ones that are not float MAT4, a
-    channel target past the node array, a joint listed twice, malformed JOINTS_n/WEIGHTS_n.
+    ones that are not float MAT4, a channel target past the node array, a joint listed twice,
+    malformed JOINTS_n/WEIGHTS_n, accessors misplaced in their buffer views; and some that no
+    rule here reads (other vertex attributes of a bad format or count).
     On failure the file is read once more with those patched, and with each buffer that cannot
     be read (no file, a broken data URI) left without data: the file stays unreadable, but the
     rules that need no data still report, as the Khronos validator does. Any other problem
@@ -82,6 +83,7 @@ def _read_patched(path: Path, resource_root: Path | None):
     failed = _drop_unresolved_node_references(gltf, name)
     checked = copy.deepcopy(gltf)
     changed = _patch_for_checks(checked)
+    failed += _drop_other_attributes(checked, name)
     structure.check_top(checked, name)
     root = Path(resource_root) if resource_root else path.parent
     buffers = reader._load_buffers(checked, bin_chunk, path, root, name, failed=failed)
@@ -160,9 +162,6 @@ def _patch_for_checks(gltf: dict) -> bool:
             attrs = prim.get("attributes") if isinstance(prim, dict) else None
             if not isinstance(attrs, dict):
                 continue
-            for name in [n for n, a in attrs.items() if _other_attribute_malformed(attrs, n, accessors)]:
-                del attrs[name]  # no rule here reads it; the validator reports it on its own
-                changed = True
             pos = attrs.get("POSITION")
             count = accessors[pos].get("count") if is_index(pos, len(accessors)) and \
                 isinstance(accessors[pos], dict) else None
@@ -177,24 +176,44 @@ def _patch_for_checks(gltf: dict) -> bool:
     return changed
 
 
-def _other_attribute_malformed(attrs: dict, name: str, accessors: list) -> bool:
-    """Whether a vertex attribute other than POSITION, JOINTS_n and WEIGHTS_n has a format
-    the reader refuses, or another count than the attribute the others are counted against
-    (POSITION, else the first)."""
+def _drop_other_attributes(gltf: dict, file: str) -> list[InputError]:
+    """Remove each vertex attribute other than POSITION, JOINTS_n and WEIGHTS_n that has a
+    format the reader refuses, or another count than the attribute the others are counted
+    against (POSITION, else the first): no rule here reads them, so the rest can still be
+    checked; each keeps the file unreadable, as it is for build."""
     from skellod_cli.gltf_io.structure import ATTRIBUTE_FORMATS, format_problem
 
-    def meta(key):
+    out = []
+    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+
+    def meta(attrs: dict, key: str):
         a = attrs.get(key)
         acc = accessors[a] if is_index(a, len(accessors)) else None
         return acc if isinstance(acc, dict) and isinstance(acc.get("type"), str) else None
 
-    first = "POSITION" if "POSITION" in attrs else next(iter(attrs))
-    acc, reference = meta(name), meta(first)
-    if name == "POSITION" or name.startswith(("JOINTS_", "WEIGHTS_")) or acc is None:
-        return False
-    rule = ATTRIBUTE_FORMATS.get(name)
-    return (rule is not None and format_problem(acc, rule, name) is not None) or (
-        name != first and reference is not None and acc.get("count") != reference.get("count"))
+    meshes = gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []
+    for m, mesh in enumerate(meshes):
+        prims = mesh.get("primitives") if isinstance(mesh, dict) else None
+        for p, prim in enumerate(prims if isinstance(prims, list) else []):
+            attrs = prim.get("attributes") if isinstance(prim, dict) else None
+            if not isinstance(attrs, dict) or not attrs:
+                continue
+            first = "POSITION" if "POSITION" in attrs else next(iter(attrs))
+            reference = meta(attrs, first)
+            for name in list(attrs):
+                acc = meta(attrs, name)
+                if name == "POSITION" or name.startswith(("JOINTS_", "WEIGHTS_")) or acc is None:
+                    continue
+                rule = ATTRIBUTE_FORMATS.get(name)
+                why = rule and format_problem(acc, rule, f"mesh {m} primitive {p} attribute {name}")
+                if not why and name != first and reference is not None and \
+                        acc.get("count") != reference.get("count"):
+                    why = (f"mesh {m} primitive {p}: its attributes have different counts "
+                           f"({first} {reference.get('count')}, {name} {acc.get('count')})")
+                if why:
+                    out.append(InputError(why, file))
+                    del attrs[name]
+    return out
 
 
 def _patch_outputs(anim: dict, accessors: list) -> bool:

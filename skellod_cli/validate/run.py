@@ -187,7 +187,7 @@ def check_file(fc: FileCheck) -> None:
         gltf = reading.json_only(fc.path)
         if gltf is not None:  # where the bytes sit is known without reading them
             fc.mark(*LAYOUT_RULES)
-            fc.report(_layout_problems(gltf)[0])
+            fc.report(view_rules.problems(gltf))
         return
     for exc in failed:  # still unreadable, but the rules that need no data run
         _unreadable(fc, exc)
@@ -218,9 +218,9 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
     fc.mark(*NODE_RULES)
     fc.report(node_rules.problems(fc.gltf))
     fc.mark(*LAYOUT_RULES)
-    problems, misplaced = _layout_problems(fc.gltf)
-    fc.report(problems)
-    fc.doc.leave_unchecked(misplaced)
+    layout = view_rules.problems(fc.gltf)
+    fc.report(layout)
+    fc.doc.leave_unchecked(view_rules.misplaced(fc.gltf, layout))
     fc.mark("skin-attributes-unpaired", "skin-attributes-format", "skin-attributes-count")
     unpaired = influences.attributes(fc)
     if fc.gltf.get("skins"):
@@ -247,15 +247,9 @@ def _stages(fc: FileCheck, patched: list[Problem]) -> None:
         fc.mark("data-compressed")
         fc.add("data-compressed", f"{len(fc.compressed)} accessor(s) hold data skellod cannot "
                "decode (Draco or meshopt compressed, misplaced in their buffer view, or in a "
-               "buffer without data or that cannot be read): the rules that need their values did not run on them",
+               "buffer without data or that cannot be read): the rules that need their values "
+               "did not run on them",
                count=len(fc.compressed))
-
-
-def _layout_problems(gltf: dict) -> tuple[list[Problem], set[int]]:
-    """The layout rules' problems, and the accessors whose values then go unchecked."""
-    placed = view_rules.accessor_problems(gltf)
-    found = placed + view_rules.attribute_problems(gltf) + view_rules.usage_problems(gltf)
-    return found, view_rules.misplaced(gltf, placed)
 
 
 def _sidecar(fc: FileCheck) -> tuple[Config | None, Path | None]:

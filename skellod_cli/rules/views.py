@@ -11,6 +11,7 @@ from __future__ import annotations
 from skellod_cli.components import ARRAY_BUFFER, DTYPES, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT
 from skellod_cli.gltf_io.accessors import COMPONENTS, element_size, span
 from skellod_cli.rules import Problem
+from skellod_cli.rules.animation import linked
 from skellod_cli.rules.names import anim_text, is_index, prim_text, ptr, skin_text
 
 # a buffer view's use as the validator names it
@@ -193,8 +194,9 @@ def _uses(gltf: dict):
             yield (skin["inverseBindMatrices"], IBM, IBM, ptr("skins", s, "inverseBindMatrices"),
                    f"{skin_text(gltf, s)} inverse bind matrices", True, 1)
     for a, anim in enumerate(_list(gltf, "animations")):
-        samplers = anim.get("samplers") if isinstance(anim, dict) else None
-        for s, sampler in enumerate(samplers if isinstance(samplers, list) else []):
+        if not isinstance(anim, dict) or not linked(anim):  # the validator links none of it
+            continue
+        for s, sampler in enumerate(anim["samplers"]):
             if not isinstance(sampler, dict):
                 continue
             for key, use, times in (("input", "key times", 1), ("output", "animation values", 2)):

@@ -1050,3 +1050,13 @@ def test_other_attribute_faults_leave_skin_attributes_checked(tmp_path):
     report = V.run([path])
     assert {"unreadable", "skin-attributes-unpaired"} <= codes(report)
     assert only(report, "skin-attributes-unpaired").khronos == "MESH_PRIMITIVE_JOINTS_WEIGHTS_MISMATCH"
+
+
+@pytest.mark.parametrize("skin, code", [({"joints": []}, "skin-joints-empty"),
+                                        ({}, "skin-joints-undefined")])
+def test_a_file_of_one_skin_without_joints_is_named(tmp_path, skin, code):
+    # as in the validator's own test files: no nodes at all, so no placeholder joint to stand in
+    path = tmp_path / "skin.gltf"
+    path.write_text(json.dumps({"asset": {"version": "2.0"}, "skins": [skin]}))
+    report = V.run([path])
+    assert codes(report) == {code} and report.exit_code == 1

@@ -408,6 +408,8 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
     for s, skin in enumerate(skins):
         if not isinstance(skin, dict):
             continue
+        if not skin.get("joints") and "nodes" not in gltf:  # a file of skins alone
+            gltf["nodes"] = []
         if "joints" not in skin:  # checked as a skin without joints, as the validator does
             out.append(Problem("skin-joints-undefined", f"{skin_text(gltf, s)} has no joints "
                                "array, which glTF requires; it deforms nothing", ptr("skins", s)))

@@ -87,8 +87,8 @@ def test_buffer_view_uses_as_the_validator_counts_them():
                         {"buffer": 0, "byteOffset": 128, "byteLength": 32}],
         "buffers": [{"byteLength": 160}],
         "skins": [{"joints": [0], "inverseBindMatrices": 0}],
-        "animations": [{"channels": [], "samplers": [{"input": 1, "output": 2},
-                                                     {"input": 1, "output": 0}]}],
+        "animations": [{"channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}],
+                        "samplers": [{"input": 1, "output": 2}, {"input": 1, "output": 0}]}],
     }
     found = {(p.code, p.pointer): p.count for p in views.usage_problems(gltf)}
     assert found == {

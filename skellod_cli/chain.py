@@ -5,11 +5,10 @@ from __future__ import annotations
 import copy
 
 from skellod_cli import mesh_lods
-from skellod_cli.animations import drop_weights_without_morphs, fill_empty
 from skellod_cli.character import Character, LodPlan
 from skellod_cli.components import FLOAT
 from skellod_cli.gltf_io.writer import Output
-from skellod_cli.rules import nodes as node_rules
+from skellod_cli.outputs import repaired_output
 from skellod_cli.skins import SkinResult, rebind_skins
 
 
@@ -19,10 +18,7 @@ def chain_output(ch: Character, plans: list[LodPlan], mesh_plan: mesh_lods.MeshP
     """One document holding every LOD: LOD0's nodes as in the input, and for each mesh node one
     node per coarser LOD (linked with MSFT_lod), whose primitives read prefixes of LOD0's
     vertex buffers and use that LOD's reduced skin."""
-    chain = Output(ch.doc)
-    node_rules.repaired(chain.json)  # as every LOD file's
-    drop_weights_without_morphs(chain)
-    fill_empty(chain, ch)
+    chain = repaired_output(ch)  # as every LOD file
     skinned = rebind_skins(chain, ch, plans[0], [])
     mesh_lods.apply(chain, mesh_plan, 0, skinned.mesh_source, mesh_options)
     gltf = chain.json

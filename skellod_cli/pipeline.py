@@ -15,7 +15,7 @@ import numpy as np
 
 from skellod_cli import anim, budgets, mesh_lods, verify
 from skellod_cli import manifest as manifest_mod
-from skellod_cli.animations import drop_weights_without_morphs, fill_empty, prune_animations
+from skellod_cli.animations import prune_animations
 from skellod_cli.chain import chain_output
 from skellod_cli.character import (  # noqa: F401  (re-exported: the shared first stages)
     Character,
@@ -28,9 +28,9 @@ from skellod_cli.gltf_io import read
 from skellod_cli.gltf_io.atomic import Staging, write_files
 from skellod_cli.gltf_io.writer import Output, glb_chunks, gltf_chunks, image_data
 from skellod_cli.ops import simplify
+from skellod_cli.outputs import repaired_output
 from skellod_cli.progress import SILENT, Progress
 from skellod_cli.rules import Problem, repairs
-from skellod_cli.rules import nodes as node_rules
 from skellod_cli.skins import rebind_skins
 
 
@@ -161,10 +161,7 @@ def build(input_path: str | Path, options: BuildOptions = BUILD_DEFAULTS,
         lods, outputs = [], []
         progress.task("building LODs", len(plans))
         for plan in plans:
-            out = Output(ch.doc)
-            node_rules.repaired(out.json)  # what REPAIRS says of node transforms
-            drop_weights_without_morphs(out)
-            fill_empty(out, ch)
+            out = repaired_output(ch)
             with _timed(timings, "rebind" if plan.level == 0 else "reduce"):
                 skinned = rebind_skins(out, ch, plan, warnings if plan.level == 0 else [])
             meshed = mesh_lods.MeshResult()

@@ -109,7 +109,8 @@ def _size(v, low: int = 0) -> bool:
     return _is_int(v) and low <= v <= MAX_BYTES
 
 
-def _entries(gltf: dict, key: str) -> list:
+def entries(gltf: dict, key: str) -> list:
+    """`gltf[key]` where it is an array, else an empty one."""
     value = gltf.get(key, [])
     return value if isinstance(value, list) else []
 
@@ -183,7 +184,7 @@ def check_top(gltf: dict, file: str) -> None:
         value = gltf.get(key, [])
         if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
             p.add(f"'{key}' must be an array of names")
-    for i, buf in enumerate(_entries(gltf, "buffers")):
+    for i, buf in enumerate(entries(gltf, "buffers")):
         if not isinstance(buf, dict):
             continue
         if not _size(buf.get("byteLength")):
@@ -192,7 +193,7 @@ def check_top(gltf: dict, file: str) -> None:
         uri = buf.get("uri")
         if uri is not None and not isinstance(uri, str):
             p.add(f"buffer {i}: uri must be a string")
-    for i, image in enumerate(_entries(gltf, "images")):
+    for i, image in enumerate(entries(gltf, "images")):
         if isinstance(image, dict) and "uri" in image and not isinstance(image["uri"], str):
             p.add(f"image {i}: uri must be a string")
     p.raise_any()
@@ -216,7 +217,7 @@ def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
     """
     p = _Problems(file)
     layout = Layout()
-    count = {key: len(_entries(gltf, key)) for key in ARRAYS}
+    count = {key: len(entries(gltf, key)) for key in ARRAYS}
 
     def ref(value, kind: str, where: str) -> bool:
         if not _is_int(value) or not 0 <= value < count[kind]:
@@ -236,7 +237,7 @@ def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
     parent = _check_nodes(gltf, p, ref, accessors_ok)
     _check_skins(gltf, p, ref, accessors_ok, layout)
     _check_animations(gltf, p, ref, accessors_ok, layout)
-    for i, scene in enumerate(_entries(gltf, "scenes")):
+    for i, scene in enumerate(entries(gltf, "scenes")):
         nodes = scene.get("nodes", [])
         if not isinstance(nodes, list):
             p.add(f"scene {i}: nodes must be an array")
@@ -245,12 +246,12 @@ def check_all(gltf: dict, buffers: list[bytes], file: str, strict: bool = True,
             ref(n, "nodes", f"scene {i}")
     if "scene" in gltf:
         ref(gltf["scene"], "scenes", "'scene'")
-    for i, tex in enumerate(_entries(gltf, "textures")):
+    for i, tex in enumerate(entries(gltf, "textures")):
         if "source" in tex:
             ref(tex["source"], "images", f"texture {i}")
         if "sampler" in tex:
             ref(tex["sampler"], "samplers", f"texture {i}")
-    for i, image in enumerate(_entries(gltf, "images")):
+    for i, image in enumerate(entries(gltf, "images")):
         if "bufferView" in image:
             ref(image["bufferView"], "bufferViews", f"image {i}")
         elif not isinstance(image.get("uri"), str):
@@ -284,8 +285,8 @@ def _show(value) -> str:
 
 def _check_views(gltf, buffers, p, ref) -> tuple[list[bool], list[bool]]:
     ok, no_data = [], []
-    buffer_list = _entries(gltf, "buffers")
-    for i, view in enumerate(_entries(gltf, "bufferViews")):
+    buffer_list = entries(gltf, "buffers")
+    for i, view in enumerate(entries(gltf, "bufferViews")):
         where = f"buffer view {i}"
         good = ref(view.get("buffer"), "buffers", where)
         offset, length, stride = view.get("byteOffset", 0), view.get("byteLength"), view.get("byteStride")
@@ -339,9 +340,9 @@ def _check_meshopt(ext, where, gltf, buffers, p, ref) -> bool:
 
 
 def _check_accessors(gltf, p, ref, views_ok, view_no_data, layout) -> list[bool]:
-    views = _entries(gltf, "bufferViews")
+    views = entries(gltf, "bufferViews")
     ok = []
-    for i, acc in enumerate(_entries(gltf, "accessors")):
+    for i, acc in enumerate(entries(gltf, "accessors")):
         good = _check_accessor(i, acc, views, views_ok, view_no_data, p, ref, layout)
         ok.append(good)
     return ok
@@ -474,12 +475,12 @@ def set_gaps(attrs: dict) -> list[str]:
 
 
 def _check_meshes(gltf, p, ref, accessors_ok, layout) -> None:
-    accessors = _entries(gltf, "accessors")
+    accessors = entries(gltf, "accessors")
 
     def usable(a, where) -> bool:
         return ref(a, "accessors", where) and accessors_ok[a]
 
-    for m, mesh in enumerate(_entries(gltf, "meshes")):
+    for m, mesh in enumerate(entries(gltf, "meshes")):
         prims = mesh.get("primitives")
         if not isinstance(prims, list) or not prims:
             p.add(f"mesh {m}: primitives must be a non-empty array")
@@ -568,7 +569,7 @@ def _numbers(value, length: int | None = None) -> bool:
 
 def _check_nodes(gltf, p, ref, accessors_ok) -> list[int]:
     """Node checks; returns each node's parent (-1 for roots, the first parent where two)."""
-    nodes = _entries(gltf, "nodes")
+    nodes = entries(gltf, "nodes")
     parent = [-1] * len(nodes)
     for i, node in enumerate(nodes):
         where = f"node {i}"
@@ -635,8 +636,8 @@ def cycles(parent: list[int]) -> list[list[int]]:
 
 
 def _check_skins(gltf, p, ref, accessors_ok, layout) -> None:
-    accessors = _entries(gltf, "accessors")
-    for s, skin in enumerate(_entries(gltf, "skins")):
+    accessors = entries(gltf, "accessors")
+    for s, skin in enumerate(entries(gltf, "skins")):
         where = f"skin {s}"
         joints = skin.get("joints")
         if not isinstance(joints, list) or not joints:
@@ -662,8 +663,8 @@ def _check_skins(gltf, p, ref, accessors_ok, layout) -> None:
 
 
 def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
-    accessors = _entries(gltf, "accessors")
-    for a, anim in enumerate(_entries(gltf, "animations")):
+    accessors = entries(gltf, "accessors")
+    for a, anim in enumerate(entries(gltf, "animations")):
         samplers = anim.get("samplers", [])
         channels = anim.get("channels", [])
         if not isinstance(samplers, list) or not isinstance(channels, list):
@@ -741,7 +742,7 @@ def _check_animations(gltf, p, ref, accessors_ok, layout) -> None:
 
 
 def _check_materials(gltf, p, ref) -> None:
-    for i, material in enumerate(_entries(gltf, "materials")):
+    for i, material in enumerate(entries(gltf, "materials")):
         slots = [(key, material.get(key)) for key in MATERIAL_TEXTURES]
         pbr = material.get("pbrMetallicRoughness")
         if isinstance(pbr, dict):
@@ -759,11 +760,11 @@ def _check_materials(gltf, p, ref) -> None:
 
 def _joints_outside_scenes(gltf: dict, parent: list[int]) -> list[str]:
     """Skins with joints that no scene shows: valid data, but an engine never poses them."""
-    scenes = _entries(gltf, "scenes")
-    skins = _entries(gltf, "skins")
+    scenes = entries(gltf, "scenes")
+    skins = entries(gltf, "skins")
     if not scenes or not skins:
         return []
-    nodes = _entries(gltf, "nodes")
+    nodes = entries(gltf, "nodes")
     shown = [False] * len(nodes)
     stack = [n for scene in scenes for n in scene.get("nodes", [])]
     while stack:  # iterative: the hierarchy is a checked forest, but deep

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from skellod_cli.components import ARRAY_BUFFER, DTYPES, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT
 from skellod_cli.gltf_io.accessors import COMPONENTS, element_size, span
+from skellod_cli.gltf_io.structure import entries
 from skellod_cli.rules import Problem
 from skellod_cli.rules.animation import linked
 from skellod_cli.rules.names import anim_text, is_index, prim_text, ptr, skin_text
@@ -21,11 +22,6 @@ SKELETON_ATTRIBUTES = ("JOINTS_", "WEIGHTS_")
 # codes of an accessor whose values the validator then leaves unchecked
 MISPLACED = ("accessor-offset-unaligned", "accessor-total-offset-unaligned", "accessor-too-long",
              "accessor-stride-too-small")
-
-
-def _list(gltf: dict, key: str) -> list:
-    items = gltf.get(key)
-    return items if isinstance(items, list) else []
 
 
 def _uint(value) -> bool:
@@ -53,8 +49,8 @@ def accessor_problems(gltf: dict) -> list[Problem]:
     elements, an offset that is not a multiple of its component size (on its own or added to
     its view's), or reaching past its buffer view; and every buffer view past its buffer."""
     out = []
-    views, buffers = _list(gltf, "bufferViews"), _list(gltf, "buffers")
-    for i, acc in enumerate(_list(gltf, "accessors")):
+    views, buffers = entries(gltf, "bufferViews"), entries(gltf, "buffers")
+    for i, acc in enumerate(entries(gltf, "accessors")):
         if _layout(acc) is None:
             continue
         ctype, type_, count = _layout(acc)
@@ -114,8 +110,8 @@ def misplaced(gltf: dict, problems: list[Problem]) -> set[int]:
     the misplaced ones, and those of a buffer view past its buffer whose bytes lie past it."""
     out = {int(p.pointer.split("/")[2]) for p in problems if p.code in MISPLACED}
     long_views = {int(p.pointer.split("/")[2]) for p in problems if p.code == "view-too-long"}
-    views, buffers = _list(gltf, "bufferViews"), _list(gltf, "buffers")
-    for i, acc in enumerate(_list(gltf, "accessors")):
+    views, buffers = entries(gltf, "bufferViews"), entries(gltf, "buffers")
+    for i, acc in enumerate(entries(gltf, "accessors")):
         if i in out or _layout(acc) is None or not _uint(acc.get("bufferView")) or \
                 acc["bufferView"] not in long_views or not _uint(acc.get("byteOffset", 0)):
             continue
@@ -129,7 +125,7 @@ def misplaced(gltf: dict, problems: list[Problem]) -> set[int]:
 
 def _attributes(gltf: dict):
     """(mesh, primitive, attribute name, accessor) of every primitive attribute, in order."""
-    for m, mesh in enumerate(_list(gltf, "meshes")):
+    for m, mesh in enumerate(entries(gltf, "meshes")):
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for p, prim in enumerate(prims if isinstance(prims, list) else []):
             attrs = prim.get("attributes") if isinstance(prim, dict) else None
@@ -142,7 +138,7 @@ def attribute_problems(gltf: dict) -> list[Problem]:
     must be, or that share a buffer view without a byteStride with another attribute's accessor
     met before them (one issue per attribute of every primitive, as the validator counts)."""
     out = []
-    accessors, views = _list(gltf, "accessors"), _list(gltf, "bufferViews")
+    accessors, views = entries(gltf, "accessors"), entries(gltf, "bufferViews")
     sharing: dict[int, set[int]] = {}  # unstrided view -> the accessors met in it
     for m, p, name, a in _attributes(gltf):
         if not is_index(a, len(accessors)) or not isinstance(accessors[a], dict):
@@ -172,7 +168,7 @@ def _uses(gltf: dict):
     """(accessor, accessor use, view use, JSON pointer, what it is, skeleton's, times the view's
     use is set) for every use of an accessor, in the validator's order (which sets the view of
     an animation's values twice)."""
-    for m, mesh in enumerate(_list(gltf, "meshes")):
+    for m, mesh in enumerate(entries(gltf, "meshes")):
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for p, prim in enumerate(prims if isinstance(prims, list) else []):
             if not isinstance(prim, dict):
@@ -189,11 +185,11 @@ def _uses(gltf: dict):
                 for name, a in (target.items() if isinstance(target, dict) else ()):
                     yield (a, "vertex attribute", VERTEX, ptr(*at, "targets", t, name), "", False,
                            1)
-    for s, skin in enumerate(_list(gltf, "skins")):
+    for s, skin in enumerate(entries(gltf, "skins")):
         if isinstance(skin, dict) and "inverseBindMatrices" in skin:
             yield (skin["inverseBindMatrices"], IBM, IBM, ptr("skins", s, "inverseBindMatrices"),
                    f"{skin_text(gltf, s)} inverse bind matrices", True, 1)
-    for a, anim in enumerate(_list(gltf, "animations")):
+    for a, anim in enumerate(entries(gltf, "animations")):
         if not isinstance(anim, dict) or not linked(anim):  # the validator links none of it
             continue
         for s, sampler in enumerate(anim["samplers"]):
@@ -209,7 +205,7 @@ def usage_problems(gltf: dict) -> list[Problem]:
     """Skeleton data (JOINTS_n, WEIGHTS_n, inverse bind matrices, animation samplers) in an
     accessor or buffer view that another use, or the view's target, claimed first: glTF keeps
     each to one use. One issue per use, as the validator counts them."""
-    accessors, views = _list(gltf, "accessors"), _list(gltf, "bufferViews")
+    accessors, views = entries(gltf, "accessors"), entries(gltf, "bufferViews")
     accessor_use: dict[int, str] = {}
     view_use = {v: _target_use(view) for v, view in enumerate(views) if _target_use(view)}
     out = []

@@ -65,15 +65,21 @@ def read(path: Path, resource_root: Path | None
 
 def json_only(path: Path) -> dict | None:
     """The file's glTF JSON object, or None when even that cannot be read."""
-    from skellod_cli.gltf_io import reader, resources
-
     try:
-        raw = resources.read_file(path, reader.MAX_INPUT_BYTES, path.name)
-        json_bytes = reader._split_glb(raw, path.name)[0] if raw[:4] == b"glTF" else raw
-        gltf = reader._parse_json(json_bytes, path.name)
+        gltf = _parse(path)[0]
     except (SkellodError, OSError, ValueError):
         return None
     return gltf if isinstance(gltf, dict) else None
+
+
+def _parse(path: Path) -> tuple[dict, bytes | None, bool]:
+    """The reader's first steps: (glTF JSON, GLB binary chunk, whether the file is a GLB)."""
+    from skellod_cli.gltf_io import reader, resources
+
+    raw = resources.read_file(path, reader.MAX_INPUT_BYTES, path.name)  # never blocks on a pipe
+    is_glb = raw[:4] == b"glTF"
+    json_bytes, bin_chunk = reader._split_glb(raw, path.name) if is_glb else (raw, None)
+    return reader._parse_json(json_bytes, path.name), bin_chunk, is_glb
 
 
 def _read_patched(path: Path, resource_root: Path | None):
@@ -84,13 +90,10 @@ def _read_patched(path: Path, resource_root: Path | None):
     out; the rules check `gltf`, where only the dangling references are removed, so they still
     see those problems (and never decode a malformed influence set).
     """
-    from skellod_cli.gltf_io import reader, resources, structure
+    from skellod_cli.gltf_io import reader
 
     name = path.name
-    raw = resources.read_file(path, reader.MAX_INPUT_BYTES, name)  # never blocks on a pipe
-    is_glb = raw[:4] == b"glTF"
-    json_bytes, bin_chunk = reader._split_glb(raw, name) if is_glb else (raw, None)
-    gltf = reader._parse_json(json_bytes, name)
+    gltf, bin_chunk, is_glb = _parse(path)
     patches = _patch_references(gltf)
     failed = _drop_unresolved_node_references(gltf, name)
     checked = copy.deepcopy(gltf)
@@ -113,7 +116,7 @@ def _patch_for_checks(gltf: dict) -> bool:
     whether anything changed. The rules report them from the unpatched JSON."""
     changed = False
     nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else None
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    accessors = structure.entries(gltf, "accessors")
     placed = view_rules.accessor_problems(gltf)
     for i in view_rules.misplaced(gltf, placed):  # no value read, as by the validator
         accessors[i].pop("bufferView", None)
@@ -130,7 +133,7 @@ def _patch_for_checks(gltf: dict) -> bool:
             view["byteOffset"] = min(view.get("byteOffset", 0), total - 1)
             view["byteLength"] = total - view["byteOffset"]
             changed = True
-    for skin in gltf.get("skins") if isinstance(gltf.get("skins"), list) else []:
+    for skin in structure.entries(gltf, "skins"):
         joints = skin.get("joints") if isinstance(skin, dict) else None
         if nodes is None or not isinstance(joints, list):
             continue
@@ -159,8 +162,8 @@ def _patch_for_checks(gltf: dict) -> bool:
         return influence_rules.format_ok(acc, kind)
 
     changed |= _patch_animations(gltf)
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
-    for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
+    accessors = structure.entries(gltf, "accessors")
+    for anim in structure.entries(gltf, "animations"):
         samplers = anim.get("samplers") if isinstance(anim, dict) else None
         for sampler in samplers if isinstance(samplers, list) else []:
             i = sampler.get("input") if isinstance(sampler, dict) else None
@@ -174,7 +177,7 @@ def _patch_for_checks(gltf: dict) -> bool:
                 changed = True
         if isinstance(samplers, list):
             changed |= _patch_outputs(anim, accessors)
-    for mesh in gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []:
+    for mesh in structure.entries(gltf, "meshes"):
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for prim in prims if isinstance(prims, list) else []:
             attrs = prim.get("attributes") if isinstance(prim, dict) else None
@@ -213,7 +216,7 @@ def _patch_animations(gltf: dict) -> bool:
     changed = False
     # placeholders go past the file's own accessors, which are all a sampler may name
     count = len(gltf["accessors"]) if isinstance(gltf.get("accessors"), list) else 0
-    for anim in gltf.get("animations") if isinstance(gltf.get("animations"), list) else []:
+    for anim in structure.entries(gltf, "animations"):
         if not isinstance(anim, dict) or any(k in anim and not isinstance(anim[k], list)
                                              for k in ("channels", "samplers")):
             continue  # not arrays at all: the reader's error stands
@@ -259,14 +262,14 @@ def _drop_other_attributes(gltf: dict, file: str) -> list[InputError]:
     from skellod_cli.gltf_io.structure import ATTRIBUTE_FORMATS, format_problem
 
     out = []
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    accessors = structure.entries(gltf, "accessors")
 
     def meta(attrs: dict, key: str):
         a = attrs.get(key)
         acc = accessors[a] if is_index(a, len(accessors)) else None
         return acc if isinstance(acc, dict) and isinstance(acc.get("type"), str) else None
 
-    meshes = gltf.get("meshes") if isinstance(gltf.get("meshes"), list) else []
+    meshes = structure.entries(gltf, "meshes")
     for m, mesh in enumerate(meshes):
         prims = mesh.get("primitives") if isinstance(mesh, dict) else None
         for p, prim in enumerate(prims if isinstance(prims, list) else []):
@@ -330,7 +333,7 @@ def _drop_unresolved_node_references(gltf: dict, file: str) -> list[InputError]:
     skeleton rule reads them, so the rest can still be checked; each keeps the file unreadable.
     Runs after the skin references are patched, so a skin on such a node is judged as found."""
     out = []
-    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
+    nodes = structure.entries(gltf, "nodes")
     count = {k: len(gltf[k]) if isinstance(gltf.get(k), list) else 0 for k in ("meshes", "cameras")}
 
     def kept(items: list, where: str) -> list:
@@ -350,7 +353,7 @@ def _drop_unresolved_node_references(gltf: dict, file: str) -> list[InputError]:
                 del node[key]
         if isinstance(node.get("children"), list):
             node["children"] = kept(node["children"], f"node {n} child")
-    for i, scene in enumerate(gltf.get("scenes") if isinstance(gltf.get("scenes"), list) else []):
+    for i, scene in enumerate(structure.entries(gltf, "scenes")):
         if isinstance(scene, dict) and isinstance(scene.get("nodes"), list):
             scene["nodes"] = kept(scene["nodes"], f"scene {i}")
     return out
@@ -360,8 +363,8 @@ def _patch_references(gltf: dict) -> list[Problem]:
     """Remove channel targets and skin references that resolve to nothing: past their array,
     negative, or not integers (each one a finding, as the glTF-Validator reports it)."""
     out = _patch_skin_references(gltf)
-    nodes = gltf.get("nodes") if isinstance(gltf.get("nodes"), list) else []
-    animations = gltf.get("animations") if isinstance(gltf.get("animations"), list) else []
+    nodes = structure.entries(gltf, "nodes")
+    animations = structure.entries(gltf, "animations")
     for a, anim in enumerate(animations):
         channels = anim.get("channels") if isinstance(anim, dict) else None
         for c, channel in enumerate(channels if isinstance(channels, list) else []):
@@ -386,10 +389,10 @@ def _patch_skin_references(gltf: dict) -> list[Problem]:
     found); a skeleton or inverse bind matrices accessor that is none is removed (identity
     matrices)."""
     out = []
-    skins = gltf.get("skins") if isinstance(gltf.get("skins"), list) else []
+    skins = structure.entries(gltf, "skins")
     nodes = gltf.get("nodes")
     count = len(nodes) if isinstance(nodes, list) else 0
-    accessors = gltf.get("accessors") if isinstance(gltf.get("accessors"), list) else []
+    accessors = structure.entries(gltf, "accessors")
     placeholders: dict[tuple[str, str], int] = {}
     for n, node in enumerate(nodes if isinstance(nodes, list) else []):
         if isinstance(node, dict) and "skin" in node and not is_index(node["skin"], len(skins)):

@@ -11,6 +11,7 @@ from skellod_cli.rules.names import (
     LISTED,
     anim_text,
     is_index,
+    is_int,
     not_index,
     not_index_code,
     past,
@@ -371,4 +372,4 @@ def times_not_float(gltf: dict) -> list[tuple[int, int]]:
 def _names_sampler(channel: dict) -> bool:
     """Whether a channel's sampler is an index at all, if maybe past the samplers."""
     s = channel.get("sampler")
-    return isinstance(s, int) and not isinstance(s, bool) and s >= 0
+    return is_int(s) and s >= 0

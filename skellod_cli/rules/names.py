@@ -56,24 +56,29 @@ def at_line(sidecar: Path, line: int | None) -> str:
     return f"{sidecar.name} line {line}" if line is not None else sidecar.name
 
 
+def is_int(value) -> bool:
+    """An integer of the JSON (true and false are not)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def is_index(value, count: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < count
+    return is_int(value) and 0 <= value < count
 
 
 def past(value, count: int) -> bool:
     """Whether `value` is an index past the end of an array of `count` items."""
-    return isinstance(value, int) and not isinstance(value, bool) and value >= count
+    return is_int(value) and value >= count
 
 
 def not_index_code(rule: str, value) -> str:
     """The glTF-Validator's two codes for a reference that is no index: INVALID_INDEX for a
     negative integer, TYPE_MISMATCH for any other value."""
-    negative = isinstance(value, int) and not isinstance(value, bool) and value < 0
+    negative = is_int(value) and value < 0
     return f"{rule}-invalid" if negative else f"{rule}-type"
 
 
 def not_index(value) -> str:
-    if isinstance(value, int) and not isinstance(value, bool):
+    if is_int(value):
         return "but an index cannot be negative"
     return "but an index must be a non-negative integer"
 

@@ -13,7 +13,7 @@ from skellod_cli.gltf_io.accessors import COMPONENTS, element_size, span
 from skellod_cli.gltf_io.structure import entries
 from skellod_cli.rules import Problem
 from skellod_cli.rules.animation import linked
-from skellod_cli.rules.names import anim_text, is_index, prim_text, ptr, skin_text
+from skellod_cli.rules.names import anim_text, is_index, is_int, prim_text, ptr, skin_text
 
 # a buffer view's use as the validator names it
 VERTEX, INDEX, IBM, OTHER = "vertex data", "indices", "inverse bind matrices", "animation data"
@@ -25,7 +25,7 @@ MISPLACED = ("accessor-offset-unaligned", "accessor-total-offset-unaligned", "ac
 
 
 def _uint(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    return is_int(value) and value >= 0
 
 
 def _layout(acc) -> tuple[int, str, int] | None:
